@@ -1,0 +1,53 @@
+# negobs: two commands. `make demo` runs the pipeline on the synthetic default data,
+# `make test` runs the fast test suite. Both set up .venv first (once: re-runs skip it).
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+.DEFAULT_GOAL := help
+
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.negobs-installed
+
+# Quiet and offline: no update checks, analytics or telemetry from any dependency.
+export NO_ALBUMENTATIONS_UPDATE := 1
+export DVC_NO_ANALYTICS := 1
+export ITERATIVE_DO_NOT_TRACK := 1
+export YOLO_OFFLINE := True
+export YOLO_AUTOINSTALL := 0
+export PIP_DISABLE_PIP_VERSION_CHECK := 1
+export MPLBACKEND := Agg
+
+.PHONY: help install demo test test-slow bench lint clean-outputs
+
+help:
+	@echo "make demo   - set up .venv and run the whole pipeline (dvc repro) on synthetic data"
+	@echo "make test   - set up .venv and run the fast test suite"
+	@echo "make bench  - run the benchmarks (speed goals, ratios against baselines)"
+	@echo "make test-slow - run the slow tests"
+	@echo "make lint   - ruff"
+
+$(STAMP): pyproject.toml scripts/system-deps.sh
+	@bash scripts/system-deps.sh
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[dev]'
+	@touch $(STAMP)
+
+install: $(STAMP)
+
+demo: install
+	$(BIN)/dvc repro
+	@$(BIN)/negobs summary
+
+test: install
+	$(BIN)/python -m pytest -q
+
+test-slow: install
+	$(BIN)/python -m pytest -q -m slow
+
+bench: install
+	@bash scripts/bench.sh
+
+lint: install
+	$(BIN)/ruff check src tests benchmarks

@@ -1,0 +1,117 @@
+"""The ``negobs`` command line: one command per pipeline stage, thin over the library.
+
+Each stage's subpackage has a ``cli.py`` with ``register(app, synth)`` that adds its
+commands. Library modules are imported inside the commands, so ``negobs --help`` and the
+deployed commands (``detect``, ``localize``) never import torch.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import sys
+
+# Keep every dependency quiet and offline (see README, "Offline").
+for _var, _value in {
+    "NO_ALBUMENTATIONS_UPDATE": "1",
+    "DVC_NO_ANALYTICS": "1",
+    "ITERATIVE_DO_NOT_TRACK": "1",
+    "YOLO_OFFLINE": "True",
+    "YOLO_AUTOINSTALL": "0",
+}.items():
+    os.environ.setdefault(_var, _value)
+
+import typer  # noqa: E402
+
+from negobs import __version__  # noqa: E402
+from negobs.errors import (  # noqa: E402
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    NegobsError,
+)
+
+app = typer.Typer(
+    name="negobs",
+    help="Negative obstacles for wheelchairs: data, detectors, runtime, localisation, geometry.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+synth = typer.Typer(help="Generate synthetic data with exact ground truth.", no_args_is_help=True)
+app.add_typer(synth, name="synth")
+
+STAGE_CLIS = (
+    "negobs.data.cli",
+    "negobs.labels.cli",
+    "negobs.training.cli",
+    "negobs.eval.cli",
+    "negobs.export.cli",
+    "negobs.runtime.cli",
+    "negobs.localize.cli",
+    "negobs.geometry.cli",
+    "negobs.release.cli",
+)
+
+for _module in STAGE_CLIS:
+    importlib.import_module(_module).register(app, synth)
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"negobs {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(
+        False, "--version", callback=_version, is_eager=True, help="Print the version."
+    ),
+) -> None:
+    """negobs: run `negobs COMMAND --help` for each stage."""
+
+
+def fail(err: NegobsError) -> int:
+    """Print one clear line for an expected failure; return its exit code."""
+    typer.secho(f"error: {err}", fg=typer.colors.RED, err=True)
+    return err.exit_code
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the console script: maps errors to documented exit codes."""
+    try:
+        app(args=argv, standalone_mode=False)
+    except NegobsError as err:
+        return fail(err)
+    except SystemExit as exc:  # typer.Exit / click.exceptions.Exit
+        return int(exc.code or 0)
+    except KeyboardInterrupt:
+        typer.secho("interrupted: no partial output was kept", err=True)
+        return EXIT_INTERRUPTED
+    except Exception as exc:  # click's own usage errors and genuine bugs
+        import click
+
+        if isinstance(exc, click.exceptions.Exit):
+            return exc.exit_code
+        if isinstance(exc, click.ClickException):
+            exc.show()
+            return exc.exit_code
+        if isinstance(exc, click.exceptions.Abort):
+            return EXIT_INTERRUPTED
+        if os.environ.get("NEGOBS_DEBUG"):
+            raise
+        typer.secho(
+            f"internal error: {type(exc).__name__}: {exc} (set NEGOBS_DEBUG=1 for the traceback)",
+            fg=typer.colors.RED,
+            err=True,
+        )
+        return EXIT_INTERNAL
+    return 0
+
+
+def run() -> None:  # pragma: no cover - console script shim
+    sys.exit(main())
+
+
+if __name__ == "__main__":  # pragma: no cover
+    run()

@@ -1,0 +1,9 @@
+"""CLI commands of the `release` stage (registered by negobs.cli)."""
+
+from __future__ import annotations
+
+import typer
+
+
+def register(app: typer.Typer, synth: typer.Typer) -> None:
+    """Add this stage's commands to the root app (and to `negobs synth`)."""
