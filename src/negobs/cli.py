@@ -71,6 +71,14 @@ def _root(
     """negobs: run `negobs COMMAND --help` for each stage."""
 
 
+@app.command("summary")
+def summary_cmd() -> None:
+    """Show where the pipeline's results are and print the headline tables."""
+    from negobs.summary import summarize
+
+    summarize()
+
+
 def fail(err: NegobsError) -> int:
     """Print one clear line for an expected failure; return its exit code."""
     typer.secho(f"error: {err}", fg=typer.colors.RED, err=True)
@@ -78,26 +86,22 @@ def fail(err: NegobsError) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the console script: maps errors to documented exit codes."""
+    """Entry point of the console script: maps errors to documented exit codes.
+
+    Click's own usage errors print their usage line and exit 2; a ``NegobsError`` prints one
+    line naming the file and exits with its code; anything else is a bug (exit 70).
+    """
     try:
-        app(args=argv, standalone_mode=False)
+        app(args=argv, prog_name="negobs", standalone_mode=True)
+    except SystemExit as exc:
+        code = exc.code
+        return code if isinstance(code, int) else (0 if code is None else 1)
     except NegobsError as err:
         return fail(err)
-    except SystemExit as exc:  # typer.Exit / click.exceptions.Exit
-        return int(exc.code or 0)
     except KeyboardInterrupt:
         typer.secho("interrupted: no partial output was kept", err=True)
         return EXIT_INTERRUPTED
-    except Exception as exc:  # click's own usage errors and genuine bugs
-        import click
-
-        if isinstance(exc, click.exceptions.Exit):
-            return exc.exit_code
-        if isinstance(exc, click.ClickException):
-            exc.show()
-            return exc.exit_code
-        if isinstance(exc, click.exceptions.Abort):
-            return EXIT_INTERRUPTED
+    except Exception as exc:
         if os.environ.get("NEGOBS_DEBUG"):
             raise
         typer.secho(

@@ -1,0 +1,29 @@
+"""Shared test settings: quiet, offline, single-threaded where it does not matter."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+for _var, _value in {
+    "NO_ALBUMENTATIONS_UPDATE": "1",
+    "DVC_NO_ANALYTICS": "1",
+    "ITERATIVE_DO_NOT_TRACK": "1",
+    "YOLO_OFFLINE": "True",
+    "MPLBACKEND": "Agg",
+}.items():
+    os.environ.setdefault(_var, _value)
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent / "shared"
+REAL_PHOTOS = SHARED / "datasets" / "chitholian-potholes-665"
+
+
+@pytest.fixture
+def real_photos() -> Path:
+    """The shared real-photo dataset; tests using it skip when it is absent."""
+    if not REAL_PHOTOS.is_dir():
+        pytest.skip(f"real-photo dataset not found at {REAL_PHOTOS}")
+    return REAL_PHOTOS
