@@ -17,6 +17,8 @@ export YOLO_OFFLINE := True
 export YOLO_AUTOINSTALL := 0
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 export MPLBACKEND := Agg
+# dvc.yaml stages call `negobs`: use the project's own.
+export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 
 .PHONY: help install demo test test-slow bench lint clean-outputs
 

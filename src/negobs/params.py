@@ -28,7 +28,7 @@ def load_params(path: str | Path = DEFAULT_PARAMS) -> dict[str, Any]:
 
 def section(name: str, path: str | Path = DEFAULT_PARAMS) -> dict[str, Any]:
     """One stage's section of the params file (an empty dict if absent)."""
-    value = load_params(path).get(name, {})
+    value = load_params(path).get(name) or {}
     if not isinstance(value, dict):
         raise InputError(f"section '{name}' must be a mapping", path=path, field=name)
     return value

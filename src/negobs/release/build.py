@@ -1,0 +1,473 @@
+"""``negobs release VERSION``: a versioned, checksummed, byte-reproducible dataset release."""
+
+from __future__ import annotations
+
+import csv
+import datetime as dt
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+from negobs.errors import InputError, RefusedError
+from negobs.io import atomic_dir, atomic_write_text
+from negobs.release.archive import build_archive, read_members
+from negobs.release.contents import (
+    CHECKSUMS,
+    MANIFEST,
+    ReleaseDiff,
+    checksums_text,
+    diff_releases,
+    manifest_text,
+    parse_checksums,
+    parse_manifest,
+)
+from negobs.release.version import Version, parse_version
+
+SPLITS = ("train", "val")
+TAG_PREFIX = "dataset-v"
+
+
+def archive_name(version: str) -> str:
+    """File name of a release's archive."""
+    return f"negobs-dataset-{version}.tar.gz"
+
+
+# --------------------------------------------------------------------------- project state
+
+
+def _git(root: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        ["git", *args], cwd=root, capture_output=True, text=True, check=check
+    )
+
+
+def existing_versions(releases_dir: Path) -> list[Version]:
+    """Versions already released under ``releases_dir``, oldest first."""
+    out = []
+    if releases_dir.is_dir():
+        for p in releases_dir.iterdir():
+            if p.is_dir() and not p.name.startswith("."):
+                try:
+                    out.append(parse_version(p.name))
+                except Exception:
+                    continue
+    return sorted(out)
+
+
+def check_validation_clean(root: Path) -> None:
+    """Refuse unless ``labels/report.json`` exists and holds no error."""
+    report_path = root / "labels" / "report.json"
+    if not report_path.exists():
+        raise RefusedError(
+            "no label validation report: run `dvc repro` (the labels stage) first",
+            path=report_path,
+        )
+    try:
+        report = json.loads(report_path.read_text())
+    except ValueError:
+        raise RefusedError("label validation report is not JSON", path=report_path) from None
+    errors = [p for p in report.get("problems", []) if p.get("severity") == "error"]
+    if errors:
+        first = errors[0]
+        raise RefusedError(
+            f"label validation is not clean: {len(errors)} error(s), first: "
+            f"{first.get('file')}: {first.get('message')}",
+            path=report_path,
+        )
+
+
+def check_dvc_committed(root: Path) -> None:
+    """Refuse unless every pipeline output is committed to DVC (``dvc status`` clean)."""
+    proc = subprocess.run(
+        ["dvc", "status", "--json"], cwd=root, capture_output=True, text=True,
+        env={**os.environ, "DVC_NO_ANALYTICS": "1"},
+    )
+    if proc.returncode != 0:
+        raise RefusedError(f"`dvc status` failed: {proc.stderr.strip()[:300]}", path=root)
+    try:
+        status = json.loads(proc.stdout or "{}")
+    except ValueError:
+        status = {"?": proc.stdout[:200]}
+    if status:
+        stages = ", ".join(sorted(status)[:5])
+        raise RefusedError(
+            f"the data is not committed to DVC (changed: {stages}): run `dvc repro` "
+            "(or `dvc commit`) and commit dvc.lock to git first",
+            path=root / "dvc.lock",
+        )
+    dirty = _git(root, "status", "--porcelain", "--", "dvc.lock", "dvc.yaml", "params.yaml",
+                 check=False).stdout.strip()
+    if dirty:
+        raise RefusedError(
+            "dvc.lock / dvc.yaml / params.yaml have uncommitted changes: commit them to git first",
+            path=root / "dvc.lock",
+        )
+
+
+def source_date(root: Path) -> dt.datetime:
+    """Release date: ``SOURCE_DATE_EPOCH`` if set, else the time of the last git commit."""
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    if epoch is None:
+        proc = _git(root, "log", "-1", "--format=%ct", check=False)
+        epoch = proc.stdout.strip() or "0"
+    return dt.datetime.fromtimestamp(int(epoch), tz=dt.timezone.utc)
+
+
+# --------------------------------------------------------------------------- reading the data
+
+
+def _read_lines(path: Path) -> list[str]:
+    if not path.exists():
+        raise RefusedError("missing: run `dvc repro` first", path=path)
+    return [ln.strip() for ln in path.read_text().splitlines() if ln.strip()]
+
+
+def _data_manifest(root: Path) -> dict[str, dict[str, str]]:
+    path = root / "data" / "manifest.csv"
+    if not path.exists():
+        raise RefusedError("missing data manifest: run `dvc repro` first", path=path)
+    with open(path, newline="") as fh:
+        return {row["id"]: row for row in csv.DictReader(fh) if row.get("id")}
+
+
+def _first(row: dict[str, str], *names: str) -> str:
+    for n in names:
+        if row.get(n):
+            return row[n]
+    return ""
+
+
+def collect_files(root: Path) -> tuple[dict[str, bytes | Path], list[dict[str, str]]]:
+    """Every file of the release (relative path -> bytes or source path) and manifest rows."""
+    files: dict[str, bytes | Path] = {}
+    rows: list[dict[str, str]] = []
+    manifest = _data_manifest(root)
+    classes = root / "labels" / "classes.txt"
+    if not classes.exists():
+        raise RefusedError("missing class list: run `dvc repro` first", path=classes)
+    files["classes.txt"] = classes
+    names = [ln.strip() for ln in classes.read_text().splitlines() if ln.strip()]
+    for split in SPLITS:
+        listed = _read_lines(root / "data" / "splits" / f"{split}.txt")
+        rel_paths = []
+        for line in listed:
+            image = root / line
+            image_id = Path(line).stem
+            label = root / "labels" / "yolo" / f"{image_id}.txt"
+            voc = root / "labels" / "voc" / f"{image_id}.xml"
+            if not image.exists():
+                raise RefusedError(f"listed in the {split} split but missing", path=image)
+            label_bytes = label.read_bytes() if label.exists() else b""
+            rel_image = f"images/{split}/{image.name}"
+            files[rel_image] = image
+            files[f"labels/{split}/{image_id}.txt"] = label_bytes
+            if voc.exists():
+                files[f"voc/{image_id}.xml"] = voc
+            rel_paths.append(rel_image)
+            src = manifest.get(image_id, {})
+            rows.append(
+                {
+                    "id": image_id,
+                    "split": split,
+                    "image": rel_image,
+                    "image_sha256": hashlib.sha256(image.read_bytes()).hexdigest(),
+                    "label_sha256": hashlib.sha256(label_bytes).hexdigest(),
+                    "boxes": str(sum(1 for ln in label_bytes.decode().splitlines() if ln.strip())),
+                    "source_sha256": _first(src, "source_sha256"),
+                    "contributor": _first(src, "contributor"),
+                    "licence": _first(src, "licence", "license"),
+                    "capture_time": _first(src, "capture_time"),
+                    "duplicate_group": _first(src, "duplicate_group", "group"),
+                }
+            )
+        files[f"splits/{split}.txt"] = ("\n".join(sorted(rel_paths)) + "\n").encode()
+        coco = root / "data" / "splits" / f"{split}.coco.json"
+        if coco.exists():
+            files[f"coco/{split}.json"] = coco
+    stats_dir = root / "eval" / "dataset"
+    if stats_dir.is_dir():
+        for p in sorted(stats_dir.rglob("*")):
+            if p.is_file() and not p.is_symlink():
+                files[f"stats/{p.relative_to(stats_dir).as_posix()}"] = p
+    yaml_lines = [
+        "# Ultralytics dataset file: paths are relative to this file's folder",
+        "train: images/train",
+        "val: images/val",
+        "names:",
+        *[f"  {i}: {n}" for i, n in enumerate(names)],
+    ]
+    files["dataset.yaml"] = ("\n".join(yaml_lines) + "\n").encode()
+    files[MANIFEST] = manifest_text(rows).encode()
+    return files, rows
+
+
+# --------------------------------------------------------------------------- datasheet
+
+
+def datasheet(version: str, rows: list[dict[str, str]], date: dt.datetime,
+              previous: str | None, commit: str) -> str:
+    """The release README: what is in it, where it comes from, and its limits."""
+    per_split = Counter(r["split"] for r in rows)
+    boxes = Counter()
+    for r in rows:
+        boxes[r["split"]] += int(r["boxes"] or 0)
+    contributors = Counter(r["contributor"] or "unknown" for r in rows)
+    licences = Counter(r["licence"] or "unknown" for r in rows)
+    lines = [
+        f"# negobs pothole dataset {version}",
+        "",
+        f"Released {date.date().isoformat()} from commit `{commit or 'unknown'}`"
+        + (f"; previous release {previous}." if previous else "; first release."),
+        "",
+        "## Contents",
+        "",
+        "| split | images | potholes |",
+        "|---|---:|---:|",
+        *[f"| {s} | {per_split[s]} | {boxes[s]} |" for s in SPLITS],
+        f"| total | {len(rows)} | {sum(boxes.values())} |",
+        "",
+        "Formats: YOLO Darknet (`labels/`, `classes.txt`), Pascal VOC (`voc/`), COCO (`coco/`),",
+        "Ultralytics `dataset.yaml`. `manifest.csv` lists every image with the sha256 of its",
+        "image and label; `SHA256SUMS` covers every file (`negobs release verify`).",
+        "",
+        "## Sources",
+        "",
+        "| contributor | images |",
+        "|---|---:|",
+        *[f"| {c} | {n} |" for c, n in sorted(contributors.items())],
+        "",
+        "| licence | images |",
+        "|---|---:|",
+        *[f"| {lic} | {n} |" for lic, n in sorted(licences.items())],
+        "",
+        "## Collection and preprocessing",
+        "",
+        "Phone photos of road and footpath potholes, seen from 0.5-2 m, contributed in batches",
+        "(`negobs add`). Each photo was turned upright (EXIF orientation), converted to 8-bit",
+        "RGB and resized so that its shorter side is 412 px (the thesis's published size),",
+        "re-encoded as JPEG without EXIF or GPS metadata. Exact duplicates were refused;",
+        "near-duplicates (perceptual hash) share a `duplicate_group` and always land in the",
+        "same split, so one pothole is never in both train and val. The split is 80/20 by a",
+        "hash of the group id, so adding images never moves an existing one.",
+        "",
+        "## Known limitations",
+        "",
+        "- One class (`pothole`); ramps, curbs and stairs are assessed from depth, not labelled.",
+        "- Images generated by `negobs synth photos` (contributor `negobs-synth`) are synthetic.",
+        "- Box extents of shallow, water-filled or leaf-filled potholes are ambiguous.",
+        "- Location metadata is removed; capture times are kept where the camera recorded them.",
+        "",
+        "## How to cite",
+        "",
+        "```",
+        f"negobs pothole dataset, version {version}. negobs project, {date.year}.",
+        "Built on: Negative Obstacle Detection and Localisation: A Combined Deep Learning and",
+        "Computer Vision Framework (PhD thesis, University of Kent).",
+        "```",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- build
+
+
+def _release_labels(files_or_members: dict[str, Any]) -> dict[str, str]:
+    out = {}
+    for rel, content in files_or_members.items():
+        parts = rel.split("/")
+        if len(parts) == 3 and parts[0] == "labels" and rel.endswith(".txt"):
+            data = content.read_bytes() if isinstance(content, Path) else content
+            out[Path(parts[2]).stem] = data.decode()
+    return out
+
+
+def load_release(target: Path) -> tuple[str, dict[str, bytes]]:
+    """A release's files by relative path, from its folder or its archive."""
+    if target.is_dir():
+        files = {
+            p.relative_to(target).as_posix(): p.read_bytes()
+            for p in sorted(target.rglob("*"))
+            if p.is_file()
+        }
+        return target.name, files
+    members = read_members(target)
+    prefix = os.path.commonprefix([m.split("/", 1)[0] + "/" for m in members]).rstrip("/")
+    files = {m.split("/", 1)[1]: data for m, data in members.items() if "/" in m}
+    return prefix or target.name, files
+
+
+def compute_diff(old: tuple[str, dict[str, bytes]], new: tuple[str, dict[str, bytes]]
+                 ) -> ReleaseDiff:
+    """The changes from one loaded release to another."""
+    (old_name, old_files), (new_name, new_files) = old, new
+    return diff_releases(
+        old_name,
+        parse_manifest(old_files.get(MANIFEST, b"id\n").decode()),
+        _release_labels(old_files),
+        new_name,
+        parse_manifest(new_files.get(MANIFEST, b"id\n").decode()),
+        _release_labels(new_files),
+    )
+
+
+def build_release(
+    version_text: str,
+    root: Path = Path("."),
+    *,
+    releases_dir: Path | None = None,
+    tag: bool = True,
+    push: bool = True,
+    check_dvc: bool = True,
+    remote: str | None = None,
+) -> dict[str, Any]:
+    """Build ``releases/<version>/`` and its archive, tag git and push the data to DVC."""
+    root = Path(root)
+    version = parse_version(version_text)
+    releases_dir = releases_dir or root / "releases"
+    target = releases_dir / str(version)
+    archive = releases_dir / archive_name(str(version))
+    if target.exists() or archive.exists():
+        raise RefusedError(f"release {version} already exists: versions are never overwritten",
+                           path=target)
+    tag_name = f"{TAG_PREFIX}{version}"
+    if tag and _git(root, "rev-parse", "-q", "--verify", f"refs/tags/{tag_name}",
+                    check=False).returncode == 0:
+        raise RefusedError(f"git tag {tag_name} already exists", path=root)
+    check_validation_clean(root)
+    if check_dvc:
+        check_dvc_committed(root)
+
+    files, rows = collect_files(root)
+    if not rows:
+        raise RefusedError("the dataset has no images to release", path=root / "data/splits")
+    older = [v for v in existing_versions(releases_dir) if v < version]
+    previous = str(older[-1]) if older else None
+    commit = _git(root, "rev-parse", "HEAD", check=False).stdout.strip()
+    date = source_date(root)
+
+    diff = None
+    old_changelog = ""
+    if previous:
+        prev_loaded = load_release(releases_dir / previous)
+        new_loaded = (str(version), {
+            k: (v.read_bytes() if isinstance(v, Path) else v) for k, v in files.items()
+        })
+        diff = compute_diff(prev_loaded, new_loaded)
+        old_changelog = prev_loaded[1].get("CHANGELOG.md", b"").decode()
+    entry = f"## {version} ({date.date().isoformat()})\n\n"
+    if diff is None:
+        entry += f"- first release: {len(rows)} images, "
+        entry += f"{sum(int(r['boxes']) for r in rows)} boxes\n"
+    else:
+        entry += f"Changes since {previous}:\n\n" + diff.changelog()
+    body = old_changelog.split("\n", 2)[2] if old_changelog.startswith("# Changelog") else ""
+    files["CHANGELOG.md"] = ("# Changelog\n\n" + entry + "\n" + body).encode()
+    files["README.md"] = datasheet(str(version), rows, date, previous, commit).encode()
+    files["release.json"] = (json.dumps({
+        "version": str(version),
+        "previous": previous,
+        "commit": commit,
+        "date": date.date().isoformat(),
+        "images": len(rows),
+        "boxes": sum(int(r["boxes"]) for r in rows),
+        "splits": {s: sum(1 for r in rows if r["split"] == s) for s in SPLITS},
+    }, indent=2) + "\n").encode()
+    files[CHECKSUMS] = checksums_text(files).encode()
+
+    with atomic_dir(target) as tmp:
+        for rel, content in files.items():
+            dest = tmp / rel
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            if isinstance(content, Path):
+                shutil.copyfile(content, dest)
+            else:
+                dest.write_bytes(content)
+        try:
+            build_archive(tmp, archive, prefix=f"negobs-dataset-{version}")
+        except BaseException:
+            archive.unlink(missing_ok=True)
+            raise
+    archive_sha = hashlib.sha256(archive.read_bytes()).hexdigest()
+    atomic_write_text(archive.with_name(archive.name + ".sha256"),
+                      f"{archive_sha}  {archive.name}\n")
+    result: dict[str, Any] = {
+        "version": str(version),
+        "folder": str(target),
+        "archive": str(archive),
+        "archive_sha256": archive_sha,
+        "previous": previous,
+        "diff": diff.to_dict() if diff else None,
+        "tag": None,
+        "pushed": False,
+    }
+    if push:
+        result["pushed"] = push_release(root, target, archive, remote)
+    if tag:
+        _git(root, "tag", "-a", tag_name, "-m", f"negobs dataset release {version}")
+        result["tag"] = tag_name
+    return result
+
+
+def push_release(root: Path, target: Path, archive: Path, remote: str | None) -> bool:
+    """Track the release folder and archive with DVC and push them to the remote."""
+    env = {**os.environ, "DVC_NO_ANALYTICS": "1"}
+    rels = [str(target.relative_to(root)), str(archive.relative_to(root))]
+    for cmd in (["dvc", "add", *rels], ["dvc", "push", *([f"-r{remote}"] if remote else []),
+                                        *[r + ".dvc" for r in rels]]):
+        proc = subprocess.run(cmd, cwd=root, capture_output=True, text=True, env=env)
+        if proc.returncode != 0:
+            raise RefusedError(
+                f"`{' '.join(cmd[:2])}` failed: {proc.stderr.strip()[-400:]} (the release "
+                "folder and archive are built; configure a DVC remote and run `dvc push`)",
+                path=root,
+            )
+    dvc_files = [r + ".dvc" for r in rels]
+    gitignore = target.parent / ".gitignore"
+    _git(root, "add", *dvc_files, *([str(gitignore.relative_to(root))]
+                                    if gitignore.exists() else []))
+    _git(root, "commit", "-q", "-m", f"dataset release {target.name}", "--", *dvc_files,
+         *([str(gitignore.relative_to(root))] if gitignore.exists() else []))
+    return True
+
+
+# --------------------------------------------------------------------------- verify
+
+
+def verify_release(target: Path) -> dict[str, Any]:
+    """Re-check every checksum of a release folder or archive; problems listed, none fixed."""
+    if not target.exists():
+        raise InputError("no such release folder or archive", path=target)
+    name, files = load_release(target)
+    if CHECKSUMS not in files:
+        raise InputError(f"no {CHECKSUMS} in the release", path=target)
+    expected = parse_checksums(files[CHECKSUMS].decode(), path=f"{target}/{CHECKSUMS}")
+    problems = []
+    for rel, digest in sorted(expected.items()):
+        data = files.get(rel)
+        if data is None:
+            problems.append({"file": rel, "problem": "missing"})
+        elif hashlib.sha256(data).hexdigest() != digest:
+            problems.append({"file": rel, "problem": "checksum mismatch"})
+    for rel in sorted(set(files) - set(expected) - {CHECKSUMS}):
+        problems.append({"file": rel, "problem": "not listed in SHA256SUMS"})
+    manifest = parse_manifest(files.get(MANIFEST, b"id\n").decode())
+    for _image_id, row in sorted(manifest.items()):
+        data = files.get(row.get("image", ""))
+        if data is not None and hashlib.sha256(data).hexdigest() != row.get("image_sha256"):
+            problems.append({"file": row["image"], "problem": "manifest sha256 mismatch"})
+    archive_ok = None
+    if target.is_file():
+        sidecar = target.with_name(target.name + ".sha256")
+        if sidecar.exists():
+            want = sidecar.read_text().split()[0]
+            archive_ok = hashlib.sha256(target.read_bytes()).hexdigest() == want
+            if not archive_ok:
+                problems.append({"file": target.name, "problem": "archive sha256 mismatch"})
+    return {"release": name, "files_checked": len(expected), "problems": problems,
+            "archive_sha256_ok": archive_ok}

@@ -1,0 +1,169 @@
+"""Dataset releases on a small project laid out as the pipeline leaves it."""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import subprocess
+import tarfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from negobs.cli import main
+from negobs.errors import InputError, RefusedError, UsageError
+from negobs.release.archive import build_archive, safe_members
+from negobs.release.build import build_release, verify_release
+from negobs.release.version import parse_version
+
+
+def _project(root: Path, ids: list[str], boxes: dict[str, str] | None = None) -> Path:
+    """A project after `dvc repro`: images, canonical labels, splits, manifest, report."""
+    boxes = boxes or {}
+    for d in ("data/images", "labels/yolo", "data/splits", "eval/dataset"):
+        (root / d).mkdir(parents=True, exist_ok=True)
+    rows = ["id,source_sha256,contributor,licence,capture_time,duplicate_group"]
+    train, val = [], []
+    rng = np.random.default_rng(0)
+    for n, i in enumerate(ids):
+        img = (rng.random((40, 60, 3)) * 255).astype(np.uint8)
+        Image.fromarray(img).save(root / "data/images" / f"{i}.jpg", quality=90)
+        (root / "labels/yolo" / f"{i}.txt").write_text(boxes.get(i, "0 0.5 0.5 0.2 0.2\n"))
+        rows.append(f"{i},{'ab' * 32},alice,CC-BY-4.0,,g{n}")
+        (val if n % 5 == 0 else train).append(f"data/images/{i}.jpg")
+    (root / "data/manifest.csv").write_text("\n".join(rows) + "\n")
+    (root / "data/splits/train.txt").write_text("\n".join(train) + "\n")
+    (root / "data/splits/val.txt").write_text("\n".join(val) + "\n")
+    (root / "labels/classes.txt").write_text("pothole\n")
+    (root / "labels/report.json").write_text('{"files_checked": 1, "problems": []}')
+    (root / "eval/dataset/stats.json").write_text('{"images": %d}' % len(ids))
+    return root
+
+
+def _git_init(root: Path) -> None:
+    for cmd in (["init", "-q"], ["config", "user.email", "t@t"], ["config", "user.name", "t"],
+                ["add", "-A"], ["commit", "-qm", "data"]):
+        subprocess.run(["git", *cmd], cwd=root, check=True, capture_output=True)
+
+
+def test_semver() -> None:
+    assert parse_version("1.2.3-rc.1") < parse_version("1.2.3") < parse_version("1.10.0")
+    for bad in ("1.0", "v1.0.0", "01.0.0", "1.0.0+build", "latest", "../1.0.0"):
+        with pytest.raises(UsageError):
+            parse_version(bad)
+
+
+def test_release_is_byte_reproducible_and_verifies(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
+    sums = []
+    for name in ("a", "b"):
+        root = _project(tmp_path / name, [f"img{k}" for k in range(10)])
+        result = build_release("1.0.0", root, tag=False, push=False, check_dvc=False)
+        sums.append(result["archive_sha256"])
+        report = verify_release(Path(result["archive"]))
+        assert report["problems"] == [] and report["archive_sha256_ok"] is True
+        assert verify_release(Path(result["folder"]))["problems"] == []
+    assert sums[0] == sums[1]
+    rel = tmp_path / "a/releases/1.0.0"
+    assert (rel / "dataset.yaml").read_text().startswith("# Ultralytics")
+    assert len(list((rel / "images/train").iterdir())) == 8
+    assert "| total | 10 | 10 |" in (rel / "README.md").read_text()
+
+
+def test_release_refuses_existing_version_dirty_validation_and_bad_semver(tmp_path: Path
+                                                                           ) -> None:
+    root = _project(tmp_path, ["x1", "x2"])
+    build_release("1.0.0", root, tag=False, push=False, check_dvc=False)
+    before = hashlib.sha256((root / "releases/negobs-dataset-1.0.0.tar.gz").read_bytes())
+    with pytest.raises(RefusedError, match="already exists"):
+        build_release("1.0.0", root, tag=False, push=False, check_dvc=False)
+    after = hashlib.sha256((root / "releases/negobs-dataset-1.0.0.tar.gz").read_bytes())
+    assert before.hexdigest() == after.hexdigest()
+    (root / "labels/report.json").write_text(
+        '{"files_checked": 1, "problems": [{"file": "x1.txt", "line": 1, "code": "nan", '
+        '"severity": "error", "message": "NaN"}]}'
+    )
+    with pytest.raises(RefusedError, match="not clean"):
+        build_release("1.1.0", root, tag=False, push=False, check_dvc=False)
+    assert not (root / "releases/1.1.0").exists()
+    assert main(["release", "not-a-version", "--root", str(root)]) == 2
+
+
+def test_tampered_release_fails_verify(tmp_path: Path) -> None:
+    root = _project(tmp_path, ["t1", "t2", "t3"])
+    result = build_release("0.1.0", root, tag=False, push=False, check_dvc=False)
+    label = next(Path(result["folder"]).glob("labels/*/*.txt"))
+    label.write_text("0 0.1 0.1 0.1 0.1\n")
+    problems = verify_release(Path(result["folder"]))["problems"]
+    assert [p["problem"] for p in problems] == ["checksum mismatch"]
+    assert main(["release", "verify", result["folder"]]) == 1
+
+
+def test_changelog_and_diff_between_releases(tmp_path: Path, capsys) -> None:
+    root = _project(tmp_path, ["a1", "a2", "a3"])
+    _git_init(root)
+    build_release("1.0.0", root, tag=True, push=False, check_dvc=False)
+    # 1.1.0: a3 removed, b1 added (2 boxes), a1 relabelled (one box moved)
+    _project(root, ["a1", "a2", "b1"],
+             {"a1": "0 0.3 0.3 0.2 0.2\n", "b1": "0 0.5 0.5 0.2 0.2\n0 0.2 0.2 0.1 0.1\n"})
+    (root / "data/images/a3.jpg").unlink()
+    result = build_release("1.1.0", root, tag=True, push=False, check_dvc=False)
+    d = result["diff"]
+    assert (d["images_added"], d["images_removed"], d["images_relabelled"]) == (1, 1, 1)
+    assert (d["boxes_added"], d["boxes_removed"]) == (3, 2)
+    changelog = (root / "releases/1.1.0/CHANGELOG.md").read_text()
+    assert changelog.index("## 1.1.0") < changelog.index("## 1.0.0")
+    tags = subprocess.run(["git", "tag"], cwd=root, capture_output=True, text=True).stdout
+    assert tags.split() == ["dataset-v1.0.0", "dataset-v1.1.0"]
+    with pytest.raises(RefusedError, match="tag"):
+        (root / "releases/1.1.0").rename(root / "moved")
+        (root / "releases/negobs-dataset-1.1.0.tar.gz").unlink()
+        build_release("1.1.0", root, tag=True, push=False, check_dvc=False)
+    assert main(["release", "diff", "1.0.0", str(root / "moved"), "--releases-dir",
+                 str(root / "releases")]) == 0
+    out = capsys.readouterr().out
+    assert "added: b1" in out and "removed: a3" in out and "relabelled: a1" in out
+
+
+def _tar_with(path: Path, name: str, data: bytes = b"x", kind: bytes = tarfile.REGTYPE,
+              link: str = "") -> Path:
+    with tarfile.open(path, "w:gz") as tar:
+        info = tarfile.TarInfo(name)
+        info.type = kind
+        info.linkname = link
+        info.size = len(data) if kind == tarfile.REGTYPE else 0
+        tar.addfile(info, io.BytesIO(data) if kind == tarfile.REGTYPE else None)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("name", "kind", "link", "match"),
+    [
+        ("../../evil.txt", tarfile.REGTYPE, "", "escapes"),
+        ("/etc/passwd", tarfile.REGTYPE, "", "escapes"),
+        ("rel/link", tarfile.SYMTYPE, "/etc/passwd", "link"),
+        ("rel/hard", tarfile.LNKTYPE, "rel/x", "link"),
+        ("rel/dev", tarfile.CHRTYPE, "", "not a regular file"),
+    ],
+)
+def test_hostile_archives_are_refused(tmp_path: Path, name, kind, link, match) -> None:
+    archive = _tar_with(tmp_path / "a.tar.gz", name, kind=kind, link=link)
+    with pytest.raises(InputError, match=match):
+        safe_members(archive)
+    assert main(["release", "verify", str(archive)]) == 3
+
+
+def test_not_an_archive_and_symlink_in_release(tmp_path: Path) -> None:
+    junk = tmp_path / "junk.tar.gz"
+    junk.write_bytes(b"definitely not gzip")
+    with pytest.raises(InputError, match="not a readable"):
+        safe_members(junk)
+    src = tmp_path / "src"
+    src.mkdir()
+    (src / "ok.txt").write_text("1")
+    (src / "link").symlink_to("/etc/passwd")
+    with pytest.raises(InputError, match="symbolic link|regular file"):
+        build_archive(src, tmp_path / "out.tar.gz", prefix="p")
+    assert not (tmp_path / "out.tar.gz").exists()
