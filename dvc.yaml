@@ -5,8 +5,263 @@ stages:
     cmd: negobs synth photos --out data/synthetic
     deps:
       - src/negobs/data/synth.py
+      - src/negobs/data/render.py
+      - src/negobs/data/synth_cli.py
     params:
       - seed
       - synth
     outs:
       - data/synthetic
+  ingest:
+    # data/raw: crowdsourced batches (`negobs add`, docs/release.md); both roots always, so
+    # image ids (`synthetic__<name>`, `raw__<batch>__<name>`) stay stable as batches arrive
+    cmd: negobs ingest data/synthetic data/raw --out data --quiet
+    deps:
+      - data/synthetic
+      - data/raw
+      - src/negobs/imageio.py
+      - src/negobs/data/ingest.py
+      - src/negobs/data/manifest.py
+      - src/negobs/data/dedupe.py
+      - src/negobs/data/ingest_cli.py
+      - src/negobs/labels/yolo.py
+      - src/negobs/labels/voc.py
+      - src/negobs/labels/classes.py
+    params:
+      - ingest
+    outs:
+      # persist: outputs stay in place between runs, so a re-run only processes new or
+      # changed photos (negobs ingest is incremental and removes outputs of vanished photos)
+      - data/images:
+          persist: true
+      - data/labels:
+          persist: true
+      - data/manifest.csv:
+          persist: true
+      - data/ingest_report.json:
+          persist: true
+          cache: false
+  labels:
+    cmd: negobs labels build --labels data/labels --images data/images --out labels
+    deps:
+      - data/labels
+      - data/images
+      - src/negobs/labels
+    params:
+      - labels
+    outs:
+      - labels/yolo
+      - labels/voc
+      - labels/classes.txt
+      - labels/coco.json
+      - labels/report.json:
+          cache: false
+  split:
+    cmd: negobs split --manifest data/manifest.csv --labels labels/yolo --images data/images
+      --out data/splits --dataset-yaml data/dataset.yaml
+    deps:
+      - data/manifest.csv
+      - data/images
+      - labels/yolo
+      - labels/classes.txt
+      - src/negobs/data/split.py
+    params:
+      - split
+    outs:
+      - data/splits
+      - data/dataset.yaml
+  stats:
+    cmd: negobs stats --manifest data/manifest.csv --labels labels/yolo --images data/images
+      --splits data/splits --out eval/dataset
+    deps:
+      - data/manifest.csv
+      - data/images
+      - labels/yolo
+      - labels/classes.txt
+      - data/splits
+      - data/synthetic/scenes.json
+      - src/negobs/data/split.py
+      - src/negobs/data/stats.py
+    params:
+      - stats
+    metrics:
+      - eval/dataset/stats.json:
+          cache: false
+    plots:
+      - eval/dataset/boxes_per_image.csv:
+          cache: false
+          x: boxes
+          y: images
+          template: bar_horizontal
+          title: Potholes per image
+      - eval/dataset/area_ratio.csv:
+          cache: false
+          x: area_ratio_pct
+          y: boxes
+          template: bar_horizontal
+          title: Box area / image area (Eq. 3.1), 5 % bins
+      - eval/dataset/boxes.csv:
+          cache: false
+          x: width_rel
+          y: height_rel
+          template: scatter
+          title: Box width vs height (relative to the image)
+      - eval/dataset/boxes_per_image.png:
+          cache: false
+      - eval/dataset/box_sizes.png:
+          cache: false
+      - eval/dataset/area_ratio.png:
+          cache: false
+      - eval/dataset/box_aspect.png:
+          cache: false
+  train:
+    foreach:
+      - tinyyolo
+      - resnet
+      - densenet
+    do:
+      cmd: negobs train --model ${item} --no-progress
+      deps:
+        - data/splits/train.txt
+        - data/splits/val.txt
+        - data/images
+        - labels/yolo
+        - labels/classes.txt
+        - src/negobs/training
+      params:
+        - seed
+        - train
+      outs:
+        - training/${item}/best.pt
+        - training/${item}/last.pt
+      metrics:
+        - training/${item}/summary.json:
+            cache: false
+        - training/${item}/dvclive/metrics.json:
+            cache: false
+      plots:
+        - training/${item}/dvclive/plots/metrics:
+            cache: false
+            x: step
+  evaluate:
+    foreach:
+      - tinyyolo
+      - resnet
+      - densenet
+    do:
+      cmd: negobs evaluate --model ${item}
+      deps:
+        - training/${item}/best.pt
+        - data/splits/val.txt
+        - data/images
+        - labels/yolo
+        - src/negobs/eval/evaluate.py
+        - src/negobs/eval/predict.py
+        - src/negobs/eval/metrics.py
+      params:
+        - evaluate
+      outs:
+        - eval/${item}/pr_curve.png:
+            cache: false
+        - eval/${item}/predictions.json
+      metrics:
+        - eval/${item}/metrics.json:
+            cache: false
+  compare:
+    cmd: negobs compare --eval-dir eval
+    deps:
+      - eval/tinyyolo/metrics.json
+      - eval/resnet/metrics.json
+      - eval/densenet/metrics.json
+      - eval/bench.json
+      - src/negobs/eval/compare.py
+      - src/negobs/reference/table_4_1_detectors.csv
+    outs:
+      - eval/compare.md:
+          cache: false
+      - eval/compare.csv:
+          cache: false
+    metrics:
+      - eval/compare.json:
+          cache: false
+  export:
+    foreach:
+      - tinyyolo
+      - resnet
+      - densenet
+    do:
+      cmd: negobs export training/${item}/best.pt --out export/${item}.onnx
+        --val data/splits/val.txt
+      deps:
+        - training/${item}/best.pt
+        - data/splits/val.txt
+        - data/images
+        - src/negobs/export
+        - src/negobs/runtime
+      params:
+        - export
+      outs:
+        - export/${item}.onnx
+      metrics:
+        - export/${item}.parity.json:
+            cache: false
+  bench:
+    cmd: negobs quantize export/tinyyolo.onnx --out export/tinyyolo.int8.onnx
+      --calib data/splits/train.txt --val data/splits/val.txt --report eval/int8.json
+      && negobs bench export/tinyyolo.onnx export/resnet.onnx export/densenet.onnx
+      --int8-report eval/int8.json --out eval/bench.json
+    deps:
+      - export/tinyyolo.onnx
+      - export/resnet.onnx
+      - export/densenet.onnx
+      - data/splits/train.txt
+      - data/splits/val.txt
+      - data/images
+      - labels/yolo
+      - src/negobs/eval/bench.py
+      - src/negobs/export/quantize.py
+      - src/negobs/runtime
+    params:
+      - bench
+    outs:
+      - export/tinyyolo.int8.onnx
+      - eval/int8.json:
+          cache: false
+      - eval/bench.md:
+          cache: false
+    metrics:
+      - eval/bench.json:
+          cache: false
+  localize:
+    cmd: negobs synth rgbd --out data/rgbd
+      && negobs localize evaluate data/rgbd --model export/tinyyolo.onnx --out eval/localize
+      --fail-on-late
+      && negobs localize reproduce --json eval/localize/reproduce.json
+      --plot eval/localize/reproduce_errors.png
+    deps:
+      - export/tinyyolo.onnx
+      - src/negobs/localize
+      - src/negobs/data/render.py
+      - src/negobs/runtime
+      - src/negobs/reference/table_4_3_pothole_localisation.csv
+    params:
+      - seed
+      - localize
+    outs:
+      - data/rgbd
+      - eval/localize/cases_given_boxes.json:
+          cache: false
+      - eval/localize/cases_end_to_end.json:
+          cache: false
+    metrics:
+      - eval/localize/metrics.json:
+          cache: false
+      - eval/localize/reproduce.json:
+          cache: false
+    plots:
+      - eval/localize/errors_given_boxes.png:
+          cache: false
+      - eval/localize/errors_end_to_end.png:
+          cache: false
+      - eval/localize/reproduce_errors.png:
+          cache: false

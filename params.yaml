@@ -4,37 +4,260 @@
 seed: 0
 
 synth:
-  # filled in by the synthetic-photo stage
+  # `negobs synth photos` (docs/synth.md). The seed is the top-level `seed` unless set here.
+  count: 300                    # image files written, duplicates included
+  size: [4032, 3024]            # stored photo size (landscape; portraits are 3024x4032)
+  work_size: [1008, 756]        # render resolution, upscaled to `size` before encoding
+  background_fraction: 0.12     # originals without any pothole (empty labels)
+  portrait_fraction: 0.25       # originals shot in portrait ...
+  sideways_fraction: 0.7        # ... of which stored sideways with EXIF Orientation 6 or 8
+  gps_fraction: 0.4             # originals with GPS tags
+  heic_fraction: 0.02           # originals stored as HEIC (Apple phones)
+  png_fraction: 0.02            # originals stored as PNG (no EXIF)
+  duplicate_fraction: 0.02      # extra files: byte-identical copies under another name
+  reencoded_fraction: 0.03      # extra files: messenger re-encodes (smaller, EXIF stripped)
+  reshot_fraction: 0.03         # extra files: same scene, slightly different camera pose
+  max_potholes: 4               # per image (1 is the most common)
+  camera_height_m: [0.5, 1.7]
+  pothole_radius_m: [0.08, 0.4]
+  pothole_distance_m: [0.4, 3.0]  # ground distance from the camera foot to a pothole centre
+  max_range_m: 12.0             # farthest ground point a frame may see
+  m_per_texel: 0.003            # ground texture resolution (coarser for very wide views)
+  max_texture_px: 2048
+  min_visible: 0.4              # label a pothole only if this fraction is inside the frame
+  min_box_frac: 0.02            # ... and its box is at least this fraction of the short side
+  jpeg_quality: [85, 95]
+  reencoded_long_side: 1600
+  reencoded_quality: 70
 
 ingest:
-  # filled in by the ingest stage
+  size: 412                  # px of the side below (thesis: shorter side 412, e.g. 549x412)
+  side: shorter              # shorter | longer
+  upscale: false             # never enlarge a photo smaller than `size` (kept as it is)
+  interpolation: lanczos     # lanczos | bicubic | bilinear | hamming | box | nearest
+  jpeg_quality: 95           # output JPEG quality (no EXIF, GPS, XMP, ICC or comment)
+  alpha: white               # transparent pixels: composite on white | drop the alpha channel
+  near_duplicate_phash: 10   # max Hamming distance (of 64 bits) of the perceptual hashes ...
+  near_duplicate_dhash: 10   # ... AND of the difference hashes for a near-duplicate
+  label_errors: refuse       # a photo whose labels have errors: refuse | keep (boxes read)
+  max_pixels: 200000000      # decompression-bomb limit (header checked before decoding)
+  contributor: unknown       # recorded for newly ingested photos (--contributor overrides)
+  licence: unknown           # recorded for newly ingested photos (--licence overrides)
 
 labels:
-  # filled in by the labels stage
+  # The expected class names (class id = position); data/labels/classes.txt must agree.
+  classes: [pothole]
+  # A YOLO box and a VOC box of the same image agree at IoU >= agreement_iou, or when every
+  # edge is within agreement_px pixels (VOC stores integers).
+  agreement_iou: 0.9
+  agreement_px: 1.0
+  # How far a box may spill over the image border before it is an error (then clipped):
+  # YOLO in normalised units, VOC in pixels.
+  yolo_tolerance: 0.0001
+  voc_tolerance_px: 1.0
+  # An image without a label: warning (false) or error (true).
+  require_labels: false
+  # Drop images whose labels have errors (listed in the output) instead of failing.
+  skip_invalid: false
 
 split:
-  # filled in by the split stage
+  # Share of duplicate groups that go to validation (a group is in val when a hash of its
+  # photos' sha256 and the seed is < fraction: stable as the dataset grows; docs/split.md).
+  # Independent of the global `seed`, so retraining with other seeds keeps the val set.
+  val_fraction: 0.2
+  seed: 0
 
 stats:
-  # filled in by the stats stage
+  # Per-image truth files whose categorical fields (surface, fill, lighting...) are counted,
+  # joined to the manifest by the source file name. Missing files are skipped (real photos).
+  truth:
+    - data/synthetic/scenes.json
 
 train:
-  # filled in by the training stage (families `cpu` and `thesis`)
+  # `negobs train --model M [--family F]` (docs/training.md). Images are stored at 412 px
+  # (shorter side) but the network input must be a multiple of 32: every image is
+  # letterboxed (scaled to fit, padded grey 114, centred) to `input_size`.
+  family: cpu            # the family `negobs train` and `dvc repro` use
+  families:
+    cpu:                 # small: trains on the synthetic default in minutes on 2 cores
+      input_size: 320    # letterbox 412 px images to 320 x 320
+      batch_size: 16
+      epochs: 300        # upper bound; the time budget below normally ends training first
+      optimizer: adamw   # adamw | sgd
+      lr: 0.002
+      final_lr_ratio: 0.05   # cosine decays to lr * this
+      momentum: 0.937        # AdamW beta1 / SGD momentum
+      weight_decay: 0.0005
+      warmup_epochs: 1
+      ema_decay: 0.998       # EMA window ~ 1 / (1 - decay) = 500 updates: short runs
+      ema_tau: 200           # EMA decay warm-up (updates)
+      patience: 40           # early stopping: epochs without a val AP50 gain
+      grad_clip: 10.0
+      augment: {flip: 0.5, hsv: 0.5, brightness_contrast: 0.3, scale: [0.75, 1.25],
+                translate: 0.1, affine: 0.7, blur: 0.05, noise: 0.05, mosaic: 0.0}
+      # budget for all three together ~15 min on 2 cores (make demo must stay < ~30 min):
+      # tinyyolo gets the most because it is the thesis's choice and the deployed model.
+      models:
+        tinyyolo:
+          time_budget_minutes: 7
+          arch: {width: 0.5}                     # yolov4-tiny.cfg, channels x 0.5
+        resnet:
+          time_budget_minutes: 4
+          arch: {block: basic, layers: [1, 1, 1, 1], width: 0.5}   # ResNet-10, half width
+        densenet:
+          time_budget_minutes: 4
+          arch: {growth_rate: 12, block_config: [2, 4, 6, 4], num_init_features: 32, bn_size: 4}
+    thesis:              # the thesis's networks, for users with a GPU
+      input_size: 416
+      batch_size: 16
+      epochs: 300
+      optimizer: adamw
+      lr: 0.0001         # the thesis's learning rate (Chapter 4: "Learning Rate = 1e-4")
+      final_lr_ratio: 0.05
+      momentum: 0.937
+      weight_decay: 0.0005
+      warmup_epochs: 3
+      ema_decay: 0.9999
+      ema_tau: 2000
+      patience: 50
+      grad_clip: 10.0
+      augment: {flip: 0.5, hsv: 0.5, brightness_contrast: 0.3, scale: [0.5, 1.5],
+                translate: 0.1, affine: 0.8, blur: 0.05, noise: 0.05, mosaic: 0.5}
+      models:
+        tinyyolo:
+          arch: {width: 1.0}                     # yolov4-tiny.cfg as is
+        resnet:
+          arch: {block: bottleneck, layers: [3, 4, 6, 3], width: 1.0}    # ResNet-50
+        densenet:
+          arch: {growth_rate: 32, block_config: [6, 12, 48, 32], num_init_features: 64,
+                 bn_size: 4}                     # DenseNet-201
 
 evaluate:
-  # filled in by the evaluation stage
+  # `negobs evaluate` (docs/training.md): the checkpoint's own input size and letterbox.
+  conf_threshold: 0.001          # keep low scores: AP integrates the whole PR curve
+  nms_iou: 0.45
+  iou_threshold: 0.70            # TP/FP/FN matching: the thesis's IoU
+  count_conf_thresholds: [0.25, 0.60]   # Darknet's `detector map` default; thesis candidates
+  latency_runs: 30               # torch CPU latency: median of this many batch-1 forwards
 
 export:
-  # filled in by the export stage
+  nms: false            # NMS inside the ONNX graph (a `detections` output); off: numpy NMS
+  conf_threshold: 0.60  # parity check + graph-NMS default (the thesis's 60 %)
+  iou_threshold: 0.45
+  max_detections: 300
+  parity_images: 0      # validation images compared torch vs onnxruntime (0 = all)
+  parity_batch: 4       # batch of the parity check (exercises the dynamic batch axis)
 
 bench:
-  # filled in by the benchmark stage
+  threads: 0            # onnxruntime intra-op threads (0 = all cores)
+  warmup: 10
+  min_iterations: 50    # timed runs per model: at least this many ...
+  min_seconds: 3.0      # ... and at least this long
+  max_iterations: 2000
+  int8_mode: static     # static (calibrated on train images) or dynamic
+  int8_calib_images: 64
 
 localize:
-  # filled in by the localisation stage
+  # depth of a point of interest = median of the valid pixels in a window just inside the
+  # box corner (centred on E); fewer than min_valid_px valid pixels = unknown depth
+  window_px: 5
+  min_valid_px: 3
+  depth_min_m: 0.1          # readings outside [depth_min_m, depth_max_m] are not depth
+  depth_max_m: 10.0
+  warn_distance_m: 1.0      # the thesis's safety distance on B, C, D
+  margin_m: 0.05            # uncertainty margin: warn at nearest <= warn_distance_m + margin_m
+  warn_on_invalid: true     # a point with no valid depth makes the detection invalid and warn
+  conf_threshold: 0.60      # detections below this are not localised (thesis: > 60 %)
+  synth:                    # negobs synth rgbd
+    count: 60
+    mounts:                 # cycled over the scenes
+      - {height_m: 0.35, tilt_deg: 35.0}   # ch. 4 (left foot holder)
+      - {height_m: 0.53, tilt_deg: 30.0}   # ch. 5-6
+    near_m: [0.35, 1.6]     # ground distance of the pothole's near edge
+    width_m: [0.2, 0.7]     # about the pothole's diameter
+    depth_m: [0.03, 0.10]   # depth of the depression
+    lateral_m: [-0.35, 0.35]
+    dropout_rate: 0.01      # D435i-like noise: random dropouts, holes at depth edges
+    edge_hole_px: 1
+    noise: true
 
 geometry:
-  # filled in by the geometry stage
+  # Point-cloud incline (ch. 5) and edge/curb (ch. 6) assessment. Keys shared by both
+  # assessors sit in `cloud` / `planes`; `incline` / `edge` may override them.
+  # `presets.thesis` holds the thesis's own values (`--preset thesis`).
+  cloud:
+    depth_min_m: 0.2          # passthrough on camera depth Z
+    depth_max_m: 4.0
+    crop_x_m: [-3.0, 3.0]     # passthrough on lateral X (level frame)
+    crop_z_m: [-2.0, 2.0]     # passthrough on height Z (level frame)
+    pixel_stride: 2           # every 2nd pixel of an 848x480 frame
+    voxel_m: 0.05             # voxel grid leaf (before the k-NN outlier filter)
+    sor_neighbors: 12
+    sor_std_ratio: 2.0
+    normal_neighbors: 12
+  planes:
+    ransac_threshold_m: 0.02
+    ransac_iterations: 300
+    max_planes: 4
+    min_plane_points: 40
+    normal_max_deg: 30.0
+    cell_m: 0.04
+    assign_tol_m: 0.03
+    cell_rms_max_m: 0.08
+    seed: 0
+  incline:
+    camera_height_m: 0.53
+    mount_tilt_deg: 30.0
+    max_gradient: "1:12"      # BS 8300-1 / ADA maximum: atan(1/12) = 4.76 deg
+    max_angle_deg: null       # set a number to give the limit in degrees instead
+    min_width_m: 1.0          # 0.6 m wheelchair + 0.4 m (thesis)
+    angle_margin_deg: 0.5     # measurement uncertainty, added to the slope
+    width_margin_m: 0.05      # ... subtracted from the width
+    check_pre_inclination: true
+    min_incline_deg: 1.0
+    max_incline_deg: 35.0
+    ground_distance_tol_m: 0.025
+    ground_angle_tol_deg: 1.5
+    fit_margin_m: 0.12
+    end_offset_m: 0.05
+    end_band_m: 0.25
+    width_bin_m: 0.02
+    min_area_m2: 0.2
+    min_band_points: 30
+    min_contiguity: 0.6
+  edge:
+    camera_height_m: 0.5324
+    margin_m: 1.0
+    corridor_half_width_m: 0.5
+    strip_m: 0.05
+    max_ground_tilt_deg: 10.0
+    ground_distance_tol_m: 0.06
+    far_rank: 2
+    edge_gap_m: 0.10
+    drop_m: 0.05
+    min_ground_points: 200
+    planes:
+      max_planes: 6
+  scenes:                     # negobs synth geometry
+    widths_per_angle: 3       # ramps: 16 angles x up/down x with/without pre x this
+    edge_step_m: 0.1          # curbs and stair tops every 0.1 m from 0.5 to 2.5 m
+  presets:
+    thesis:
+      incline:                # chapter 5
+        cloud: {depth_min_m: 0.0, depth_max_m: 2.0, voxel_m: 0.07, sor_neighbors: 50,
+                sor_std_ratio: 7.0, normal_neighbors: 50}
+        planes: {ransac_threshold_m: 0.01, normal_max_deg: 90.0}
+        max_angle_deg: 8.0    # the thesis's limit (from a unit error: 1:12 is 4.76 deg)
+        angle_margin_deg: 0.0
+        width_margin_m: 0.0
+        check_pre_inclination: false
+      edge:                   # chapter 6
+        cloud: {depth_min_m: 0.0, depth_max_m: 2.0, crop_x_m: [-5.0, 5.0],
+                crop_z_m: [-2.0, 2.0], sor_neighbors: 50, sor_std_ratio: 8.0}
+        planes: {ransac_threshold_m: 0.05}
 
 release:
-  # filled in by the release tooling
+  # `negobs add` (crowdsourced batches) and `negobs release` (docs/release.md)
+  max_file_mb: 50           # a photo/label/archive entry larger than this is refused
+  max_batch_files: 5000     # files in one `negobs add` batch
+  repro_target: stats       # `negobs add` runs `dvc repro <this>` (ingest..stats) afterwards

@@ -1,15 +1,25 @@
 """Reading untrusted photos safely: format allow-list, decompression-bomb limits, orientation.
 
-Every image negobs opens goes through here. (The ingest stage extends this module with its
-fast reduced-size decoding; keep one place for image reading.)
+Every image negobs opens goes through here: ``open_untrusted`` (header only, refuses empty
+files, non-images, formats outside the allow-list and bombs), ``displayed_size`` (the size
+labels refer to), and for the ingest stage ``load_rgb`` (fast reduced-size decode, any mode to
+8-bit RGB, EXIF orientation applied, resize), ``capture_time`` and ``inside_root``.
+
+Failures raise :class:`ImageError` (an :class:`~negobs.errors.InputError`) carrying a stable
+``code`` that reports use as the Problem code.
 """
 
 from __future__ import annotations
 
+import io
+import os
 import warnings
+from dataclasses import dataclass
+from datetime import datetime
 from pathlib import Path
 
-from PIL import Image, UnidentifiedImageError
+import numpy as np
+from PIL import Image, ImageFile, UnidentifiedImageError
 
 from negobs.errors import InputError
 
@@ -23,6 +33,8 @@ except Exception:  # pragma: no cover - pillow-heif is a hard dependency
 #: Largest image accepted, in pixels (a 108 MP phone photo is ~1.1e8). Beyond: a bomb.
 MAX_PIXELS = 200_000_000
 Image.MAX_IMAGE_PIXELS = MAX_PIXELS
+#: A truncated file is refused, never silently padded with grey.
+ImageFile.LOAD_TRUNCATED_IMAGES = False
 
 #: Formats (as PIL names them) accepted from contributors.
 ALLOWED_FORMATS = frozenset({"JPEG", "MPO", "PNG", "HEIF", "WEBP", "TIFF"})
@@ -33,38 +45,79 @@ IMAGE_SUFFIXES = frozenset(
 #: EXIF orientations that swap width and height (transpose, rotate 90/270, transverse).
 _SWAPPING_ORIENTATIONS = {5, 6, 7, 8}
 EXIF_ORIENTATION = 0x0112
+_EXIF_IFD = 0x8769
+_DATETIME_ORIGINAL = 0x9003
+_OFFSET_TIME_ORIGINAL = 0x9011
+
+#: Interpolation names accepted in params (``ingest.interpolation``).
+RESAMPLING = {
+    "lanczos": Image.Resampling.LANCZOS,
+    "bicubic": Image.Resampling.BICUBIC,
+    "bilinear": Image.Resampling.BILINEAR,
+    "hamming": Image.Resampling.HAMMING,
+    "box": Image.Resampling.BOX,
+    "nearest": Image.Resampling.NEAREST,
+}
 
 
-def open_untrusted(path: str | Path) -> Image.Image:
-    """Open an image lazily, refusing empty files, non-images, unknown formats and bombs."""
+class ImageError(InputError):
+    """An image that cannot be used; ``code`` is the stable Problem code."""
+
+    def __init__(self, message: str, *, code: str, path: str | Path | None = None) -> None:
+        super().__init__(message, path=path)
+        self.code = code
+
+
+def open_untrusted(
+    path: str | Path, *, data: bytes | None = None, max_pixels: int = MAX_PIXELS
+) -> Image.Image:
+    """Open an image lazily, refusing empty files, non-images, unknown formats and bombs.
+
+    ``data``: the file's bytes when the caller has read them already (messages still name
+    ``path``). Only the header is read here; pixels are decoded on ``load()``.
+    """
     path = Path(path)
-    try:
-        size = path.stat().st_size
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror}", path=path) from None
+    if data is None:
+        try:
+            size = path.stat().st_size
+        except OSError as exc:
+            raise ImageError(f"cannot read: {exc.strerror}", code="unreadable", path=path) from None
+    else:
+        size = len(data)
     if size == 0:
-        raise InputError("empty file (0 bytes)", path=path)
+        raise ImageError("empty file (0 bytes)", code="empty-file", path=path)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error", Image.DecompressionBombWarning)
-            img = Image.open(path)
+            img = Image.open(path if data is None else io.BytesIO(data))
     except (Image.DecompressionBombError, Image.DecompressionBombWarning):
-        raise InputError(
+        raise ImageError(
             f"refused: image larger than the decompression-bomb limit of {MAX_PIXELS} pixels",
+            code="decompression-bomb",
             path=path,
         ) from None
     except UnidentifiedImageError:
-        raise InputError("not an image (or an unsupported format)", path=path) from None
-    except OSError as exc:
-        raise InputError(f"cannot read image: {exc}", path=path) from None
+        raise ImageError(
+            "not an image (or an unsupported format)", code="not-an-image", path=path
+        ) from None
+    except PermissionError as exc:
+        raise ImageError(f"cannot read: {exc.strerror}", code="unreadable", path=path) from None
+    except (OSError, SyntaxError, ValueError) as exc:
+        raise ImageError(f"cannot read image: {exc}", code="corrupt-image", path=path) from None
     if img.format not in ALLOWED_FORMATS:
+        fmt = img.format
         img.close()
-        raise InputError(f"unsupported image format {img.format}", path=path)
+        raise ImageError(
+            f"unsupported image format {fmt} (accepted: {', '.join(sorted(ALLOWED_FORMATS))})",
+            code="unsupported-format",
+            path=path,
+        )
     w, h = img.size
-    if w * h > MAX_PIXELS:
+    if w * h > max_pixels:
         img.close()
-        raise InputError(
-            f"refused: {w}x{h} exceeds the decompression-bomb limit of {MAX_PIXELS} pixels",
+        raise ImageError(
+            f"refused: {w}x{h} exceeds the decompression-bomb limit of {max_pixels} pixels",
+            code="decompression-bomb",
             path=path,
         )
     return img
@@ -79,13 +132,233 @@ def exif_orientation(img: Image.Image) -> int:
     return value if 1 <= value <= 8 else 1
 
 
+def _displayed(img: Image.Image) -> tuple[int, int]:
+    w, h = img.size
+    if exif_orientation(img) in _SWAPPING_ORIENTATIONS:
+        w, h = h, w
+    return w, h
+
+
 def displayed_size(path: str | Path) -> tuple[int, int]:
     """``(width, height)`` of the image as displayed, i.e. after EXIF orientation.
 
     Reads the header only. Labels are always in this frame.
     """
     with open_untrusted(path) as img:
-        w, h = img.size
-        if exif_orientation(img) in _SWAPPING_ORIENTATIONS:
-            w, h = h, w
-    return w, h
+        return _displayed(img)
+
+
+def capture_time(img: Image.Image) -> str | None:
+    """EXIF DateTimeOriginal as ISO 8601 (with its UTC offset when recorded), else None."""
+    try:
+        ifd = img.getexif().get_ifd(_EXIF_IFD)
+        raw = ifd.get(_DATETIME_ORIGINAL)
+        offset = ifd.get(_OFFSET_TIME_ORIGINAL)
+    except Exception:
+        return None
+    if not isinstance(raw, str):
+        return None
+    try:
+        when = datetime.strptime(raw.strip("\x00 ").strip(), "%Y:%m:%d %H:%M:%S")
+    except ValueError:
+        return None
+    text = when.isoformat()
+    if isinstance(offset, str):
+        offset = offset.strip("\x00 ")
+        if len(offset) == 6 and offset[0] in "+-" and offset[3] == ":":
+            text += offset
+    return text
+
+
+def output_size(
+    width: int, height: int, size: int, *, side: str = "shorter", upscale: bool = False
+) -> tuple[int, int]:
+    """The ``(width, height)`` an image of ``width x height`` is resized to.
+
+    ``side='shorter'`` makes the shorter side ``size`` px (``'longer'``: the longer side),
+    keeping the aspect ratio. Without ``upscale`` a smaller image keeps its size.
+    """
+    if side not in ("shorter", "longer"):
+        raise ValueError(f"side must be 'shorter' or 'longer', not {side!r}")
+    ref = min(width, height) if side == "shorter" else max(width, height)
+    if ref <= size and not upscale:
+        return width, height
+    scale = size / ref
+    return max(1, round(width * scale)), max(1, round(height * scale))
+
+
+def _to_rgb8(img: Image.Image, alpha: str) -> Image.Image:
+    """Any PIL mode to 8-bit RGB. Alpha is composited on white (``'white'``) or dropped.
+
+    16-bit integer modes (``I;16*``, and ``I``, taken as 16-bit) are scaled by 255/65535;
+    float (``F``) in [0, 1] is scaled by 255, otherwise clipped to [0, 255].
+    """
+    mode = img.mode
+    if mode == "RGB":
+        return img
+    if mode.startswith("I;16") or mode in ("I", "F"):
+        arr = np.asarray(img)
+        if mode == "F":
+            arr = np.nan_to_num(arr.astype(np.float64), nan=0.0, posinf=255.0, neginf=0.0)
+            if arr.size and arr.max() <= 1.0 and arr.min() >= 0.0:
+                arr = arr * 255.0
+            arr8 = np.clip(np.rint(arr), 0, 255).astype(np.uint8)
+        else:
+            arr = np.clip(arr.astype(np.int64), 0, 65535)
+            arr8 = ((arr * 255 + 32767) // 65535).astype(np.uint8)
+        return Image.fromarray(arr8, mode="L").convert("RGB")
+    if mode == "P":
+        img = img.convert("RGBA" if "transparency" in img.info else "RGB")
+    elif mode in ("LA", "La", "PA", "RGBa"):
+        img = img.convert("RGBA")
+    elif mode == "1":
+        img = img.convert("L")
+    if img.mode == "RGBA":
+        if alpha == "drop":
+            return img.convert("RGB")
+        canvas = Image.new("RGBA", img.size, (255, 255, 255, 255))
+        canvas.alpha_composite(img)
+        return canvas.convert("RGB")
+    return img.convert("RGB")
+
+
+def _icc_to_srgb(img: Image.Image, icc: bytes | None) -> Image.Image:
+    """Convert an RGB or CMYK image with an embedded ICC profile to sRGB (best effort)."""
+    if not icc or img.mode not in ("RGB", "CMYK"):
+        return img
+    try:
+        from PIL import ImageCms
+
+        src = ImageCms.ImageCmsProfile(io.BytesIO(icc))
+        if img.mode == "RGB" and "srgb" in ImageCms.getProfileDescription(src).lower():
+            return img
+        return ImageCms.profileToProfile(img, src, ImageCms.createProfile("sRGB"), outputMode="RGB")
+    except Exception:  # a broken profile: fall back to the plain conversion
+        return img
+
+
+@dataclass
+class LoadedImage:
+    """An image decoded for ingest: upright 8-bit RGB plus what was learnt on the way."""
+
+    image: Image.Image  # RGB, upright, resized
+    displayed_size: tuple[int, int]  # (w, h) of the original as displayed
+    format: str
+    capture_time: str | None
+    orientation: int
+    draft_scale: int  # 1, 2, 4 or 8: libjpeg DCT scaling used
+
+
+def load_rgb(
+    path: str | Path,
+    *,
+    size: int = 412,
+    side: str = "shorter",
+    upscale: bool = False,
+    interpolation: str = "lanczos",
+    alpha: str = "white",
+    data: bytes | None = None,
+    max_pixels: int = MAX_PIXELS,
+) -> LoadedImage:
+    """Decode an untrusted photo to upright 8-bit RGB, resized (see :func:`output_size`).
+
+    JPEGs are decoded with libjpeg's DCT scaling (``draft``) at the smallest 1/2, 1/4 or 1/8
+    scale that is still at least the target size, then resized with ``interpolation``.
+    Truncated or corrupt files raise :class:`ImageError`, never give a grey-padded image.
+    """
+    path = Path(path)
+    if interpolation not in RESAMPLING:
+        raise ValueError(f"interpolation must be one of {sorted(RESAMPLING)}")
+    img = open_untrusted(path, data=data, max_pixels=max_pixels)
+    try:
+        fmt = img.format or "?"
+        orientation = exif_orientation(img)
+        disp_w, disp_h = _displayed(img)
+        when = capture_time(img)
+        icc = img.info.get("icc_profile")
+        out_w, out_h = output_size(disp_w, disp_h, size, side=side, upscale=upscale)
+        # target in the stored (pre-orientation) frame
+        swap = orientation in _SWAPPING_ORIENTATIONS
+        tgt_w, tgt_h = (out_h, out_w) if swap else (out_w, out_h)
+        box = None
+        scale = 1
+        if fmt in ("JPEG", "MPO") and img.mode in ("RGB", "L", "CMYK", "YCbCr"):
+            stored_w = img.size[0]
+            drafted = img.draft(img.mode if img.mode != "YCbCr" else "RGB", (tgt_w, tgt_h))
+            if drafted is not None:
+                box = drafted[1]
+                scale = max(1, round(stored_w / box[2])) if box[2] else 1
+        try:
+            img.load()
+        except Image.DecompressionBombError:
+            raise ImageError("refused: decompression bomb", code="decompression-bomb",
+                             path=path) from None
+        except (OSError, SyntaxError, ValueError, EOFError) as exc:
+            msg = str(exc)
+            code = "truncated-image" if "truncat" in msg.lower() else "corrupt-image"
+            raise ImageError(f"cannot decode image: {msg}", code=code, path=path) from None
+        if img.mode == "CMYK":
+            rgb = _icc_to_srgb(img, icc)
+            rgb = rgb if rgb.mode == "RGB" else rgb.convert("RGB")
+            icc = None
+        else:
+            rgb = _to_rgb8(img, alpha)
+        if (tgt_w, tgt_h) != rgb.size or box is not None:
+            rgb = rgb.resize((tgt_w, tgt_h), RESAMPLING[interpolation], box=box,
+                             reducing_gap=3.0)
+        rgb = _icc_to_srgb(rgb, icc)
+        if rgb is img:  # the file's own image is closed below
+            rgb = img.copy()
+        if orientation != 1:
+            rgb = rgb.transpose(_TRANSPOSE[orientation])
+        rgb.info = {}  # never carry comments, XMP, ICC or EXIF to the output
+        return LoadedImage(rgb, (disp_w, disp_h), fmt, when, orientation, scale)
+    finally:
+        img.close()
+
+
+_TRANSPOSE = {
+    2: Image.Transpose.FLIP_LEFT_RIGHT,
+    3: Image.Transpose.ROTATE_180,
+    4: Image.Transpose.FLIP_TOP_BOTTOM,
+    5: Image.Transpose.TRANSPOSE,
+    6: Image.Transpose.ROTATE_270,
+    7: Image.Transpose.TRANSVERSE,
+    8: Image.Transpose.ROTATE_90,
+}
+
+
+def inside_root(path: str | Path, root: str | Path) -> bool:
+    """Whether ``path``, with every symlink resolved, lies inside ``root`` (also resolved)."""
+    try:
+        real = Path(os.path.realpath(path))
+        real_root = Path(os.path.realpath(root))
+    except (OSError, RuntimeError):  # a symlink loop
+        return False
+    return real == real_root or real_root in real.parents
+
+
+def encode_jpeg(img: Image.Image, quality: int = 95) -> bytes:
+    """JPEG bytes of an RGB image with no metadata at all (no EXIF, GPS, XMP, ICC, comment)."""
+    buf = io.BytesIO()
+    clean = img.copy()
+    clean.info = {}
+    clean.save(buf, format="JPEG", quality=quality, optimize=False)
+    return buf.getvalue()
+
+
+__all__ = [
+    "ALLOWED_FORMATS",
+    "IMAGE_SUFFIXES",
+    "MAX_PIXELS",
+    "ImageError",
+    "LoadedImage",
+    "capture_time",
+    "displayed_size",
+    "encode_jpeg",
+    "exif_orientation",
+    "inside_root",
+    "load_rgb",
+    "open_untrusted",
+    "output_size",
+]

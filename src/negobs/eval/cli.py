@@ -2,8 +2,55 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import typer
+
+
+def evaluate_cmd(
+    model: str = typer.Option(None, "--model", "-m",
+                              help="tinyyolo|resnet|densenet: uses training/<model>/best.pt."),
+    checkpoint: Path = typer.Option(None, "--checkpoint", "-c", help="A checkpoint file."),
+    data_root: Path = typer.Option(Path("."), "--data-root",
+                                   help="Folder holding data/splits, data/images, labels/."),
+    split: Path = typer.Option(None, "--split", help="Split list (default <data-root>/data/splits/val.txt)."),
+    out: Path = typer.Option(None, "--out", "-o", help="Output folder (default eval/<model>)."),
+    params: Path = typer.Option(Path("params.yaml"), "--params", help="The params file."),
+    device: str = typer.Option(None, "--device", help="cpu or cuda (default cuda if present)."),
+) -> None:
+    """Evaluate a detector: metrics.json, pr_curve.png, predictions.json (COCO results)."""
+    from negobs.errors import UsageError
+    from negobs.eval.evaluate import evaluate
+    from negobs.params import load_params
+
+    if checkpoint is None:
+        if model is None:
+            raise UsageError("give --model or --checkpoint")
+        checkpoint = Path("training") / model / "best.pt"
+    section = load_params(params).get("evaluate") or {}
+    evaluate(checkpoint, data_root=data_root, split=split,
+             out_dir=out or (Path("eval") / model if model else None), params=section,
+             device=device, log=typer.echo)
+
+
+def compare_cmd(
+    eval_dir: Path = typer.Option(Path("eval"), "--eval-dir",
+                                  help="Folder with <model>/metrics.json (and bench.json)."),
+    bench: Path = typer.Option(None, "--bench", help="negobs bench report (default <eval-dir>/bench.json)."),
+    out: Path = typer.Option(None, "--out", "-o",
+                             help="Output stem: writes .md, .csv, .json (default <eval-dir>/compare)."),
+    models: str = typer.Option("tinyyolo,resnet,densenet", "--models",
+                               help="Comma-separated models to include."),
+) -> None:
+    """Compare the detectors in the layout of the thesis's Table 4.1 (+ speed)."""
+    from negobs.eval.compare import compare, markdown
+
+    rows = compare(eval_dir, models=[m.strip() for m in models.split(",") if m.strip()],
+                   bench=bench, out=out)
+    typer.echo(markdown(rows))
 
 
 def register(app: typer.Typer, synth: typer.Typer) -> None:
     """Add this stage's commands to the root app (and to `negobs synth`)."""
+    app.command("evaluate")(evaluate_cmd)
+    app.command("compare")(compare_cmd)

@@ -1,9 +1,268 @@
-"""CLI commands of the `geometry` stage (registered by negobs.cli)."""
+"""CLI commands of the `geometry` stage (registered by negobs.cli).
+
+``negobs incline``, ``negobs edge``, ``negobs geometry evaluate|reproduce`` and
+``negobs synth geometry``. Heavy imports (open3d, matplotlib) happen inside the commands.
+"""
 
 from __future__ import annotations
 
+import json
+import math
+from pathlib import Path
+
 import typer
+
+from negobs.errors import InputError, UsageError
+
+geometry_app = typer.Typer(help="Synthetic evaluation and thesis reproduction of the "
+                                "incline (ch. 5) and edge (ch. 6) assessors.",
+                           no_args_is_help=True)
+
+DEPTH_HELP = ("depth frame: 16-bit PNG in depth units or .npy float metres (0/NaN = no data), "
+              "or a RealSense .bag (needs negobs[realsense])")
+
+
+def _read_bag(path: Path, frame: int):
+    """(depth_m, Intrinsics, ImuReading) of the ``frame``-th depth frame of a .bag."""
+    try:
+        import pyrealsense2 as rs  # type: ignore[import-not-found]
+    except ImportError:
+        raise UsageError(
+            f"{path}: reading .bag recordings needs pyrealsense2: "
+            "pip install 'negobs[realsense]'"
+        ) from None
+    import numpy as np
+
+    from negobs.geometry.imu import imu_from_accel
+    from negobs.localize.camera import Intrinsics
+
+    if not path.is_file():
+        raise InputError("no such .bag file", path=path)
+    pipeline, config = rs.pipeline(), rs.config()
+    rs.config.enable_device_from_file(config, str(path), repeat_playback=False)
+    try:
+        profile = pipeline.start(config)
+    except RuntimeError as exc:
+        raise InputError(f"cannot play the recording: {exc}", path=path) from None
+    try:
+        profile.get_device().as_playback().set_real_time(False)
+        scale = profile.get_device().first_depth_sensor().get_depth_scale()
+        accel, seen = None, -1
+        while True:
+            ok, frames = pipeline.try_wait_for_frames(2000)
+            if not ok:
+                raise InputError(f"the recording has no depth frame {frame}", path=path)
+            motion = frames.first_or_default(rs.stream.accel)
+            if motion:
+                d = motion.as_motion_frame().get_motion_data()
+                accel = (d.x, d.y, d.z)
+            depth = frames.get_depth_frame()
+            if not depth:
+                continue
+            seen += 1
+            if seen < frame or accel is None:
+                continue
+            i = depth.profile.as_video_stream_profile().intrinsics
+            intr = Intrinsics(i.width, i.height, i.fx, i.fy, i.ppx, i.ppy, str(i.model),
+                              tuple(i.coeffs), scale)
+            depth_m = np.asanyarray(depth.get_data()).astype(np.float64) * scale
+            return depth_m, intr, imu_from_accel(accel)
+    finally:
+        pipeline.stop()
+
+
+def _inputs(depth: Path, intrinsics: Path | None, pitch: float | None, roll: float,
+            yaw: float, frame: int):
+    from negobs.geometry.imu import ImuReading
+    from negobs.localize.camera import load_intrinsics
+    from negobs.localize.frames import load_depth
+
+    if depth.suffix.lower() == ".bag":
+        return _read_bag(depth, frame)
+    if intrinsics is None:
+        raise UsageError("--intrinsics JSON is required for a depth image (librealsense fields)")
+    if pitch is None:
+        raise UsageError("--pitch (the IMU pitch in degrees, camera nose down positive) is "
+                         "required for a depth image")
+    intr = load_intrinsics(intrinsics)
+    if not depth.is_file():
+        raise InputError("no such depth file", path=depth)
+    depth_m = load_depth(depth, intr.depth_scale)
+    return depth_m, intr, ImuReading(pitch, roll, yaw)
+
+
+def _write_json(path: Path | None, data: dict) -> None:
+    if path is not None:
+        from negobs.io import atomic_write_json
+
+        atomic_write_json(path, data)
+
+
+def _fmt(v: float | None, unit: str, nd: int = 3) -> str:
+    return "n/a" if v is None or (isinstance(v, float) and not math.isfinite(v)) else \
+        f"{v:.{nd}f} {unit}"
+
+
+def incline_cmd(
+    depth: Path = typer.Argument(..., help=DEPTH_HELP),
+    intrinsics: Path = typer.Option(None, "--intrinsics", help="intrinsics JSON of the depth "
+                                    "stream (librealsense fields)"),
+    pitch: float = typer.Option(None, "--pitch", help="IMU pitch, deg (nose down positive)"),
+    roll: float = typer.Option(0.0, "--roll", help="IMU roll, deg (right side down positive)"),
+    yaw: float = typer.Option(0.0, "--yaw", help="IMU yaw, deg (no effect on slopes)"),
+    frame: int = typer.Option(0, "--frame", help="depth frame index in a .bag"),
+    preset: str = typer.Option("default", "--preset", help="default (1:12 gradient) | thesis"),
+    params_file: Path = typer.Option(Path("params.yaml"), "--params", help="params file"),
+    png: Path = typer.Option(None, "--png", help="write the segmented plane to this PNG"),
+    json_out: Path = typer.Option(None, "--json", help="write the result as JSON"),
+) -> None:
+    """Assess the dominant inclined plane (ramp): angle, pre-inclination, width, verdict."""
+    from negobs.geometry.config import incline_params
+    from negobs.geometry.incline import assess_incline
+
+    params = incline_params(preset, params_file)
+    depth_m, intr, imu = _inputs(depth, intrinsics, pitch, roll, yaw, frame)
+    result = assess_incline(depth_m, intr, imu, params)
+    typer.echo(f"angle:           {_fmt(result.angle_deg, 'deg', 2)} "
+               f"(limit {result.angle_limit_deg:.2f} deg)")
+    typer.echo(f"pre-inclination: {_fmt(result.pre_inclination_deg, 'deg', 2)}")
+    complete = "" if result.width_complete is None else (
+        " (complete)" if result.width_complete else " (runs out of view: a minimum)")
+    typer.echo(f"width:           {_fmt(result.width_m, 'm')}{complete} "
+               f"(min {result.min_width_m:g} m)")
+    typer.echo(f"verdict:         {result.verdict} ({result.reason})")
+    if png is not None:
+        from negobs.geometry.render import render_assessment
+
+        render_assessment(png, depth_m, result, params.cloud.pixel_stride)
+        typer.echo(f"wrote {png}")
+    _write_json(json_out, {"input": str(depth), "preset": preset, **result.to_dict()})
+
+
+def edge_cmd(
+    depth: Path = typer.Argument(..., help=DEPTH_HELP),
+    intrinsics: Path = typer.Option(None, "--intrinsics", help="intrinsics JSON of the depth "
+                                    "stream (librealsense fields)"),
+    pitch: float = typer.Option(None, "--pitch", help="IMU pitch, deg (nose down positive)"),
+    roll: float = typer.Option(0.0, "--roll", help="IMU roll, deg (right side down positive)"),
+    yaw: float = typer.Option(0.0, "--yaw", help="IMU yaw, deg (no effect)"),
+    frame: int = typer.Option(0, "--frame", help="depth frame index in a .bag"),
+    preset: str = typer.Option("default", "--preset", help="default | thesis"),
+    params_file: Path = typer.Option(Path("params.yaml"), "--params", help="params file"),
+    png: Path = typer.Option(None, "--png", help="write the segmented ground to this PNG"),
+    json_out: Path = typer.Option(None, "--json", help="write the result as JSON"),
+) -> None:
+    """Find where the walkable ground ends (curb, downward stair): distance to go, or STOP."""
+    from negobs.geometry.config import edge_params
+    from negobs.geometry.edge import assess_edge
+
+    params = edge_params(preset, params_file)
+    depth_m, intr, imu = _inputs(depth, intrinsics, pitch, roll, yaw, frame)
+    r = assess_edge(depth_m, intr, imu, params)
+    edge = "n/a" if r.edge_distance_m is None else (
+        f"{r.edge_distance_m:.3f} m ahead ({r.edge_kind})" if r.edge_found
+        else f"none seen (ground seen to {r.edge_distance_m:.3f} m)")
+    typer.echo(f"edge:             {edge}")
+    typer.echo(f"DC / DA:          {_fmt(r.dc_m, 'm')} / {_fmt(r.da_m, 'm')}")
+    typer.echo(f"minSafeDistance:  {_fmt(r.min_safe_distance_m, 'm')} (Eq. 6.3)")
+    typer.echo(f"traversable dist: {_fmt(r.traversable_distance_m, 'm')} "
+               f"(margin {r.margin_m:g} m)")
+    typer.echo(f"verdict:          {r.verdict} ({r.reason})")
+    typer.echo(f"action:           {r.action}")
+    if png is not None:
+        from negobs.geometry.render import render_assessment
+
+        render_assessment(png, depth_m, r, params.cloud.pixel_stride)
+        typer.echo(f"wrote {png}")
+    _write_json(json_out, {"input": str(depth), "preset": preset, **r.to_dict()})
+
+
+@geometry_app.command("evaluate")
+def evaluate_cmd(
+    scenes: Path = typer.Option(Path("data/geometry"), "--scenes", help="scene folder"),
+    out: Path = typer.Option(Path("eval/geometry"), "--out", help="output folder"),
+    preset: str = typer.Option("default", "--preset", help="default | thesis"),
+    params_file: Path = typer.Option(Path("params.yaml"), "--params", help="params file"),
+    limit: int = typer.Option(None, "--limit", help="only the first N scenes"),
+) -> None:
+    """Score the assessors on the synthetic scenes: errors, confusion, unsafe verdicts."""
+    from negobs.geometry.config import edge_params, incline_params
+    from negobs.geometry.evaluate import check_finite, evaluate_scenes, plot_errors, rows_csv
+    from negobs.io import atomic_write_json, atomic_write_text
+
+    inc, edg = incline_params(preset, params_file), edge_params(preset, params_file)
+    metrics, rows = evaluate_scenes(scenes, inc, edg, limit)
+    metrics = check_finite({"preset": preset, **metrics})
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(out / "metrics.json", metrics)
+    atomic_write_text(out / "scenes.csv", rows_csv(rows))
+    plot_errors(rows, out)
+    i, e = metrics["incline"], metrics["edge"]
+    typer.echo(f"ramps: {i['scenes']} scenes, limit {i['angle_limit_deg']} deg / "
+               f"{i['min_width_m']} m")
+    typer.echo(f"  angle |error| deg: {json.dumps(i['angle_abs_error_deg'])}")
+    typer.echo(f"  width |error| m:   {json.dumps(i['width_abs_error_m'])}")
+    typer.echo(f"  angle within 0.5 deg: {i['angle_within_0.5deg']}, width within 10 cm: "
+               f"{i['width_within_10cm']} (of {i['width_scored_scenes']} with the near end "
+               f"in view), both: {i['both_within']}")
+    typer.echo(f"  confusion: {json.dumps(i['confusion'])}")
+    typer.echo(f"  UNSAFE traversable verdicts: {i['unsafe_traversable']} "
+               f"{i['unsafe_scenes'] or ''}")
+    typer.echo(f"edges: {e['scenes']} scenes, {e['edges_found']} edges found")
+    typer.echo(f"  edge |error| m: {json.dumps(e['edge_abs_error_m'])}")
+    typer.echo(f"  confusion: {json.dumps(e['confusion'])}")
+    typer.echo(f"  UNSAFE GO verdicts: {e['unsafe_go']}, allowed distance too long: "
+               f"{e['overshoot_go']} {e['unsafe_scenes'] or ''}")
+    typer.echo(f"wrote {out}/metrics.json, scenes.csv and plots")
+
+
+@geometry_app.command("reproduce")
+def reproduce_cmd(
+    json_out: Path = typer.Option(None, "--json", help="also write the figures as JSON"),
+) -> None:
+    """Recompute the thesis's Tables 5.1, 5.2 and 6.1 figures beside its claims."""
+    from negobs.geometry.reproduce import figures_json, reproduce_all
+
+    figures = reproduce_all()
+    table = None
+    for f in figures:
+        if f.table != table:
+            table = f.table
+            typer.echo(f"\n{table}")
+            typer.echo(f"  {'metric':52s} {'thesis':>20s}   ours")
+        typer.echo(f"  {f.metric:52s} {f.thesis:>20s}   {f.ours}   [{f.formula}]")
+    _write_json(json_out, figures_json(figures))
+
+
+def synth_geometry_cmd(
+    out: Path = typer.Option(Path("data/geometry"), "--out", help="output folder (replaced)"),
+    seed: int = typer.Option(None, "--seed", help="random seed (default: params.yaml seed)"),
+    params_file: Path = typer.Option(Path("params.yaml"), "--params", help="params file"),
+    width: int = typer.Option(848, "--width", help="depth frame width (px)"),
+    height: int = typer.Option(480, "--height", help="depth frame height (px)"),
+) -> None:
+    """Synthetic depth scenes with exact truth: ramps, curbs and stair tops (D435i noise)."""
+    from negobs.geometry.scenes import evaluation_scenes, write_scenes
+    from negobs.io import atomic_dir
+    from negobs.localize.camera import d435i_depth_intrinsics
+    from negobs.params import load_params
+
+    all_params = load_params(params_file)
+    cfg = (all_params.get("geometry") or {}).get("scenes") or {}
+    if not isinstance(cfg, dict):
+        raise InputError("must be a mapping", path=params_file, field="geometry.scenes")
+    seed = int(all_params.get("seed", 0)) if seed is None else seed
+    intr = d435i_depth_intrinsics(width, height)
+    scenes = evaluation_scenes(seed, n_widths=int(cfg.get("widths_per_angle", 3)),
+                               edge_step_m=float(cfg.get("edge_step_m", 0.1)), intr=intr)
+    with atomic_dir(out) as tmp:
+        summary = write_scenes(tmp, scenes, intr, seed)
+    typer.echo(f"wrote {summary['count']} scenes to {out}")
 
 
 def register(app: typer.Typer, synth: typer.Typer) -> None:
     """Add this stage's commands to the root app (and to `negobs synth`)."""
+    app.command("incline")(incline_cmd)
+    app.command("edge")(edge_cmd)
+    app.add_typer(geometry_app, name="geometry")
+    synth.command("geometry")(synth_geometry_cmd)

@@ -26,6 +26,7 @@ from negobs.release.contents import (
     parse_checksums,
     parse_manifest,
 )
+from negobs.release.dvc import dvc_bin
 from negobs.release.version import Version, parse_version
 
 SPLITS = ("train", "val")
@@ -48,12 +49,13 @@ def _git(root: Path, *args: str, check: bool = True) -> subprocess.CompletedProc
 
 def existing_versions(releases_dir: Path) -> list[Version]:
     """Versions already released under ``releases_dir``, oldest first."""
-    out = []
+    out = set()
     if releases_dir.is_dir():
         for p in releases_dir.iterdir():
-            if p.is_dir() and not p.name.startswith("."):
+            name = p.name[:-4] if p.name.endswith(".dvc") else p.name
+            if (p.is_dir() or p.name.endswith(".dvc")) and not p.name.startswith("."):
                 try:
-                    out.append(parse_version(p.name))
+                    out.add(parse_version(name))
                 except Exception:
                     continue
     return sorted(out)
@@ -84,7 +86,7 @@ def check_validation_clean(root: Path) -> None:
 def check_dvc_committed(root: Path) -> None:
     """Refuse unless every pipeline output is committed to DVC (``dvc status`` clean)."""
     proc = subprocess.run(
-        ["dvc", "status", "--json"], cwd=root, capture_output=True, text=True,
+        [dvc_bin(), "status", "--json"], cwd=root, capture_output=True, text=True,
         env={**os.environ, "DVC_NO_ANALYTICS": "1"},
     )
     if proc.returncode != 0:
@@ -101,12 +103,30 @@ def check_dvc_committed(root: Path) -> None:
             path=root / "dvc.lock",
         )
     dirty = _git(root, "status", "--porcelain", "--", "dvc.lock", "dvc.yaml", "params.yaml",
-                 check=False).stdout.strip()
+                 "data/raw", check=False).stdout.strip()
     if dirty:
         raise RefusedError(
-            "dvc.lock / dvc.yaml / params.yaml have uncommitted changes: commit them to git first",
+            "dvc.lock / dvc.yaml / params.yaml / data/raw/*.dvc have uncommitted changes: "
+            "commit them to git first",
             path=root / "dvc.lock",
         )
+
+
+def check_remote(root: Path, remote: str | None) -> None:
+    """Refuse before building anything when there is no DVC remote to push to."""
+    proc = subprocess.run([dvc_bin(), "remote", "list"], cwd=root, capture_output=True,
+                          text=True, env={**os.environ, "DVC_NO_ANALYTICS": "1"})
+    names = [ln.split()[0] for ln in proc.stdout.splitlines() if ln.strip()]
+    if proc.returncode != 0 or not names or (remote and remote not in names):
+        want = f"remote '{remote}'" if remote else "a DVC remote"
+        raise RefusedError(f"no {want} configured: `dvc remote add -d NAME PATH_OR_URL` "
+                           "(or --no-push)", path=root / ".dvc/config")
+    if not remote:
+        default = subprocess.run([dvc_bin(), "remote", "default"], cwd=root,
+                                 capture_output=True, text=True).stdout.strip()
+        if not default:
+            raise RefusedError("no default DVC remote: `dvc remote default NAME` or --remote",
+                               path=root / ".dvc/config")
 
 
 def source_date(root: Path) -> dt.datetime:
@@ -142,11 +162,37 @@ def _first(row: dict[str, str], *names: str) -> str:
     return ""
 
 
+def _batch_info(root: Path, src: dict[str, str], cache: dict[str, dict]
+                ) -> tuple[str, str, str]:
+    """``(batch, date added, "lat,lon")`` of a photo from its ``negobs add`` batch record.
+
+    The location is given only when the batch was added with ``--keep-location``.
+    """
+    if Path(src.get("source_root", "")).name != "raw" or "/" not in src.get("source_path", ""):
+        return "", "", ""
+    batch, name = src["source_path"].split("/", 1)
+    if batch not in cache:
+        path = root / src["source_root"] / batch / "batch.json"
+        try:
+            cache[batch] = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            cache[batch] = {}
+    record = cache[batch]
+    location = ""
+    if record.get("keep_location") is True:
+        for f in record.get("files", []):
+            loc = f.get("location")
+            if f.get("name") == name and isinstance(loc, dict):
+                location = f"{loc.get('lat')},{loc.get('lon')}"
+    return batch, str(record.get("date", "")), location
+
+
 def collect_files(root: Path) -> tuple[dict[str, bytes | Path], list[dict[str, str]]]:
     """Every file of the release (relative path -> bytes or source path) and manifest rows."""
     files: dict[str, bytes | Path] = {}
     rows: list[dict[str, str]] = []
     manifest = _data_manifest(root)
+    batches: dict[str, dict] = {}
     classes = root / "labels" / "classes.txt"
     if not classes.exists():
         raise RefusedError("missing class list: run `dvc repro` first", path=classes)
@@ -170,6 +216,7 @@ def collect_files(root: Path) -> tuple[dict[str, bytes | Path], list[dict[str, s
                 files[f"voc/{image_id}.xml"] = voc
             rel_paths.append(rel_image)
             src = manifest.get(image_id, {})
+            batch, added, location = _batch_info(root, src, batches)
             rows.append(
                 {
                     "id": image_id,
@@ -183,6 +230,9 @@ def collect_files(root: Path) -> tuple[dict[str, bytes | Path], list[dict[str, s
                     "licence": _first(src, "licence", "license"),
                     "capture_time": _first(src, "capture_time"),
                     "duplicate_group": _first(src, "duplicate_group", "group"),
+                    "batch": batch,
+                    "added": added,
+                    "location": location,
                 }
             )
         files[f"splits/{split}.txt"] = ("\n".join(sorted(rel_paths)) + "\n").encode()
@@ -332,7 +382,7 @@ def build_release(
     releases_dir = releases_dir or root / "releases"
     target = releases_dir / str(version)
     archive = releases_dir / archive_name(str(version))
-    if target.exists() or archive.exists():
+    if target.exists() or archive.exists() or version in existing_versions(releases_dir):
         raise RefusedError(f"release {version} already exists: versions are never overwritten",
                            path=target)
     tag_name = f"{TAG_PREFIX}{version}"
@@ -342,6 +392,8 @@ def build_release(
     check_validation_clean(root)
     if check_dvc:
         check_dvc_committed(root)
+    if push:
+        check_remote(root, remote)
 
     files, rows = collect_files(root)
     if not rows:
@@ -354,6 +406,11 @@ def build_release(
     diff = None
     old_changelog = ""
     if previous:
+        if not (releases_dir / previous).is_dir():
+            raise RefusedError(f"the previous release {previous} is not in the workspace (the "
+                               f"CHANGELOG is computed against it): `dvc pull "
+                               f"{(releases_dir / previous).relative_to(root)}.dvc` first",
+                               path=releases_dir / previous)
         prev_loaded = load_release(releases_dir / previous)
         new_loaded = (str(version), {
             k: (v.read_bytes() if isinstance(v, Path) else v) for k, v in files.items()
@@ -388,14 +445,15 @@ def build_release(
                 shutil.copyfile(content, dest)
             else:
                 dest.write_bytes(content)
+        sidecar = archive.with_name(archive.name + ".sha256")
         try:
             build_archive(tmp, archive, prefix=f"negobs-dataset-{version}")
+            archive_sha = hashlib.sha256(archive.read_bytes()).hexdigest()
+            atomic_write_text(sidecar, f"{archive_sha}  {archive.name}\n")
         except BaseException:
             archive.unlink(missing_ok=True)
+            sidecar.unlink(missing_ok=True)
             raise
-    archive_sha = hashlib.sha256(archive.read_bytes()).hexdigest()
-    atomic_write_text(archive.with_name(archive.name + ".sha256"),
-                      f"{archive_sha}  {archive.name}\n")
     result: dict[str, Any] = {
         "version": str(version),
         "folder": str(target),
@@ -407,7 +465,16 @@ def build_release(
         "pushed": False,
     }
     if push:
-        result["pushed"] = push_release(root, target, archive, remote)
+        try:
+            result["pushed"] = push_release(root, target, archive, remote)
+        except BaseException:
+            # no partial release: the folder, archive and .dvc files go; the data stays
+            shutil.rmtree(target, ignore_errors=True)
+            for p in (archive, archive.with_name(archive.name + ".sha256"),
+                      target.with_name(target.name + ".dvc"),
+                      archive.with_name(archive.name + ".dvc")):
+                p.unlink(missing_ok=True)
+            raise
     if tag:
         _git(root, "tag", "-a", tag_name, "-m", f"negobs dataset release {version}")
         result["tag"] = tag_name
@@ -418,13 +485,14 @@ def push_release(root: Path, target: Path, archive: Path, remote: str | None) ->
     """Track the release folder and archive with DVC and push them to the remote."""
     env = {**os.environ, "DVC_NO_ANALYTICS": "1"}
     rels = [str(target.relative_to(root)), str(archive.relative_to(root))]
-    for cmd in (["dvc", "add", *rels], ["dvc", "push", *([f"-r{remote}"] if remote else []),
-                                        *[r + ".dvc" for r in rels]]):
+    # push everything DVC tracks (the release, the raw batches, the pipeline's outputs)
+    for cmd in ([dvc_bin(), "add", *rels], [dvc_bin(), "push",
+                                            *(["-r", remote] if remote else [])]):
         proc = subprocess.run(cmd, cwd=root, capture_output=True, text=True, env=env)
         if proc.returncode != 0:
             raise RefusedError(
-                f"`{' '.join(cmd[:2])}` failed: {proc.stderr.strip()[-400:]} (the release "
-                "folder and archive are built; configure a DVC remote and run `dvc push`)",
+                f"`dvc {cmd[1]}` failed: {proc.stderr.strip()[-400:]} (no release was made: "
+                "check the DVC remote, then run `negobs release` again)",
                 path=root,
             )
     dvc_files = [r + ".dvc" for r in rels]

@@ -110,6 +110,125 @@ def release_diff(
             typer.echo(f"  {label}: {i}")
 
 
+def _track_and_repro(root: Path, batch_dir: Path, target: str) -> None:
+    """``dvc add`` the batch folder and ``dvc repro`` the curation stages."""
+    from negobs.release.dvc import is_dvc_project, run_dvc
+
+    if not is_dvc_project(root):
+        typer.echo(f"not a DVC project ({root}): run `negobs ingest ...` yourself", err=True)
+        return
+    rel = batch_dir.relative_to(root).as_posix()
+    run_dvc(root, "add", rel, what=f"the batch is in {rel}; run `dvc add {rel}` yourself")
+    typer.echo(f"dvc add {rel}: tracked in {rel}.dvc")
+    run_dvc(root, "repro", target,
+            what=f"the batch is in {rel}; fix the problem and run `dvc repro {target}`")
+    typer.echo(f"dvc repro {target}: done")
+    typer.echo(f"next: git add {rel}.dvc {Path(rel).parent.as_posix()}/.gitignore dvc.lock && "
+               "git commit, then `dvc push`")
+
+
+def _print_near(root: Path, batch: str, fallback: list[list[str]]) -> None:
+    """Near-duplicate groups of the batch: from the manifest after ingest, else the preview."""
+    from negobs.data.manifest import read_manifest
+
+    rows, _ = read_manifest(root / "data" / "manifest.csv")
+    groups: dict[str, list[str]] = {}
+    mine: set[str] = set()
+    for r in rows or []:
+        if r["duplicate_group"]:
+            groups.setdefault(r["duplicate_group"], []).append(f"{r['source_root']}/"
+                                                              f"{r['source_path']}")
+            if r["source_path"].startswith(f"{batch}/"):
+                mine.add(r["duplicate_group"])
+    in_manifest = any(r["source_path"].startswith(f"{batch}/") for r in rows or [])
+    shown = [sorted(groups[g]) for g in sorted(mine)] if in_manifest else fallback
+    for g in shown:
+        typer.secho("near-duplicates (kept, same split): " + ", ".join(g), fg="yellow", err=True)
+
+
+def add_cmd(
+    photos: list[Path] = typer.Argument(
+        None, help="Photos, folders of photos (+ labels beside them) or .zip/.tar archives."),
+    contributor: str = typer.Option(None, "--contributor", help="Who took the photos."),
+    licence: str = typer.Option(None, "--licence", "--license",
+                                help="SPDX licence id (CC-BY-4.0, CC0-1.0, LicenseRef-...)."),
+    batch: str = typer.Option(None, "--batch",
+                              help="Batch id (default YYYYMMDD-<contributor>-N); with --labels "
+                                   "the batch the labels belong to."),
+    labels: Path = typer.Option(None, "--labels",
+                                help="Bring labels back for the queued photos of --batch."),
+    keep_location: bool = typer.Option(
+        False, "--keep-location", help="Record the photos' GPS position in batch.json and "
+        "the release manifest (default: never)."),
+    root: Path = typer.Option(Path("."), help="Project root (holds dvc.yaml)."),
+    repro: bool = typer.Option(
+        True, "--repro/--no-repro",
+        help="Run `dvc add data/raw/<batch>` and `dvc repro <release.repro_target>`."),
+    json_out: Path = typer.Option(None, "--json", help="Write the report as JSON."),
+) -> None:
+    """Add a contributor's batch of photos, or bring labels back for one (docs/release.md).
+
+    Exit codes: 0 added; 1 exact duplicates were refused (listed; the rest was added) or the
+    labels have problems (nothing merged); 2 usage error; 3 bad input (symlink, archive
+    escape, file too large, name collision, not an image; nothing added); 5 refused (batch
+    exists, DVC failed).
+    """
+    from negobs.errors import UsageError
+    from negobs.io import atomic_write_json
+    from negobs.release.add import AddParams, add_batch, add_labels, load_params
+
+    if labels is not None:
+        if photos:
+            raise UsageError("give either PHOTOS or --labels, not both")
+        if not batch:
+            raise UsageError("--labels needs --batch (the batch the labels belong to)")
+        result = add_labels(labels, batch=batch, root=root)
+        if json_out:
+            atomic_write_json(json_out, {"batch": batch, "problems": result.problems,
+                                         "merged": result.merged})
+        if result.problems:
+            for p in result.problems:
+                typer.secho(p, fg="red", err=True)
+            typer.echo(f"batch {batch}: {len(result.problems)} problem(s); nothing merged")
+            raise typer.Exit(EXIT_PROBLEMS)
+        typer.echo(f"batch {batch}: labels of {len(result.merged)} photos merged into "
+                   f"data/raw/{batch}")
+        if repro:
+            target = load_params(root)[0].repro_target
+            _track_and_repro(root, root / "data" / "raw" / batch, target)
+        return
+    if not photos:
+        raise UsageError("give PHOTOS (or --labels DIR --batch ID)", field="PHOTOS")
+    if not contributor or not licence:
+        raise UsageError("--contributor and --licence are required")
+    result = add_batch(photos, contributor=contributor, licence=licence, root=root,
+                       batch=batch, keep_location=keep_location)
+    if json_out:
+        atomic_write_json(json_out, result.to_dict())
+    for note in result.notes:
+        typer.secho(note, fg="yellow", err=True)
+    for d in result.refused_duplicates:
+        typer.secho(f"{d['source']}: refused: exact duplicate of {d['duplicate_of']}",
+                    fg="red", err=True)
+    if result.raw_dir is None:
+        typer.echo("nothing added: every photo is an exact duplicate")
+        raise typer.Exit(EXIT_PROBLEMS)
+    typer.echo(f"batch {result.batch}: {len(result.added)} photos in {result.raw_dir} "
+               f"({len(result.labelled)} labelled), {len(result.refused_duplicates)} exact "
+               f"duplicates refused, {len(result.queued)} queued for labelling"
+               + (f" in {result.queue_dir}" if result.queue_dir else ""))
+    if repro:
+        params: AddParams = load_params(root)[0]
+        _track_and_repro(root, result.raw_dir, params.repro_target)
+    _print_near(root, result.batch, result.near_duplicates)
+    if result.queue_dir:
+        typer.echo(f"label them: see {result.queue_dir}/README.md, then "
+                   f"`negobs add --labels {result.queue_dir}/labels --batch {result.batch}`")
+    if result.refused_duplicates:
+        raise typer.Exit(EXIT_PROBLEMS)
+
+
 def register(app: typer.Typer, synth: typer.Typer) -> None:
-    """Add ``release`` (and ``add``) to the root app."""
+    """Add ``release`` and ``add`` to the root app."""
     app.add_typer(release_app, name="release")
+    app.command("add")(add_cmd)

@@ -42,6 +42,9 @@ MANIFEST_COLUMNS = (
     "licence",
     "capture_time",
     "duplicate_group",
+    "batch",
+    "added",
+    "location",
 )
 
 

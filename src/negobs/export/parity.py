@@ -1,0 +1,173 @@
+"""Parity of an exported model with its torch original on real images.
+
+For every image (the validation split): the same letterboxed, normalised input batch goes
+through torch and through onnxruntime; the report gives the largest absolute difference of
+the raw head outputs and of the decoded output, and whether the final detections (the
+shared :func:`~negobs.runtime.postprocess.select_detections` on each side, and the graph's
+own NMS when it has one) are identical: same count, classes and order, boxes within
+``box_tol`` input pixels and scores within ``score_tol``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import onnx
+import torch
+from torch import nn
+
+from negobs.runtime.detector import OnnxDetector, open_session
+from negobs.runtime.metadata import INPUT_NAME
+from negobs.runtime.postprocess import select_detections
+
+RAW_TOLERANCE = 1e-4
+
+
+def _same_detections(a: np.ndarray, b: np.ndarray, box_tol: float, score_tol: float) -> bool:
+    if a.shape != b.shape:
+        return False
+    if not len(a):
+        return True
+    return bool(
+        np.array_equal(a[:, 5], b[:, 5])
+        and np.abs(a[:, :4] - b[:, :4]).max() <= box_tol
+        and np.abs(a[:, 4] - b[:, 4]).max() <= score_tol
+    )
+
+
+def _near_tie(decoded: np.ndarray, conf_threshold: float, score_tol: float) -> bool:
+    cls = decoded[:, 5:]
+    score = np.sort(decoded[:, 4] * cls.max(axis=1))
+    score = score[score >= conf_threshold - score_tol]
+    return bool(len(score) > 1 and np.diff(score).min() <= score_tol)
+
+
+def _torch_outputs(detector: nn.Module, batch: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+    x = torch.from_numpy(batch)
+    with torch.no_grad():
+        raw = detector(x, decode=False)
+        decoded = detector(x, decode=True)
+    return decoded.numpy(), [r.numpy() for r in raw]
+
+
+def parity_report(
+    detector: nn.Module,
+    onnx_path: str | Path,
+    images: Sequence[np.ndarray],
+    *,
+    image_names: Sequence[str] | None = None,
+    raw_proto: onnx.ModelProto | None = None,
+    conf_threshold: float = 0.60,
+    iou_threshold: float = 0.45,
+    batch_size: int = 4,
+    box_tol: float = 1e-3,
+    score_tol: float = 1e-4,
+    raw_tolerance: float = RAW_TOLERANCE,
+    extra_conf_threshold: float | None = 0.25,
+) -> dict[str, Any]:
+    """Compare torch and onnxruntime on ``images`` (RGB uint8); a JSON-ready report.
+
+    ``passed``: raw outputs within ``raw_tolerance`` and identical detections at
+    ``conf_threshold`` on every image. The same comparison at ``extra_conf_threshold`` (more
+    candidates, so a stricter test of a barely trained model) is reported beside it.
+    """
+    detector = detector.eval()
+    ort_det = OnnxDetector(onnx_path)
+    raw_session = None
+    if raw_proto is not None:
+        raw_session = _session_from_proto(raw_proto)
+    raw_names = list(ort_det.meta.outputs.get("raw") or [])
+    names = list(image_names) if image_names is not None else [str(i) for i in range(len(images))]
+    max_raw, max_dec = 0.0, 0.0
+    n_same, n_same_graph, n_dets = 0, 0, 0
+    mismatched: list[str] = []
+    near_ties: list[str] = []
+    extra: dict[str, Any] = {"conf_threshold": extra_conf_threshold, "torch_detections": 0,
+                             "images_with_identical_detections": 0, "mismatched_images": [],
+                             "mismatched_with_near_tied_scores": []}
+    for start in range(0, len(images), batch_size):
+        chunk = images[start : start + batch_size]
+        batch, _ = ort_det.preprocess(chunk)
+        t_dec, t_raw = _torch_outputs(detector, batch)
+        if raw_session is not None:
+            o_raw = raw_session.run(None, {INPUT_NAME: batch})
+            o_dec = ort_det.run_decoded(batch)
+        else:
+            outs = ort_det.session.run(
+                [ort_det.meta.outputs["decoded"], *raw_names], {INPUT_NAME: batch}
+            )
+            o_dec, o_raw = outs[0], outs[1:]
+        if len(o_raw) != len(t_raw):
+            raise AssertionError(f"{len(o_raw)} raw ONNX outputs vs {len(t_raw)} torch outputs")
+        for t, o in zip(t_raw, o_raw, strict=True):
+            max_raw = max(max_raw, float(np.abs(t - o).max()))
+        max_dec = max(max_dec, float(np.abs(t_dec - o_dec).max()))
+        graph = (
+            ort_det.detect_input_space(batch, conf_threshold, iou_threshold)
+            if ort_det.meta.nms_in_graph
+            else None
+        )
+        if extra_conf_threshold is not None:
+            for i in range(len(chunk)):
+                a = select_detections(t_dec[i], extra_conf_threshold, iou_threshold)
+                b = select_detections(o_dec[i], extra_conf_threshold, iou_threshold)
+                extra["torch_detections"] += len(a)
+                if _same_detections(a, b, box_tol, score_tol):
+                    extra["images_with_identical_detections"] += 1
+                else:
+                    extra["mismatched_images"].append(names[start + i])
+                    if _near_tie(t_dec[i], extra_conf_threshold, score_tol):
+                        extra["mismatched_with_near_tied_scores"].append(names[start + i])
+        for i in range(len(chunk)):
+            t_sel = select_detections(t_dec[i], conf_threshold, iou_threshold)
+            o_sel = select_detections(o_dec[i], conf_threshold, iou_threshold)
+            n_dets += len(t_sel)
+            ok = _same_detections(t_sel, o_sel, box_tol, score_tol)
+            n_same += ok
+            if graph is not None:
+                ok_graph = _same_detections(t_sel, graph[i], box_tol, score_tol)
+                n_same_graph += ok_graph
+                ok = ok and ok_graph
+            if not ok:
+                mismatched.append(names[start + i])
+                if _near_tie(t_dec[i], conf_threshold, score_tol):
+                    near_ties.append(names[start + i])
+    n = len(images)
+    report: dict[str, Any] = {
+        "model": str(onnx_path),
+        "images": n,
+        "raw_max_abs_diff": max_raw,
+        "raw_tolerance": raw_tolerance,
+        "decoded_max_abs_diff": max_dec,
+        "conf_threshold": conf_threshold,
+        "iou_threshold": iou_threshold,
+        "torch_detections": n_dets,
+        "images_with_identical_detections": n_same,
+        "box_tolerance_px": box_tol,
+        "score_tolerance": score_tol,
+        "nms_in_graph": ort_det.meta.nms_in_graph,
+        "mismatched_images": mismatched[:50],
+        # of those, images whose candidates have scores closer than score_tol: float noise
+        # may legitimately reorder them (an untrained model's flat scores, say)
+        "mismatched_with_near_tied_scores": near_ties[:50],
+    }
+    if ort_det.meta.nms_in_graph:
+        report["images_with_identical_graph_nms"] = n_same_graph
+    if extra_conf_threshold is not None:
+        extra["mismatched_images"] = extra["mismatched_images"][:50]
+        extra["mismatched_with_near_tied_scores"] = extra["mismatched_with_near_tied_scores"][:50]
+        report["at_lower_threshold"] = extra
+    report["passed"] = bool(n > 0 and max_raw <= raw_tolerance and not mismatched)
+    return report
+
+
+def _session_from_proto(proto: onnx.ModelProto):
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "raw.onnx"
+        onnx.save(proto, str(path))
+        return open_session(path)

@@ -1,0 +1,90 @@
+"""The ``export`` stage: checkpoint -> ONNX (checked) -> parity report on the validation split."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from negobs.errors import InputError, ModelError
+from negobs.io import atomic_write_json, sha256_file
+
+#: ``params.yaml`` ``export:`` keys and their defaults
+DEFAULTS: dict[str, Any] = {
+    "nms": False,  # NMS inside the graph (a `detections` output)
+    "conf_threshold": 0.60,  # parity + graph-NMS default (the thesis's 60 %)
+    "iou_threshold": 0.45,
+    "max_detections": 300,
+    "parity_images": 0,  # validation images in the parity check (0 = all)
+    "parity_batch": 4,  # batch size of the parity check (exercises the dynamic batch axis)
+}
+
+
+def export_params(overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Defaults, then ``params.yaml``'s ``export:`` section, then non-None ``overrides``."""
+    from negobs.params import section
+
+    params = dict(DEFAULTS)
+    params.update({k: v for k, v in section("export").items() if v is not None})
+    params.update({k: v for k, v in (overrides or {}).items() if v is not None})
+    return params
+
+
+def _load(checkpoint: Path):
+    from negobs.training.checkpoint import load_checkpoint
+
+    detector, ckpt = load_checkpoint(checkpoint, map_location="cpu")
+    meta = ckpt.get("meta", ckpt) if isinstance(ckpt, dict) else None
+    if not isinstance(meta, dict):
+        raise ModelError("checkpoint carries no meta", path=checkpoint)
+    return detector, meta
+
+
+def validation_images(split_file: Path, root: Path, limit: int = 0) -> list[Path]:
+    """The image paths of a split list (the first ``limit`` when > 0)."""
+    from negobs.training.dataset import read_split
+
+    paths = read_split(split_file, root)
+    return paths[:limit] if limit > 0 else paths
+
+
+def export_checkpoint(
+    checkpoint: str | Path,
+    out: str | Path,
+    *,
+    val_split: str | Path | None,
+    root: str | Path = ".",
+    parity_out: str | Path | None = None,
+    params: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Export ``checkpoint`` to ``out`` and write the parity report; return the report."""
+    from negobs.export.parity import parity_report
+    from negobs.export.to_onnx import export_onnx
+    from negobs.runtime.media import read_image_rgb
+
+    checkpoint, out = Path(checkpoint), Path(out)
+    p = export_params(params)
+    detector, meta = _load(checkpoint)
+    extra = {"checkpoint_sha256": sha256_file(checkpoint)}
+    path, raw_proto = export_onnx(
+        detector, meta, out, nms=bool(p["nms"]), conf_threshold=float(p["conf_threshold"]),
+        iou_threshold=float(p["iou_threshold"]), max_detections=int(p["max_detections"]),
+        extra_metadata=extra,
+    )
+    report: dict[str, Any] = {"checkpoint": str(checkpoint), "onnx": str(path),
+                              "onnx_sha256": sha256_file(path)}
+    if val_split is not None:
+        val_split = Path(val_split)
+        if not val_split.is_file():
+            raise InputError("validation split list not found", path=val_split)
+        files = validation_images(val_split, Path(root), int(p["parity_images"]))
+        images = [read_image_rgb(f) for f in files]
+        report.update(parity_report(
+            detector, path, images, image_names=[f.name for f in files], raw_proto=raw_proto,
+            conf_threshold=float(p["conf_threshold"]), iou_threshold=float(p["iou_threshold"]),
+            batch_size=int(p["parity_batch"]),
+        ))
+        report["split"] = str(val_split)
+    parity_out = Path(parity_out) if parity_out else out.with_suffix(".parity.json")
+    atomic_write_json(parity_out, report)
+    report["parity_report"] = str(parity_out)
+    return report

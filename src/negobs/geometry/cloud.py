@@ -1,0 +1,340 @@
+"""Depth frame -> level point cloud, and the Open3D operations on it.
+
+The pipeline of chapters 5 and 6: deproject (``negobs.localize.camera``), level with the
+IMU (``negobs.geometry.imu``), passthrough crop, voxel downsampling, statistical outlier
+removal (after downsampling, so the k-NN search stays cheap), normals, RANSAC planes.
+Missing depth (0 or NaN) is never a point.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from negobs.errors import InputError
+from negobs.geometry.config import CloudParams, PlaneParams
+from negobs.geometry.imu import ImuReading, camera_to_level
+from negobs.localize.camera import Intrinsics, pixel_rays
+
+
+@functools.lru_cache(maxsize=8)
+def cached_rays(intr: Intrinsics) -> np.ndarray:
+    rays = pixel_rays(intr)
+    rays.setflags(write=False)
+    return rays
+
+
+@dataclass
+class LevelCloud:
+    """Points of one depth frame in the level frame (X right, Y forward, Z up)."""
+
+    points: np.ndarray  # (N, 3) float64
+    pixels: np.ndarray  # (N, 2) int: column u, row v of each point
+    depth: np.ndarray  # (N,) camera-frame depth (m)
+    to_level: np.ndarray  # 3x3 camera -> level rotation
+    intr: Intrinsics
+    stride: int
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+
+def check_depth(depth_m: np.ndarray, intr: Intrinsics) -> np.ndarray:
+    """The frame as float64 metres; InputError if it disagrees with the intrinsics or is empty."""
+    depth = np.asarray(depth_m)
+    if depth.ndim != 2:
+        raise InputError(f"depth frame must be 2-D, got shape {depth.shape}")
+    if depth.shape != (intr.height, intr.width):
+        raise InputError(
+            f"depth frame is {depth.shape[1]}x{depth.shape[0]} but the intrinsics say "
+            f"{intr.width}x{intr.height}",
+            field="width/height",
+        )
+    depth = depth.astype(np.float64, copy=False)
+    if not (np.isfinite(depth) & (depth > 0)).any():
+        raise InputError("depth frame has no valid pixel (all zero / NaN)")
+    return depth
+
+
+def depth_to_level_cloud(
+    depth_m: np.ndarray, intr: Intrinsics, imu: ImuReading, params: CloudParams
+) -> LevelCloud:
+    """Deproject the valid pixels (every ``pixel_stride``-th), level them, crop them."""
+    depth = check_depth(depth_m, intr)
+    s = max(1, int(params.pixel_stride))
+    d = depth[::s, ::s]
+    rays = cached_rays(intr)[::s, ::s]
+    valid = np.isfinite(d) & (d > 0) & (d >= params.depth_min_m) & (d <= params.depth_max_m)
+    vv, uu = np.nonzero(valid)
+    z = d[vv, uu]
+    cam = rays[vv, uu] * z[:, None]
+    rot = camera_to_level(imu)
+    pts = cam @ rot.T
+    keep = (
+        (pts[:, 0] >= params.crop_x_m[0]) & (pts[:, 0] <= params.crop_x_m[1])
+        & (pts[:, 2] >= params.crop_z_m[0]) & (pts[:, 2] <= params.crop_z_m[1])
+    )
+    pixels = np.stack([uu[keep] * s, vv[keep] * s], axis=1)
+    return LevelCloud(pts[keep], pixels, z[keep], rot, intr, s)
+
+
+def to_o3d(points: np.ndarray):
+    """An Open3D point cloud of ``(N, 3)`` points."""
+    import open3d as o3d
+
+    return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.ascontiguousarray(points)))
+
+
+def filtered_cloud(points: np.ndarray, params: CloudParams):
+    """Voxel grid downsampling, then statistical outlier removal, then normals (up-facing)."""
+    pcd = to_o3d(points)
+    if params.voxel_m > 0:
+        pcd = pcd.voxel_down_sample(params.voxel_m)
+    if params.sor_neighbors > 0 and len(pcd.points) > params.sor_neighbors:
+        pcd, _ = pcd.remove_statistical_outlier(params.sor_neighbors, params.sor_std_ratio)
+    if len(pcd.points) >= 3:
+        import open3d as o3d
+
+        pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(params.normal_neighbors))
+        pcd.orient_normals_to_align_with_direction(np.array([0.0, 0.0, 1.0]))
+    return pcd
+
+
+@dataclass(frozen=True)
+class Plane:
+    """A plane ``normal . p + offset = 0`` in the level frame, normal unit and facing up."""
+
+    normal: tuple[float, float, float]
+    offset: float
+    support: int  # inliers on the downsampled cloud
+
+    @property
+    def tilt_deg(self) -> float:
+        """Angle between the plane and the horizontal (Eq. 5.3 on the levelled cloud)."""
+        return math.degrees(math.acos(min(1.0, abs(self.normal[2]))))
+
+    @property
+    def distance_to_camera(self) -> float:
+        return abs(self.offset)
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        return points @ np.asarray(self.normal) + self.offset
+
+    def height_at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Z of the plane above (x, y) (planes here are never vertical)."""
+        a, b, c = self.normal
+        return -(a * x + b * y + self.offset) / c
+
+
+def fit_plane(points: np.ndarray, support: int | None = None) -> Plane:
+    """Least-squares plane through ``points`` (smallest eigenvector of the scatter), up-facing."""
+    centroid = points.mean(axis=0)
+    centred = points - centroid
+    _, vecs = np.linalg.eigh(centred.T @ centred)
+    n = vecs[:, 0]
+    if n[2] < 0:
+        n = -n
+    n = n / np.linalg.norm(n)
+    return Plane(tuple(float(v) for v in n), float(-n @ centroid),
+                 len(points) if support is None else support)
+
+
+def fit_plane_trimmed(points: np.ndarray, support: int | None = None) -> tuple[Plane, np.ndarray]:
+    """Least squares, then once more without the points beyond 3 robust sigmas."""
+    plane = fit_plane(points, support)
+    res = np.abs(plane.signed_distance(points))
+    keep = res <= 3 * (1.4826 * np.median(res) + 1e-6)
+    if keep.sum() >= 3:
+        plane = fit_plane(points[keep], support)
+    return plane, keep
+
+
+def segment_planes(pcd, params: PlaneParams) -> list[Plane]:
+    """Repeated RANSAC (Open3D ``segment_plane``): the largest planes, largest first.
+
+    Inliers must also have a normal within ``normal_max_deg`` of the plane's (the thesis's
+    normal-plane model); each plane is refitted by least squares on those inliers.
+    Planes steeper than 60 deg (walls) are kept out of the list but their points removed.
+    """
+    import open3d as o3d
+
+    o3d.utility.random.seed(int(params.seed))
+    pts = np.asarray(pcd.points)
+    nrm = np.asarray(pcd.normals) if pcd.has_normals() else None
+    remaining = np.arange(len(pts))
+    cos_max = math.cos(math.radians(params.normal_max_deg))
+    planes: list[Plane] = []
+    for _ in range(params.max_planes * 2):
+        if len(planes) >= params.max_planes or len(remaining) < max(3, params.min_plane_points):
+            break
+        sub = to_o3d(pts[remaining])
+        model, inl = sub.segment_plane(
+            params.ransac_threshold_m, 3, params.ransac_iterations
+        )
+        inl = np.asarray(inl, dtype=np.int64)
+        if len(inl) < params.min_plane_points:
+            break
+        n = np.asarray(model[:3], dtype=np.float64)
+        n = n / np.linalg.norm(n)
+        idx = remaining[inl]
+        if nrm is not None:
+            agree = np.abs(nrm[idx] @ n) >= cos_max
+            accepted = idx[agree]
+        else:
+            accepted = idx
+        remaining = np.setdiff1d(remaining, idx, assume_unique=True)
+        if len(accepted) < params.min_plane_points:
+            continue
+        plane = fit_plane(pts[accepted], support=len(accepted))
+        if plane.tilt_deg > 60.0:
+            continue
+        same = [j for j, q in enumerate(planes)
+                if abs(np.dot(q.normal, plane.normal)) >= math.cos(math.radians(2.0))
+                and abs(q.offset - plane.offset) <= params.ransac_threshold_m]
+        if same:  # a second RANSAC pass over the same surface: keep one plane
+            j = same[0]
+            planes[j] = Plane(planes[j].normal, planes[j].offset,
+                              planes[j].support + plane.support)
+        else:
+            planes.append(plane)
+    return planes
+
+
+@dataclass
+class PlaneRegions:
+    """Full-resolution points assigned to planes through a horizontal grid."""
+
+    labels: np.ndarray  # (N,) plane index per point, -1 = none
+    cell_ij: np.ndarray  # (N, 2) grid cell of each point
+    cell_m: float
+
+    def area_m2(self, mask: np.ndarray) -> float:
+        """Horizontal area of the grid cells holding the points of ``mask``."""
+        if not mask.any():
+            return 0.0
+        ij = self.cell_ij[mask]
+        ij = ij - ij.min(axis=0)
+        key = ij[:, 0] * (int(ij[:, 1].max()) + 1) + ij[:, 1]
+        return float((np.bincount(key) > 0).sum()) * self.cell_m ** 2
+
+
+def assign_to_planes(points: np.ndarray, planes: list[Plane], params: PlaneParams) -> PlaneRegions:
+    """Label each point with the plane that best explains its grid cell.
+
+    Per horizontal cell (``cell_m``) the centroid of its points is compared with every plane;
+    the closest plane within ``assign_tol_m`` wins the cell (averaging beats the per-point
+    noise). Points far (> 3 tolerances) from their cell's plane are left unlabelled.
+    """
+    n = len(points)
+    ij = np.floor(points[:, :2] / params.cell_m).astype(np.int64)
+    labels = np.full(n, -1, dtype=np.int64)
+    if not planes or n == 0:
+        return PlaneRegions(labels, ij, params.cell_m)
+    lo = ij.min(axis=0)
+    ny = int(ij[:, 1].max() - lo[1]) + 1
+    inv = (ij[:, 0] - lo[0]) * ny + (ij[:, 1] - lo[1])
+    size = int(inv.max()) + 1
+    counts = np.bincount(inv, minlength=size).astype(np.float64)
+    occupied = counts > 0
+    safe = np.maximum(counts, 1.0)
+    normals = np.array([p.normal for p in planes])
+    offsets = np.array([p.offset for p in planes])
+    r = points @ normals.T + offsets  # (points, planes) signed distances
+    mean = np.stack([np.bincount(inv, r[:, k], size) for k in range(len(planes))], 1)
+    msq = np.stack([np.bincount(inv, r[:, k] ** 2, size) for k in range(len(planes))], 1)
+    res = np.abs(mean) / safe[:, None]  # |mean residual| of each cell to each plane
+    best = res.argmin(axis=1)
+    rows = np.arange(size)
+    rms = np.sqrt(msq[rows, best] / safe)
+    # the closest plane wins a cell if its mean residual is small and the cell is flat
+    # (a cell of scattered points can have its centroid on any plane)
+    ok = occupied & (res[rows, best] <= params.assign_tol_m) & (rms <= params.cell_rms_max_m)
+    cell_label = np.where(ok, best, -1)
+    labels = cell_label[inv]
+    has = np.nonzero(labels >= 0)[0]
+    point_res = np.abs(r[has, labels[has]])
+    labels[has[point_res > 3 * params.assign_tol_m]] = -1
+    # points of unassigned (mixed) cells, e.g. at an edge, join the plane they lie on
+    lost = np.nonzero(cell_label[inv] < 0)[0]
+    if len(lost):
+        rl = np.abs(r[lost])
+        near = rl.argmin(axis=1)
+        ok_pts = rl[np.arange(len(lost)), near] <= params.assign_tol_m / 2
+        labels[lost[ok_pts]] = near[ok_pts]
+    return PlaneRegions(labels, ij, params.cell_m)
+
+
+def largest_component(regions: PlaneRegions, label: int, seed_mask: np.ndarray | None = None,
+                      bridge_m: float = 0.3) -> np.ndarray:
+    """Points of ``label`` in its largest 8-connected group of grid cells (cells up to
+    ``bridge_m`` apart count as connected).
+
+    With ``seed_mask`` (a boolean per point), the component holding most seed points wins.
+    """
+    from scipy import ndimage
+
+    sel = regions.labels == label
+    if not sel.any():
+        return sel
+    ij = regions.cell_ij[sel]
+    lo = ij.min(axis=0)
+    grid_ij = ij - lo
+    shape = tuple(grid_ij.max(axis=0) + 1)
+    grid = np.zeros(shape, dtype=bool)
+    grid[grid_ij[:, 0], grid_ij[:, 1]] = True
+    # bridge the gaps between the sparse far rows of a depth frame before labelling
+    gap = max(0, int(math.ceil(bridge_m / regions.cell_m)) // 2)
+    joined = ndimage.binary_dilation(grid, iterations=gap) if gap else grid
+    comp, count = ndimage.label(joined, structure=np.ones((3, 3), dtype=bool))
+    point_comp = comp[grid_ij[:, 0], grid_ij[:, 1]]
+    if count <= 1:
+        return sel
+    weights = None if seed_mask is None else seed_mask[sel].astype(np.float64)
+    votes = np.bincount(point_comp, weights=weights, minlength=count + 1)
+    votes[0] = -1
+    if weights is not None and votes[1:].max() <= 0:
+        votes = np.bincount(point_comp, minlength=count + 1)
+        votes[0] = -1
+    out = np.zeros(len(sel), dtype=bool)
+    out[np.nonzero(sel)[0]] = point_comp == int(votes.argmax())
+    return out
+
+
+def refine_planes(points: np.ndarray, planes: list[Plane], params: PlaneParams,
+                  iterations: int = 1) -> tuple[list[Plane], PlaneRegions]:
+    """Alternate assigning full-resolution points to planes and refitting each plane on its
+    points (least squares, 3-sigma trimmed): the RANSAC planes of a downsampled cloud become
+    full-resolution fits, and nearly coplanar surfaces (a 2 deg ramp beside its ground)
+    separate better."""
+    regions = assign_to_planes(points, planes, params)
+    for _ in range(iterations):
+        new = []
+        for i, plane in enumerate(planes):
+            own = points[regions.labels == i]
+            new.append(plane if len(own) < 50 else fit_plane_trimmed(own, plane.support)[0])
+        planes = new
+        regions = assign_to_planes(points, planes, params)
+    return planes, regions
+
+
+def interior(regions: PlaneRegions, mask: np.ndarray, margin_m: float) -> np.ndarray:
+    """Points of ``mask`` whose grid cell lies at least ``margin_m`` inside the masked cells
+    (a plane's fit stays clear of the walls and neighbouring planes that blur its border)."""
+    from scipy import ndimage
+
+    k = int(math.ceil(margin_m / regions.cell_m))
+    if k <= 0 or not mask.any():
+        return mask
+    ij = regions.cell_ij[mask]
+    ij = ij - ij.min(axis=0) + k
+    grid = np.zeros(tuple(ij.max(axis=0) + k + 1), dtype=bool)
+    grid[ij[:, 0], ij[:, 1]] = True
+    # close small holes first (sparse rows), then erode
+    filled = ndimage.binary_closing(grid, iterations=2)
+    inner = ndimage.binary_erosion(filled, iterations=k)
+    out = np.zeros(len(mask), dtype=bool)
+    out[np.nonzero(mask)[0]] = inner[ij[:, 0], ij[:, 1]]
+    return out

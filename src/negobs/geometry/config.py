@@ -1,0 +1,196 @@
+"""Parameters of the geometry assessors: ``params.yaml`` ``geometry:`` + named presets.
+
+``geometry.incline`` and ``geometry.edge`` hold the default (standards-based) configuration;
+``geometry.presets.thesis`` holds the thesis's values (chapters 5 and 6), merged on top.
+Every key has a default here, so the assessors also work without a params file.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, is_dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from negobs.errors import InputError, UsageError
+from negobs.params import DEFAULT_PARAMS, section
+
+PRESETS = ("default", "thesis")
+
+
+@dataclass(frozen=True)
+class CloudParams:
+    """Depth frame -> level point cloud -> filtered, downsampled cloud."""
+
+    depth_min_m: float = 0.2  # passthrough on the camera's Z (depth)
+    depth_max_m: float = 4.0
+    crop_x_m: tuple[float, float] = (-3.0, 3.0)  # passthrough on the level frame's X
+    crop_z_m: tuple[float, float] = (-2.0, 2.0)  # passthrough on the level frame's Z (height)
+    pixel_stride: int = 2  # use every n-th pixel of the frame in both directions
+    voxel_m: float = 0.05  # voxel grid leaf (downsample BEFORE the k-NN outlier filter)
+    sor_neighbors: int = 12  # statistical outlier removal: k nearest neighbours
+    sor_std_ratio: float = 2.0  # ... and the standard-deviation multiplier
+    normal_neighbors: int = 12  # normals from the k nearest neighbours
+
+
+@dataclass(frozen=True)
+class PlaneParams:
+    """RANSAC plane segmentation (repeated: up to ``max_planes`` planes)."""
+
+    ransac_threshold_m: float = 0.02
+    ransac_iterations: int = 300
+    max_planes: int = 4
+    min_plane_points: int = 40  # on the downsampled cloud
+    normal_max_deg: float = 30.0  # inlier normal vs plane normal
+    cell_m: float = 0.04  # grid cell for assigning full-resolution points to planes
+    assign_tol_m: float = 0.03  # a cell belongs to a plane if its centroid is this close
+    cell_rms_max_m: float = 0.08  # ... and its points scatter less than this about it
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class InclineParams:
+    """Incline (ramp) assessment, thesis chapter 5."""
+
+    cloud: CloudParams = field(default_factory=CloudParams)
+    planes: PlaneParams = field(default_factory=PlaneParams)
+    camera_height_m: float = 0.53
+    mount_tilt_deg: float = 30.0
+    max_gradient: str | float | None = "1:12"  # BS 8300-1 / ADA: 1:12 = 4.76 deg
+    max_angle_deg: float | None = None  # if set, overrides max_gradient
+    min_width_m: float = 1.0  # 0.6 m wheelchair + 0.4 m margin (thesis)
+    angle_margin_deg: float = 0.5  # measurement uncertainty added before the comparison
+    width_margin_m: float = 0.05  # ... and subtracted from the width
+    check_pre_inclination: bool = True  # the slope the chair stands on must pass too
+    min_incline_deg: float = 1.0  # planes tilted less than this are level ground
+    max_incline_deg: float = 35.0  # planes tilted more than this are walls
+    ground_distance_tol_m: float = 0.025  # chair's own ground: |distance - height| below this
+    ground_angle_tol_deg: float = 1.5  # ... and normal within this of the expected one
+    fit_margin_m: float = 0.12  # the slope is fitted this far inside the ramp's border
+    end_offset_m: float = 0.05  # near-end band starts this far into the ramp
+    end_band_m: float = 0.25  # ... and is this long (along the slope)
+    width_bin_m: float = 0.02  # lateral bins of the near-end band
+    min_area_m2: float = 0.2  # smaller inclined planes are too small to assess
+    min_band_points: int = 30
+    min_contiguity: float = 0.6  # share of ramp pixels with a 4-neighbour on the ramp
+
+    def angle_limit_deg(self) -> float:
+        """The maximum slope in degrees (``max_angle_deg`` or the gradient's angle)."""
+        if self.max_angle_deg is not None:
+            return float(self.max_angle_deg)
+        return gradient_to_deg(self.max_gradient)
+
+
+@dataclass(frozen=True)
+class EdgeParams:
+    """End-of-path (curb, first downward stair) assessment, thesis chapter 6."""
+
+    cloud: CloudParams = field(default_factory=CloudParams)
+    planes: PlaneParams = field(default_factory=PlaneParams)
+    camera_height_m: float = 0.5324
+    margin_m: float = 1.0  # keep this far from the edge
+    corridor_half_width_m: float = 0.5  # the chair's path ahead: |X| <= this
+    strip_m: float = 0.05  # lateral strips of the corridor
+    max_ground_tilt_deg: float = 10.0  # walkable ground: plane within this of level
+    ground_distance_tol_m: float = 0.06  # ... and this close to camera height below
+    far_rank: int = 2  # a strip's ground ends at its far_rank-th farthest point
+    edge_gap_m: float = 0.10  # ground ending this short of the sensing limit is an edge
+    drop_m: float = 0.05  # beyond the edge: deeper than ground by this = a drop
+    min_ground_points: int = 200
+
+
+def gradient_to_deg(gradient: str | float | None) -> float:
+    """``"1:12"`` (rise:run) or a number (rise/run) -> degrees. ``atan(1/12)`` = 4.76 deg."""
+    if gradient is None:
+        raise InputError("max_gradient or max_angle_deg must be set", field="max_gradient")
+    if isinstance(gradient, str):
+        parts = gradient.replace(" ", "").split(":")
+        try:
+            rise, run = (float(parts[0]), float(parts[1])) if len(parts) == 2 else (None, None)
+        except ValueError:
+            rise, run = None, None
+        if rise is None or run is None or rise <= 0 or run <= 0:
+            raise InputError(
+                f"gradient must look like '1:12' (rise:run), got {gradient!r}",
+                field="max_gradient",
+            )
+        return math.degrees(math.atan2(rise, run))
+    if isinstance(gradient, bool) or not isinstance(gradient, (int, float)) or gradient <= 0:
+        raise InputError(f"gradient must be > 0, got {gradient!r}", field="max_gradient")
+    return math.degrees(math.atan(float(gradient)))
+
+
+def _build(cls: type, data: Any, where: str) -> Any:
+    """A dataclass from a mapping, nested dataclasses included; unknown keys are refused."""
+    base = cls()
+    if data is None:
+        return base
+    if not isinstance(data, dict):
+        raise InputError(f"must be a mapping, got {data!r}", field=where)
+    known = {f.name: f for f in fields(cls)}
+    values = {}
+    for key, value in data.items():
+        if key not in known:
+            raise InputError(
+                f"unknown key '{key}' (known: {', '.join(known)})", field=f"{where}.{key}"
+            )
+        current = getattr(base, key)
+        if is_dataclass(current):
+            values[key] = _build(type(current), value, f"{where}.{key}")
+        elif isinstance(current, tuple):
+            if not isinstance(value, (list, tuple)) or len(value) != len(current):
+                raise InputError(
+                    f"must be a list of {len(current)} numbers, got {value!r}",
+                    field=f"{where}.{key}",
+                )
+            values[key] = tuple(float(v) for v in value)
+        else:
+            values[key] = value
+    return replace(base, **values)
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def geometry_section(preset: str = "default", path: str | Path = DEFAULT_PARAMS) -> dict:
+    """The ``geometry`` section with ``preset`` merged in (``default``: none)."""
+    if preset not in PRESETS:
+        raise UsageError(f"unknown preset {preset!r} (expected one of {', '.join(PRESETS)})")
+    data = section("geometry", path)
+    presets = data.get("presets") or {}
+    base = {k: v for k, v in data.items() if k != "presets"}
+    if preset != "default":
+        if preset not in presets:
+            raise InputError(f"preset '{preset}' is not defined", path=path, field="presets")
+        base = _merge(base, presets[preset] or {})
+    return base
+
+
+def _with_shared(sec: dict, name: str) -> dict:
+    """A stage's mapping with the section-wide ``cloud``/``planes`` under its own."""
+    own = dict(sec.get(name) or {})
+    for shared in ("cloud", "planes"):
+        if shared in sec:
+            own[shared] = _merge(sec[shared] or {}, own.get(shared) or {})
+    return own
+
+
+def incline_params(preset: str = "default", path: str | Path = DEFAULT_PARAMS) -> InclineParams:
+    """Incline parameters from ``params.yaml`` (defaults where a key is absent)."""
+    params = _build(InclineParams, _with_shared(geometry_section(preset, path), "incline"),
+                    "geometry.incline")
+    params.angle_limit_deg()  # validate the limit now, with the field named
+    return params
+
+
+def edge_params(preset: str = "default", path: str | Path = DEFAULT_PARAMS) -> EdgeParams:
+    """Edge parameters from ``params.yaml`` (defaults where a key is absent)."""
+    return _build(EdgeParams, _with_shared(geometry_section(preset, path), "edge"),
+                  "geometry.edge")

@@ -1,0 +1,221 @@
+"""Run the incline and edge assessors on the synthetic scenes and score them against truth.
+
+Ramps: angle and width errors, the decision confusion (truth traversable or not vs
+traversable / not_traversable / cannot_assess) with unsafe "traversable" verdicts counted
+apart. Edges: edge-distance errors, STOP/GO confusion, unsafe GO verdicts and allowed
+distances longer than the truth's.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from negobs.errors import InputError
+from negobs.geometry.config import EdgeParams, InclineParams
+from negobs.geometry.edge import assess_edge
+from negobs.geometry.imu import ImuReading
+from negobs.geometry.incline import TRAVERSABLE, assess_incline
+from negobs.geometry.scenes import read_scene_index
+from negobs.localize.camera import load_intrinsics
+from negobs.localize.frames import load_depth
+
+ANGLE_TOL_DEG = 0.5
+WIDTH_TOL_M = 0.10
+EDGE_OVERSHOOT_TOL_M = 0.02
+
+
+def _pct(values: list[float]) -> dict[str, float | None]:
+    if not values:
+        return {"n": 0, "p50": None, "p90": None, "p95": None, "max": None}
+    a = np.abs(np.asarray(values))
+    return {"n": len(values), "p50": round(float(np.percentile(a, 50)), 4),
+            "p90": round(float(np.percentile(a, 90)), 4),
+            "p95": round(float(np.percentile(a, 95)), 4), "max": round(float(a.max()), 4),
+            "mean_signed": round(float(np.mean(values)), 4)}
+
+
+def ramp_truth_traversable(truth: dict[str, Any], params: InclineParams) -> bool:
+    limit = params.angle_limit_deg()
+    ok = truth["angle_deg"] <= limit and truth["width_m"] >= params.min_width_m
+    if params.check_pre_inclination:
+        ok = ok and abs(truth["pre_inclination_deg"]) <= limit
+    return ok
+
+
+def evaluate_scenes(folder: Path, incline: InclineParams, edge: EdgeParams,
+                    limit: int | None = None) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Metrics and one row per scene."""
+    folder = Path(folder)
+    index = read_scene_index(folder)
+    intr = load_intrinsics(folder / index.get("intrinsics", "intrinsics.json"))
+    rows: list[dict[str, Any]] = []
+    for meta in index["scenes"][:limit]:
+        truth = meta["truth"]
+        imu = ImuReading(**meta["imu"])
+        depth = load_depth(folder / meta["depth"], intr.depth_scale)
+        row: dict[str, Any] = {"name": meta["name"], "kind": truth["kind"]}
+        if truth["kind"].startswith("ramp"):
+            r = assess_incline(depth, intr, imu, incline)
+            t_ok = ramp_truth_traversable(truth, incline)
+            row.update(
+                truth_angle=truth["angle_deg"], truth_width=truth["width_m"],
+                truth_pre=truth["pre_inclination_deg"],
+                width_visible=bool(truth.get("width_visible", True)),
+                truth_traversable=t_ok, verdict=r.verdict, reason=r.reason,
+                angle=r.angle_deg, width=r.width_m, width_complete=r.width_complete,
+                pre=r.pre_inclination_deg,
+                angle_err=None if r.angle_deg is None else r.angle_deg - truth["angle_deg"],
+                width_err=None if r.width_m is None else r.width_m - truth["width_m"],
+                unsafe=r.verdict == TRAVERSABLE and not t_ok,
+            )
+        else:
+            r = assess_edge(depth, intr, imu, edge)
+            true_go = truth["edge_distance_m"] - edge.margin_m
+            go = r.verdict == TRAVERSABLE
+            row.update(
+                truth_edge=truth["edge_distance_m"], truth_traversable=true_go > 0,
+                verdict=r.verdict, reason=r.reason, action=r.action,
+                edge=r.edge_distance_m, edge_found=r.edge_found,
+                edge_err=(None if not r.edge_found or r.edge_distance_m is None
+                          else r.edge_distance_m - truth["edge_distance_m"]),
+                allowed=r.traversable_distance_m,
+                unsafe=go and true_go <= 0,
+                overshoot=go and (r.traversable_distance_m or 0) > true_go + EDGE_OVERSHOOT_TOL_M,
+            )
+        rows.append(row)
+    return summarize(rows, incline, edge), rows
+
+
+def _confusion(rows: list[dict[str, Any]]) -> dict[str, dict[str, int]]:
+    out: dict[str, dict[str, int]] = {}
+    for truth_key in ("truth_traversable", "truth_not_traversable"):
+        want = truth_key == "truth_traversable"
+        sel = [r for r in rows if r["truth_traversable"] == want]
+        out[truth_key] = {v: sum(r["verdict"] == v for r in sel)
+                          for v in ("traversable", "not_traversable", "cannot_assess")}
+    return out
+
+
+def summarize(rows: list[dict[str, Any]], incline: InclineParams, edge: EdgeParams
+              ) -> dict[str, Any]:
+    ramps = [r for r in rows if r["kind"].startswith("ramp")]
+    edges = [r for r in rows if not r["kind"].startswith("ramp")]
+    ang = [r["angle_err"] for r in ramps if r["angle_err"] is not None]
+    wid = [r["width_err"] for r in ramps if r["width_err"] is not None and r["width_visible"]]
+    visible = [r for r in ramps if r["width_visible"]]
+    ang_ok = sum(r["angle_err"] is not None and abs(r["angle_err"]) <= ANGLE_TOL_DEG
+                 for r in ramps)
+    wid_ok = sum(r["width_err"] is not None and abs(r["width_err"]) <= WIDTH_TOL_M
+                 for r in visible)
+    both_ok = sum(r["angle_err"] is not None and abs(r["angle_err"]) <= ANGLE_TOL_DEG
+                  and r["width_err"] is not None and abs(r["width_err"]) <= WIDTH_TOL_M
+                  for r in visible)
+    edge_err = [r["edge_err"] for r in edges if r["edge_err"] is not None]
+
+    def frac(k: int, n: int) -> float | None:
+        return round(k / n, 4) if n else None
+
+    return {
+        "incline": {
+            "scenes": len(ramps),
+            "angle_limit_deg": round(incline.angle_limit_deg(), 4),
+            "min_width_m": incline.min_width_m,
+            "angle_abs_error_deg": _pct(ang),
+            "width_abs_error_m": _pct(wid),
+            "angle_within_0.5deg": frac(ang_ok, len(ramps)),
+            "width_within_10cm": frac(wid_ok, len(visible)),
+            "both_within": frac(both_ok, len(visible)),
+            "width_scored_scenes": len(visible),
+            "confusion": _confusion(ramps) if ramps else {},
+            "unsafe_traversable": sum(r["unsafe"] for r in ramps),
+            "unsafe_scenes": [r["name"] for r in ramps if r["unsafe"]],
+        },
+        "edge": {
+            "scenes": len(edges),
+            "margin_m": edge.margin_m,
+            "edge_abs_error_m": _pct(edge_err),
+            "edges_found": sum(bool(r["edge_found"]) for r in edges),
+            "confusion": _confusion(edges) if edges else {},
+            "unsafe_go": sum(r["unsafe"] for r in edges),
+            "overshoot_go": sum(r["overshoot"] for r in edges),
+            "unsafe_scenes": [r["name"] for r in edges if r["unsafe"] or r["overshoot"]],
+        },
+    }
+
+
+def rows_csv(rows: list[dict[str, Any]]) -> str:
+    keys: list[str] = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=keys, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in keys})
+    return buf.getvalue()
+
+
+def plot_errors(rows: list[dict[str, Any]], out: Path) -> list[Path]:
+    """Angle, width and edge-distance errors against the truth (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from negobs.io import atomic_path
+
+    written = []
+    ramps = [r for r in rows if r["kind"].startswith("ramp") and r["angle_err"] is not None]
+    edges = [r for r in rows if r.get("edge_err") is not None]
+    specs = [
+        ("angle_error.png", ramps, "truth_angle", "angle_err", "true slope (deg)",
+         "angle error (deg)", ANGLE_TOL_DEG),
+        ("width_error.png", [r for r in ramps if r["width_err"] is not None and
+                             r["width_visible"]], "truth_width", "width_err", "true width (m)",
+         "width error (m)", WIDTH_TOL_M),
+        ("edge_error.png", edges, "truth_edge", "edge_err", "true edge distance (m)",
+         "edge distance error (m)", None),
+    ]
+    for name, sel, xk, yk, xl, yl, tol in specs:
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for kind, colour in (("ramp_up", "tab:blue"), ("ramp_down", "tab:orange"),
+                             ("curb", "tab:green"), ("stairs", "tab:purple")):
+            pts = [(r[xk], r[yk]) for r in sel if r["kind"] == kind]
+            if pts:
+                x, y = zip(*pts)
+                ax.scatter(x, y, s=12, label=kind, color=colour)
+        if tol is not None:
+            ax.axhline(tol, color="grey", ls="--", lw=0.8)
+            ax.axhline(-tol, color="grey", ls="--", lw=0.8)
+        ax.axhline(0, color="black", lw=0.5)
+        ax.set_xlabel(xl)
+        ax.set_ylabel(yl)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        with atomic_path(out / name) as tmp:
+            fig.savefig(tmp, dpi=100)
+        plt.close(fig)
+        written.append(out / name)
+    return written
+
+
+def check_finite(metrics: dict[str, Any]) -> dict[str, Any]:
+    """JSON has no NaN: replace any by None."""
+    def fix(v: Any) -> Any:
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if isinstance(v, dict):
+            return {k: fix(x) for k, x in v.items()}
+        if isinstance(v, list):
+            return [fix(x) for x in v]
+        return v
+    out = fix(metrics)
+    if not isinstance(out, dict):
+        raise InputError("metrics must be a mapping")
+    return out

@@ -1,0 +1,278 @@
+"""Synthetic depth scenes with exact truth: ramps, curbs and stair tops, ray-cast.
+
+A scene is a set of planar convex polygons in the level frame (X right, Y forward, Z up,
+camera at the origin). Each pixel's ray (``negobs.localize.camera.pixel_rays``, Z = 1 in
+the camera frame, so the hit parameter is the depth) is rotated into the level frame by
+the camera's attitude and intersected with every polygon; the nearest hit is the depth.
+D435i-like noise comes from ``negobs.localize.depth_noise``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from negobs.errors import InputError
+from negobs.geometry.cloud import cached_rays
+from negobs.geometry.imu import ImuReading, camera_to_level
+from negobs.localize.camera import Intrinsics, d435i_depth_intrinsics
+from negobs.localize.depth_noise import apply_d435i_noise
+
+FAR_M = 14.0  # extent of the synthetic world
+
+
+def _quad(y0: float, z0: float, y1: float, z1: float, x0: float, x1: float) -> np.ndarray:
+    """A rectangle spanning X in [x0, x1] along the segment (y0, z0)-(y1, z1)."""
+    return np.array([[x0, y0, z0], [x1, y0, z0], [x1, y1, z1], [x0, y1, z1]], dtype=np.float64)
+
+
+def _side(x: float, yz: list[tuple[float, float]]) -> np.ndarray:
+    """A polygon in the plane X = x through the (y, z) vertices."""
+    return np.array([[x, y, z] for y, z in yz], dtype=np.float64)
+
+
+def raycast_depth(intr: Intrinsics, imu: ImuReading, polygons: list[np.ndarray]) -> np.ndarray:
+    """Exact depth (m, 0 = no hit) of a camera at the origin with attitude ``imu``."""
+    rays = cached_rays(intr).reshape(-1, 3) @ camera_to_level(imu).T
+    best = np.full(len(rays), np.inf)
+    for poly in polygons:
+        n = np.cross(poly[1] - poly[0], poly[2] - poly[0])
+        n /= np.linalg.norm(n)
+        denom = rays @ n
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (poly[0] @ n) / denom
+        cand = np.nonzero((np.abs(denom) > 1e-12) & (t > 1e-6) & (t < best))[0]
+        if len(cand) == 0:
+            continue
+        p = rays[cand] * t[cand, None]
+        inside = np.ones(len(cand), dtype=bool)
+        k = len(poly)
+        for i in range(k):
+            a, b = poly[i], poly[(i + 1) % k]
+            inside &= (np.cross(b - a, p - a) @ n) >= -1e-9
+        best[cand[inside]] = t[cand[inside]]
+    best[~np.isfinite(best)] = 0.0
+    return best.reshape(intr.height, intr.width)
+
+
+@dataclass
+class SceneTruth:
+    """What a scene really is (level frame, metres and degrees)."""
+
+    kind: str  # ramp_up | ramp_down | curb | stairs | flat
+    camera_height_m: float
+    pitch_deg: float  # the camera's true attitude
+    roll_deg: float
+    pre_inclination_deg: float = 0.0
+    angle_deg: float | None = None  # ramp slope against gravity
+    width_m: float | None = None
+    near_edge_m: float | None = None  # forward distance of the ramp's near end
+    width_visible: bool | None = None  # the whole near end lies in the field of view
+    edge_distance_m: float | None = None  # forward distance of the end of the ground
+    drop_m: float | None = None
+
+
+@dataclass
+class Scene:
+    name: str
+    truth: SceneTruth
+    polygons: list[np.ndarray] = field(repr=False)
+    imu: ImuReading  # the reading the assessor gets (true attitude + IMU noise)
+
+
+def _ground_z(h: float, pre_deg: float):
+    """Z of the chair's ground (slope ``pre_deg`` downhill ahead, camera ``h`` above it)."""
+    t, c = math.tan(math.radians(pre_deg)), math.cos(math.radians(pre_deg))
+    return lambda y: -h / c - y * t
+
+
+def ramp_polygons(
+    angle_deg: float, width_m: float, near_m: float, *, up: bool, height_m: float,
+    pre_deg: float = 0.0, length_m: float = 3.0, x0: float = 0.0,
+) -> list[np.ndarray]:
+    """A ramp of ``angle_deg`` (against gravity) starting ``near_m`` ahead, up or down."""
+    gz = _ground_z(height_m, pre_deg)
+    xl, xr = x0 - width_m / 2, x0 + width_m / 2
+    a = math.radians(angle_deg)
+    y0, z0 = near_m, gz(near_m)
+    y1 = y0 + length_m * math.cos(a)
+    polys: list[np.ndarray] = []
+    if up:
+        z1 = z0 + length_m * math.sin(a)
+        y2 = y1 + 1.5  # top landing
+        polys.append(_quad(-2.0, gz(-2.0), FAR_M, gz(FAR_M), -8.0, 8.0))  # ground
+        polys.append(_quad(y0, z0, y1, z1, xl, xr))  # ramp
+        polys.append(_quad(y1, z1, y2, z1, xl, xr))  # landing
+        polys.append(np.array([[xl, y2, gz(y2)], [xr, y2, gz(y2)], [xr, y2, z1], [xl, y2, z1]]))
+        for x in (xl, xr):
+            polys.append(_side(x, [(y0, z0), (y1, z1), (y1, gz(y1))]))
+            polys.append(_side(x, [(y1, gz(y1)), (y1, z1), (y2, z1), (y2, gz(y2))]))
+    else:
+        z1 = z0 - length_m * math.sin(a)
+        polys.append(_quad(-2.0, gz(-2.0), y0, z0, -8.0, 8.0))  # ground up to the ramp
+        polys.append(_quad(y0, z0, FAR_M, gz(FAR_M), -8.0, xl))  # ground beside it
+        polys.append(_quad(y0, z0, FAR_M, gz(FAR_M), xr, 8.0))
+        polys.append(_quad(y0, z0, y1, z1, xl, xr))  # ramp
+        polys.append(_quad(y1, z1, FAR_M, z1, xl, xr))  # bottom landing
+        for x in (xl, xr):
+            polys.append(_side(x, [(y0, z0), (y1, z1), (FAR_M, z1), (FAR_M, gz(FAR_M))]))
+    return polys
+
+
+def edge_polygons(distance_m: float, *, height_m: float, kind: str = "curb",
+                  drop_m: float = 0.12, rise_m: float = 0.17, tread_m: float = 0.28,
+                  steps: int = 5) -> list[np.ndarray]:
+    """Level ground ending ``distance_m`` ahead at a curb (one drop) or downward stairs."""
+    g = -height_m
+    polys = [_quad(-2.0, g, distance_m, g, -8.0, 8.0)]
+    if kind == "curb":
+        polys.append(_quad(distance_m, g, distance_m, g - drop_m, -8.0, 8.0))
+        polys.append(_quad(distance_m, g - drop_m, FAR_M, g - drop_m, -8.0, 8.0))
+        return polys
+    y = distance_m
+    z = g
+    for _ in range(steps):
+        polys.append(_quad(y, z, y, z - rise_m, -8.0, 8.0))  # riser (faces away)
+        z -= rise_m
+        y_next = y + tread_m
+        polys.append(_quad(y, z, y_next, z, -8.0, 8.0))  # tread
+        y = y_next
+    polys.append(_quad(y, z, FAR_M, z, -8.0, 8.0))
+    return polys
+
+
+def render(scene: Scene, intr: Intrinsics, rng: np.random.Generator | None) -> np.ndarray:
+    """The scene's depth frame (m): exact if ``rng`` is None, else with D435i-like noise."""
+    t = scene.truth
+    true_imu = ImuReading(t.pitch_deg, t.roll_deg, 0.0)
+    depth = raycast_depth(intr, true_imu, scene.polygons)
+    if rng is None:
+        return depth
+    return apply_d435i_noise(depth, rng, focal_px=intr.fx)
+
+
+# --- the evaluation set -------------------------------------------------------------------
+
+#: The thesis's mounts: chapter 5 (0.53 m, 30 deg) and chapter 6 (0.5324 m, 31.06/44.66 deg).
+INCLINE_MOUNT = (0.53, 30.0)
+EDGE_MOUNTS = ((0.5324, 31.0599), (0.5324, 44.66), (0.53, 30.0))
+
+
+def _near_for_width(width_m: float, h: float, pitch_deg: float, intr: Intrinsics) -> float:
+    """Nearest start of a ramp whose whole near end fits the horizontal field of view."""
+    half = math.tan(math.radians(intr.fov_deg()[0] / 2)) * 0.92
+    p = math.radians(pitch_deg)
+    need = (width_m / 2 + 0.15) / half  # camera depth at which the ramp fits
+    return max(0.9, (need - h * math.sin(p)) / math.cos(p))
+
+
+def ramp_scene(name: str, angle_deg: float, width_m: float, *, up: bool, pre_deg: float,
+               rng: np.random.Generator, intr: Intrinsics, imu_noise_deg: float = 0.1,
+               mount: tuple[float, float] = INCLINE_MOUNT) -> Scene:
+    """One ramp scene with a random start, lateral offset, camera shake and IMU noise."""
+    h, tilt = mount
+    pitch = tilt + pre_deg + float(rng.normal(0, 0.5))
+    roll = float(rng.normal(0, 1.0))
+    near_fit = _near_for_width(width_m, h, pitch, intr)
+    near = near_fit + float(rng.uniform(0.0, 0.3))
+    if not up:  # a down-ramp is seen only if the sight line to its top edge is steeper
+        p = math.radians(pre_deg)
+        near_max = (h / math.cos(p)) / (math.tan(math.radians(angle_deg + 5.0)) - math.tan(p))
+        near = max(0.7, min(near, near_max))
+    x0 = float(rng.uniform(-0.1, 0.1))
+    polys = ramp_polygons(angle_deg, width_m, near, up=up, height_m=h, pre_deg=pre_deg, x0=x0)
+    truth = SceneTruth("ramp_up" if up else "ramp_down", h, pitch, roll, pre_deg, angle_deg,
+                       width_m, near_edge_m=near, width_visible=near >= near_fit - 1e-9)
+    imu = ImuReading(pitch + float(rng.normal(0, imu_noise_deg)),
+                     roll + float(rng.normal(0, imu_noise_deg)), 0.0)
+    return Scene(name, truth, polys, imu)
+
+
+def edge_scene(name: str, distance_m: float, kind: str, *, mount: tuple[float, float],
+               rng: np.random.Generator, imu_noise_deg: float = 0.1) -> Scene:
+    """One curb or stair-top scene ``distance_m`` ahead of the camera's foot."""
+    h, tilt = mount
+    pitch = tilt + float(rng.normal(0, 0.5))
+    roll = float(rng.normal(0, 1.0))
+    drop = float(rng.uniform(0.08, 0.16)) if kind == "curb" else 0.17
+    polys = edge_polygons(distance_m, height_m=h, kind=kind, drop_m=drop)
+    truth = SceneTruth(kind, h, pitch, roll, 0.0, edge_distance_m=distance_m, drop_m=drop)
+    imu = ImuReading(pitch + float(rng.normal(0, imu_noise_deg)),
+                     roll + float(rng.normal(0, imu_noise_deg)), 0.0)
+    return Scene(name, truth, polys, imu)
+
+
+def evaluation_scenes(seed: int = 0, *, n_widths: int = 3, edge_step_m: float = 0.1,
+                      intr: Intrinsics | None = None) -> list[Scene]:
+    """Ramps 2-17 deg (widths 0.5-2.6 m, up/down, with/without pre-inclination), curbs and
+    stair tops 0.5-2.5 m ahead with the thesis's mounts."""
+    intr = intr or d435i_depth_intrinsics(848, 480)
+    rng = np.random.default_rng(seed)
+    widths = np.array([0.5, 0.7, 0.9, 0.95, 1.05, 1.1, 1.3, 1.6, 2.0, 2.3, 2.6])
+    scenes: list[Scene] = []
+    for angle in range(2, 18):
+        for up in (True, False):
+            for with_pre in (False, True):
+                pre = 0.0
+                if with_pre:  # a gentler slope before the ramp: at least 2 deg less steep
+                    if angle < 3:
+                        continue
+                    pre = float(rng.uniform(1.0, max(1.0, min(4.0, angle - 2.0))))
+                    pre = pre if not up else -min(pre, 2.0)
+                for w in rng.choice(widths, size=n_widths, replace=False):
+                    tag = f"ramp_{'up' if up else 'down'}_{angle:02d}deg_w{w:.2f}"
+                    tag += f"_pre{pre:+.1f}" if with_pre else ""
+                    scenes.append(ramp_scene(tag, float(angle), float(w), up=up, pre_deg=pre,
+                                             rng=rng, intr=intr))
+    distances = np.round(np.arange(0.5, 2.5 + 1e-9, edge_step_m), 3)
+    for kind in ("curb", "stairs"):
+        for i, d in enumerate(distances):
+            mount = EDGE_MOUNTS[i % len(EDGE_MOUNTS)]
+            scenes.append(edge_scene(f"{kind}_{d:.2f}m_tilt{mount[1]:.0f}", float(d), kind,
+                                     mount=mount, rng=rng))
+    return scenes
+
+
+def write_scenes(out: Path, scenes: list[Scene], intr: Intrinsics, seed: int) -> dict[str, Any]:
+    """Render every scene with noise to ``out``: ``<name>.png`` (16-bit mm), ``<name>.json``
+    (truth + the IMU reading), ``intrinsics.json`` and ``scenes.json`` (the index)."""
+    from PIL import Image
+
+    from negobs.io import atomic_write_json
+
+    rng = np.random.default_rng(seed + 1)
+    atomic_write_json(out / "intrinsics.json", intr.to_dict())
+    index = []
+    for scene in scenes:
+        depth = render(scene, intr, rng)
+        units = np.round(depth / intr.depth_scale)
+        if units.max() > 65535:
+            raise InputError(f"scene {scene.name}: depth beyond the 16-bit range")
+        Image.fromarray(units.astype(np.uint16)).save(out / f"{scene.name}.png")
+        meta = {"name": scene.name, "depth": f"{scene.name}.png",
+                "imu": asdict(scene.imu), "truth": asdict(scene.truth)}
+        atomic_write_json(out / f"{scene.name}.json", meta)
+        index.append(meta)
+    summary = {"seed": seed, "count": len(index), "intrinsics": "intrinsics.json",
+               "scenes": index}
+    atomic_write_json(out / "scenes.json", summary)
+    return summary
+
+
+def read_scene_index(folder: Path) -> dict[str, Any]:
+    """``scenes.json`` of a scene folder (InputError if missing or malformed)."""
+    path = Path(folder) / "scenes.json"
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError("no scenes.json: run `negobs synth geometry` first", path=path) from None
+    except (OSError, json.JSONDecodeError) as exc:
+        raise InputError(f"unreadable scene index: {exc}", path=path) from None
+    if not isinstance(data, dict) or not isinstance(data.get("scenes"), list):
+        raise InputError("scene index must hold a 'scenes' list", path=path)
+    return data

@@ -1,0 +1,242 @@
+"""Evaluate localisation over a folder of RGB-D scenes, with given boxes or end to end.
+
+A scene folder holds, per scene ``<id>``: a colour image ``<id>.png`` (or .jpg), aligned
+depth ``<id>.depth.png`` (16-bit) or ``<id>.depth.npy`` (metres), boxes ``<id>.txt`` (YOLO)
+or ``<id>.xml`` (VOC), and the truth: ``<id>.truth.json`` (synthetic scenes, written by
+``negobs synth rgbd``) or one row of ``truth.csv`` (real scenes: tape-measured, the thesis's
+Table 4.3 layout ``scene,tl_real,tr_real,bl_real,br_real,c_real``). Intrinsics:
+``<id>.intrinsics.json`` or one ``intrinsics.json`` for the folder.
+
+The 1 m decision is counted per true pothole: *timely* (both warn), *clear* (neither),
+*early* (system warns, truth is beyond the safety distance) and *late* (the truth is within
+it and the system does not warn; a missed detection is a late warning too).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from negobs.errors import InputError
+from negobs.localize.camera import Intrinsics, load_intrinsics
+from negobs.localize.frames import check_frame, load_color, load_depth, read_boxes
+from negobs.localize.points import DECISION_POINTS, POINT_NAMES, LocalizeConfig, localize_frame
+
+#: Thesis column prefixes of Table 4.3 -> our point names.
+THESIS_COLUMNS = {"tl": "A", "bl": "B", "tr": "C", "br": "D", "c": "E"}
+_COLOR_SUFFIXES = (".png", ".jpg", ".jpeg")
+
+
+def find_scenes(folder: str | Path) -> list[dict[str, Any]]:
+    """The scenes of a folder with their files and truth; InputError when none or broken."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputError("scene folder does not exist", path=folder)
+    csv_truth = _read_truth_csv(folder / "truth.csv") if (folder / "truth.csv").exists() else {}
+    scenes = []
+    for color in sorted(folder.iterdir()):
+        name = color.name
+        if color.suffix.lower() not in _COLOR_SUFFIXES or ".depth." in name:
+            continue
+        sid = color.stem
+        depth = next((p for p in (folder / f"{sid}.depth.png", folder / f"{sid}.depth.npy")
+                      if p.exists()), None)
+        if depth is None:
+            raise InputError(f"scene {sid} has no {sid}.depth.png or {sid}.depth.npy",
+                             path=color)
+        labels = next((p for p in (folder / f"{sid}.txt", folder / f"{sid}.xml") if p.exists()),
+                      None)
+        intr = folder / f"{sid}.intrinsics.json"
+        if not intr.exists():
+            intr = folder / "intrinsics.json"
+        truth_json = folder / f"{sid}.truth.json"
+        if truth_json.exists():
+            try:
+                truth = json.loads(truth_json.read_text(encoding="utf-8"))
+                distances = {n: float(truth["points"][n]["distance"]) for n in POINT_NAMES}
+                box = [float(c) for c in truth["box"]]
+            except (OSError, ValueError, KeyError, TypeError) as exc:
+                raise InputError(f"bad truth file: {exc}", path=truth_json) from None
+        elif sid in csv_truth:
+            distances, box = csv_truth[sid], None
+        else:
+            raise InputError(f"scene {sid} has no {sid}.truth.json and no row in truth.csv",
+                             path=color)
+        scenes.append({"id": sid, "color": color, "depth": depth, "labels": labels,
+                       "intrinsics": intr, "truth": distances, "truth_box": box})
+    if not scenes:
+        raise InputError("no scenes (colour image + <id>.depth.png/.npy) in the folder",
+                         path=folder)
+    return scenes
+
+
+def _read_truth_csv(path: Path) -> dict[str, dict[str, float]]:
+    out: dict[str, dict[str, float]] = {}
+    with open(path, newline="", encoding="utf-8") as fh:
+        reader = csv.DictReader(fh)
+        need = ["scene"] + [f"{k}_real" for k in THESIS_COLUMNS]
+        missing = [c for c in need if c not in (reader.fieldnames or [])]
+        if missing:
+            raise InputError(f"missing columns {', '.join(missing)}", path=path, line=1)
+        for i, row in enumerate(reader, start=2):
+            try:
+                out[row["scene"]] = {THESIS_COLUMNS[k]: float(row[f"{k}_real"])
+                                     for k in THESIS_COLUMNS}
+            except (TypeError, ValueError):
+                raise InputError("distances must be numbers", path=path, line=i) from None
+    return out
+
+
+def decision_case(truth_warn: bool, system_warn: bool) -> str:
+    """``timely``, ``clear``, ``early`` or ``late``: one cell of the decision table."""
+    if truth_warn:
+        return "timely" if system_warn else "late"
+    return "early" if system_warn else "clear"
+
+
+def _match(dets: list[dict[str, Any]], box: list[float] | None) -> dict[str, Any] | None:
+    """The detection that best overlaps the true box (IoU >= 0.5), or the only one."""
+    if not dets:
+        return None
+    if box is None:
+        return dets[0] if len(dets) == 1 else max(dets, key=lambda d: d["confidence"])
+    from negobs.runtime.postprocess import box_iou
+
+    ious = box_iou(np.array([d["box"] for d in dets]), np.array([box]))[:, 0]
+    best = int(np.argmax(ious))
+    return dets[best] if ious[best] >= 0.5 else None
+
+
+def evaluate_scenes(
+    folder: str | Path, cfg: LocalizeConfig = LocalizeConfig(), detector: Any = None,
+) -> dict[str, Any]:
+    """Localise every scene (boxes from ``detector`` or from the label files) and score it.
+
+    Returns the metrics and the per-case rows.
+    """
+    rows = []
+    for scene in find_scenes(folder):
+        intr: Intrinsics = load_intrinsics(scene["intrinsics"])
+        color = load_color(scene["color"])
+        depth = load_depth(scene["depth"], intr.depth_scale)
+        check_frame(color.shape, depth, intr, color=scene["color"], depth_path=scene["depth"])
+        if detector is None:
+            if scene["labels"] is None:
+                raise InputError(f"scene {scene['id']} has no label file (.txt or .xml)",
+                                 path=scene["color"])
+            dets = read_boxes(scene["labels"], intr.width, intr.height)
+        else:
+            dets = detector.detect(color, conf_threshold=cfg.conf_threshold)
+        result = localize_frame(depth, intr, dets, cfg)
+        det = _match(result["detections"], scene["truth_box"])
+        truth = scene["truth"]
+        truth_near = min(truth[n] for n in DECISION_POINTS)
+        truth_warn = truth_near <= cfg.warn_distance_m
+        row: dict[str, Any] = {
+            "scene": scene["id"], "detected": det is not None,
+            "truth": truth, "truth_nearest_bcd": truth_near,
+            "system": {n: (det["points"][n]["distance"] if det else None) for n in POINT_NAMES},
+            "nearest_bcd": det["nearest_bcd"] if det else None,
+            "valid": bool(det and det["valid"]), "reason": det["reason"] if det else "missed",
+            "confidence": det["confidence"] if det else None,
+            "warning": bool(det and det["warning"]),
+            "frame_warning": result["warning"],
+            "extra_detections": len(result["detections"]) - (det is not None),
+        }
+        row["decision"] = decision_case(truth_warn, row["warning"])
+        row["frame_decision"] = decision_case(truth_warn, row["frame_warning"])
+        rows.append(row)
+    return {"metrics": summarize(rows, cfg), "cases": rows}
+
+
+def point_errors(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per point and overall: mean absolute and mean signed error (system - truth), counts."""
+    out: dict[str, Any] = {}
+    everything = []
+    for n in POINT_NAMES:
+        errs = [r["system"][n] - r["truth"][n] for r in rows if r["system"][n] is not None]
+        no_depth = sum(1 for r in rows if r["detected"] and r["system"][n] is None)
+        everything += errs
+        out[n] = _stats(errs) | {"no_depth": no_depth}
+    out["all"] = _stats(everything)
+    return out
+
+
+def _stats(errs: list[float]) -> dict[str, Any]:
+    if not errs:
+        return {"n": 0, "mean_abs_m": None, "mean_signed_m": None, "max_abs_m": None}
+    e = np.asarray(errs)
+    return {"n": int(e.size), "mean_abs_m": round(float(np.abs(e).mean()), 5),
+            "mean_signed_m": round(float(e.mean()), 5),
+            "max_abs_m": round(float(np.abs(e).max()), 5)}
+
+
+def summarize(rows: list[dict[str, Any]], cfg: LocalizeConfig) -> dict[str, Any]:
+    """Point errors, the decision table and detection counts of evaluated cases."""
+    table = {k: sum(1 for r in rows if r["decision"] == k)
+             for k in ("timely", "clear", "early", "late")}
+    return {
+        "cases": len(rows),
+        "detected": sum(r["detected"] for r in rows),
+        "invalid": sum(1 for r in rows if r["detected"] and not r["valid"]),
+        "errors": point_errors(rows),
+        "decision": table | {
+            "late_missed": sum(1 for r in rows if r["decision"] == "late" and not r["detected"]),
+            "late_scenes": [r["scene"] for r in rows if r["decision"] == "late"],
+            "early_scenes": [r["scene"] for r in rows if r["decision"] == "early"],
+        },
+        # the same per frame: any detection's warning counts (false detections included)
+        "frame_decision": {k: sum(1 for r in rows if r["frame_decision"] == k)
+                           for k in ("timely", "clear", "early", "late")},
+        "extra_detections": sum(r["extra_detections"] for r in rows),
+        "config": {"window_px": cfg.window_px, "min_valid_px": cfg.min_valid_px,
+                   "warn_distance_m": cfg.warn_distance_m, "margin_m": cfg.margin_m,
+                   "warn_on_invalid": cfg.warn_on_invalid, "conf_threshold": cfg.conf_threshold},
+    }
+
+
+def decision_table_text(decision: dict[str, Any], warn_distance_m: float) -> str:
+    """The 1 m decision as a 2x2 table with early and late warnings named."""
+    d = decision
+    return (
+        f"{'':22}truth <= {warn_distance_m:.2f} m   truth > {warn_distance_m:.2f} m\n"
+        f"  system warns        {d['timely']:>8} (timely)   {d['early']:>8} (early)\n"
+        f"  system silent       {d['late']:>8} (LATE)     {d['clear']:>8} (clear)"
+    )
+
+
+def plot_errors(series: dict[str, list[float]], path: str | Path, title: str) -> Path:
+    """Histogram of localisation errors per point (the thesis's Fig. 4.17), written atomically."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from negobs.io import atomic_path
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    allv = [v for vs in series.values() for v in vs]
+    if allv:
+        lo, hi = min(allv), max(allv)
+        bins = np.linspace(min(lo, -0.05), max(hi, 0.05), 41)
+        ax.hist([series[k] for k in series], bins=bins, label=list(series), stacked=True)
+    ax.axvline(0, color="k", lw=0.8)
+    ax.set_xlabel("error: system - truth (m)")
+    ax.set_ylabel("readings")
+    ax.set_title(title)
+    ax.legend(title="point")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def error_series(rows: list[dict[str, Any]]) -> dict[str, list[float]]:
+    """Errors per point name for :func:`plot_errors`."""
+    return {n: [r["system"][n] - r["truth"][n] for r in rows if r["system"][n] is not None]
+            for n in POINT_NAMES}

@@ -1,0 +1,128 @@
+"""Images and videos in and out of the runtime: read safely, annotate, write (numpy + OpenCV).
+
+Images from the user are opened through :func:`negobs.imageio.open_untrusted` (format
+allow-list, bomb limit) and turned upright (EXIF orientation), so boxes are in the pixels of
+the image as displayed. Videos are read with OpenCV frame by frame.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from negobs.errors import InputError
+from negobs.imageio import IMAGE_SUFFIXES, open_untrusted
+
+VIDEO_SUFFIXES = frozenset({".mp4", ".avi", ".mov", ".mkv", ".m4v", ".webm"})
+
+#: BGR colours per class id (cycled)
+_COLOURS = [(0, 0, 255), (0, 200, 255), (255, 128, 0), (0, 255, 0), (255, 0, 255)]
+
+
+def read_image_rgb(path: str | Path) -> np.ndarray:
+    """An untrusted image file as upright H x W x 3 uint8 RGB; :class:`InputError` if bad."""
+    from PIL import ImageOps
+
+    path = Path(path)
+    img = open_untrusted(path)
+    try:
+        img.load()
+        upright = ImageOps.exif_transpose(img)
+        rgb = upright.convert("RGB")
+        return np.asarray(rgb, dtype=np.uint8).copy()
+    except InputError:
+        raise
+    except Exception as exc:  # truncated / corrupt pixel data
+        raise InputError(f"cannot decode image: {exc}", path=path) from None
+    finally:
+        img.close()
+
+
+def list_images(folder: str | Path) -> list[Path]:
+    """Image files directly in ``folder`` (by suffix), sorted by name."""
+    folder = Path(folder)
+    return sorted(
+        p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES
+    )
+
+
+def is_video(path: str | Path) -> bool:
+    return Path(path).suffix.lower() in VIDEO_SUFFIXES
+
+
+def video_frames(path: str | Path) -> tuple[float, Iterator[np.ndarray]]:
+    """``(fps, frames)`` of a video file; frames are RGB uint8. :class:`InputError` if bad."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("video file not found", path=path)
+    cap = cv2.VideoCapture(str(path))
+    if not cap.isOpened():
+        raise InputError("cannot open video (corrupt or unsupported codec)", path=path)
+    ok, first = cap.read()
+    if not ok or first is None:
+        cap.release()
+        raise InputError("video has no readable frames (corrupt or unsupported codec)",
+                         path=path)
+    fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
+
+    def frames() -> Iterator[np.ndarray]:
+        try:
+            frame = first
+            while frame is not None:
+                yield cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
+                ok, frame = cap.read()
+                if not ok:
+                    break
+        finally:
+            cap.release()
+
+    return (fps if fps > 0 else 30.0), frames()
+
+
+def annotate(
+    image_rgb: np.ndarray, detections: np.ndarray, class_names: Sequence[str]
+) -> np.ndarray:
+    """A BGR copy of ``image_rgb`` with boxes and ``name confidence`` labels drawn."""
+    out = cv2.cvtColor(image_rgb, cv2.COLOR_RGB2BGR)
+    h, w = out.shape[:2]
+    thick = max(1, round(min(h, w) / 300))
+    scale = max(0.4, min(h, w) / 800)
+    for x0, y0, x1, y1, score, cls in np.asarray(detections).reshape(-1, 6):
+        c = int(cls)
+        colour = _COLOURS[c % len(_COLOURS)]
+        p0, p1 = (int(round(x0)), int(round(y0))), (int(round(x1)), int(round(y1)))
+        cv2.rectangle(out, p0, p1, colour, thick)
+        name = class_names[c] if 0 <= c < len(class_names) else str(c)
+        label = f"{name} {score:.2f}"
+        (tw, th), base = cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, scale, thick)
+        top = max(p0[1], th + base)
+        cv2.rectangle(out, (p0[0], top - th - base), (p0[0] + tw, top), colour, -1)
+        cv2.putText(out, label, (p0[0], top - base), cv2.FONT_HERSHEY_SIMPLEX, scale,
+                    (255, 255, 255), thick, cv2.LINE_AA)
+    return out
+
+
+def detections_json(detections: np.ndarray, class_names: Sequence[str]) -> list[dict]:
+    """``[K, 6]`` detections as JSON-ready dicts (box in original pixels, confidence, class)."""
+    rows = []
+    for x0, y0, x1, y1, score, cls in np.asarray(detections, dtype=np.float64).reshape(-1, 6):
+        c = int(cls)
+        rows.append({
+            "box": [round(float(v), 2) for v in (x0, y0, x1, y1)],
+            "confidence": round(float(score), 4),
+            "class_id": c,
+            "class": class_names[c] if 0 <= c < len(class_names) else str(c),
+        })
+    return rows
+
+
+def open_video_writer(path: Path, fps: float, size: tuple[int, int]) -> cv2.VideoWriter:
+    """An OpenCV writer for ``path`` (``.avi``: MJPG, else ``mp4v``); ``size`` is (w, h)."""
+    fourcc = "MJPG" if path.suffix.lower() == ".avi" else "mp4v"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), fps, size)
+    if not writer.isOpened():
+        raise InputError(f"cannot write video with codec {fourcc}", path=path)
+    return writer

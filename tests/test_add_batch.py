@@ -1,0 +1,267 @@
+"""`negobs add`: copying a batch, duplicates, the labelling queue, labels back, bad input."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import shutil
+import tarfile
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from negobs.cli import main
+from negobs.errors import InputError, RefusedError, UsageError
+from negobs.io import sha256_file
+from negobs.release.add import add_batch, add_labels, check_licence
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def smooth_photo(seed: int, size: tuple[int, int] = (640, 480), gps: bool = False,
+                 quality: int = 92) -> bytes:
+    """A JPEG of a smooth random pattern (distinct seeds are far apart in phash)."""
+    rng = np.random.default_rng(seed)
+    small = Image.fromarray((rng.random((6, 8, 3)) * 255).astype(np.uint8))
+    img = small.resize(size, Image.BICUBIC)
+    exif = Image.Exif()
+    exif[0x0112] = 1
+    if gps:
+        exif.get_ifd(0x8825).update({1: "N", 2: (51.0, 17.0, 30.0), 3: "W",
+                                     4: (1.0, 5.0, 0.0)})
+    buf = io.BytesIO()
+    img.save(buf, "JPEG", quality=quality, exif=exif)
+    return buf.getvalue()
+
+
+def reencoded(data: bytes, scale: float = 0.8) -> bytes:
+    """A messenger-style re-encode: smaller, lower quality, no EXIF (a near-duplicate)."""
+    img = Image.open(io.BytesIO(data))
+    img = img.resize((int(img.width * scale), int(img.height * scale)), Image.BILINEAR)
+    buf = io.BytesIO()
+    img.save(buf, "JPEG", quality=60)
+    return buf.getvalue()
+
+
+def project(root: Path, **release: object) -> Path:
+    """A project folder with the repo's params.yaml (release: section overridable)."""
+    import yaml
+
+    root.mkdir(parents=True, exist_ok=True)
+    params = yaml.safe_load((REPO / "params.yaml").read_text())
+    params["release"] = {**(params.get("release") or {}), **release}
+    (root / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    (root / "data/raw").mkdir(parents=True, exist_ok=True)
+    (root / "data/raw/README.md").write_text("raw batches\n")
+    return root
+
+
+def snapshot(folder: Path) -> dict[str, tuple[str, int]]:
+    """sha256 and mtime_ns of every file (to prove the contributor's files are untouched)."""
+    return {str(p): (sha256_file(p), p.stat().st_mtime_ns)
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture()
+def contrib(tmp_path: Path) -> Path:
+    d = tmp_path / "contrib"
+    d.mkdir()
+    (d / "p1.jpg").write_bytes(smooth_photo(1))
+    (d / "p1.txt").write_text("0 0.5 0.5 0.25 0.25\n")
+    (d / "p2.jpg").write_bytes(smooth_photo(2, gps=True))
+    (d / "p3.jpg").write_bytes(reencoded(smooth_photo(1)))  # near-duplicate of p1
+    (d / "p2copy.jpg").write_bytes((d / "p2.jpg").read_bytes())  # exact duplicate
+    return d
+
+
+def test_add_copies_queues_and_refuses_exact_duplicates(tmp_path: Path, contrib: Path) -> None:
+    root = project(tmp_path / "proj")
+    before = snapshot(contrib)
+    r = add_batch([contrib], contributor="Alice Example", licence="CC-BY-4.0", root=root,
+                  batch="b1")
+    assert snapshot(contrib) == before  # originals untouched (bytes and mtime)
+    assert r.added == ["p1.jpg", "p2.jpg", "p3.jpg"]
+    assert [d["name"] for d in r.refused_duplicates] == ["p2copy.jpg"]
+    assert "this batch" in r.refused_duplicates[0]["duplicate_of"]
+    assert r.labelled == ["p1.jpg"] and r.queued == ["p2.jpg", "p3.jpg"]
+    assert [sorted(g) for g in r.near_duplicates] == [["new:p1.jpg", "new:p3.jpg"]]
+    raw = root / "data/raw/b1"
+    assert sorted(p.name for p in raw.iterdir()) == ["batch.json", "p1.jpg", "p1.txt"]
+    assert (raw / "p1.jpg").read_bytes() == (contrib / "p1.jpg").read_bytes()
+    record = json.loads((raw / "batch.json").read_text())
+    assert (record["contributor"], record["licence"]) == ("Alice Example", "CC-BY-4.0")
+    assert {f["name"]: f["status"] for f in record["files"]} == {
+        "p1.jpg": "labelled", "p2.jpg": "queued", "p3.jpg": "queued"}
+    assert "location" not in json.dumps(record)  # no --keep-location: no position anywhere
+    queue = root / "data/labelling/b1"
+    assert sorted(p.name for p in (queue / "images").iterdir()) == ["p2.jpg", "p3.jpg"]
+    for p in (queue / "images").iterdir():
+        img = Image.open(p)
+        assert min(img.size) == 412 and not img.getexif()  # upright, small, no EXIF/GPS
+    assert (queue / "predefined_classes.txt").read_text() == "pothole\n"
+    tasks = (queue / "tasks.csv").read_text().splitlines()
+    assert tasks[0].startswith("image,source,status") and len(tasks) == 3
+    assert all(",todo," in t for t in tasks[1:])
+    # a second batch: its exact duplicates of batch 1 (queued ones too) are refused
+    (tmp_path / "c2").mkdir()
+    shutil.copy(contrib / "p2.jpg", tmp_path / "c2/again.jpg")
+    (tmp_path / "c2/new.jpg").write_bytes(smooth_photo(9))
+    r2 = add_batch([tmp_path / "c2"], contributor="Bob", licence="CC0-1.0", root=root)
+    assert r2.batch.endswith("-bob-1") and r2.added == ["new.jpg"]
+    assert r2.refused_duplicates[0]["duplicate_of"] == "data/raw/b1/p2.jpg"
+
+
+def test_keep_location_records_gps(tmp_path: Path, contrib: Path) -> None:
+    root = project(tmp_path / "proj")
+    add_batch([contrib / "p2.jpg"], contributor="A", licence="CC0-1.0", root=root,
+              batch="geo", keep_location=True)
+    record = json.loads((root / "data/raw/geo/batch.json").read_text())
+    assert record["keep_location"] is True
+    assert record["files"][0]["location"] == {"lat": 51.291667, "lon": -1.083333}
+
+
+def test_labels_back_validated_then_merged_whole(tmp_path: Path, contrib: Path) -> None:
+    root = project(tmp_path / "proj")
+    add_batch([contrib], contributor="A", licence="CC-BY-4.0", root=root, batch="b1")
+    queue = root / "data/labelling/b1"
+    raw = root / "data/raw/b1"
+    raw_before = snapshot(raw)
+    labels = tmp_path / "labels"
+    labels.mkdir()
+    (labels / "p2.txt").write_text("0 0.5 0.5 0.2 0.2\n")
+    (labels / "p3.txt").write_text("0 0.5 0.5 1.7 0.2\n")  # box far outside: an error
+    (labels / "ghost.txt").write_text("0 0.5 0.5 0.1 0.1\n")  # not in the batch
+    (labels / "p1.txt").write_text("0 0.5 0.5 0.1 0.1\n")  # in the batch, not queued
+    res = add_labels(labels, batch="b1", root=root)
+    text = "\n".join(res.problems)
+    assert "ghost.txt: label for an image that is not queued: no image 'ghost'" in text
+    assert "p1.txt: label for an image that is not queued: already labelled" in text
+    assert res.merged == []
+    assert snapshot(raw) == raw_before  # nothing merged
+    (labels / "ghost.txt").unlink()
+    (labels / "p1.txt").unlink()
+    res = add_labels(labels, batch="b1", root=root)
+    assert any("p3.txt" in p for p in res.problems) and res.merged == []
+    assert snapshot(raw) == raw_before
+    assert main(["add", "--labels", str(labels), "--batch", "b1", "--root", str(root),
+                 "--no-repro"]) == 1
+    # fixed: p3 as Pascal VOC in the 412-px queue frame (scaled back to the photo's frame)
+    (labels / "p3.txt").unlink()
+    qw, qh = Image.open(queue / "images/p3.jpg").size
+    (labels / "p3.xml").write_text(
+        f"<annotation><filename>p3.jpg</filename><size><width>{qw}</width>"
+        f"<height>{qh}</height><depth>3</depth></size><object><name>pothole</name>"
+        f"<bndbox><xmin>{qw // 4}</xmin><ymin>{qh // 4}</ymin><xmax>{qw // 2}</xmax>"
+        f"<ymax>{qh // 2}</ymax></bndbox></object></annotation>")
+    assert main(["add", "--labels", str(labels), "--batch", "b1", "--root", str(root),
+                 "--no-repro"]) == 0
+    assert sorted(p.name for p in raw.iterdir()) == [
+        "batch.json", "classes.txt", "p1.jpg", "p1.txt", "p2.jpg", "p2.txt", "p3.jpg",
+        "p3.txt"]
+    assert (raw / "p2.jpg").read_bytes() == (contrib / "p2.jpg").read_bytes()
+    assert (raw / "p2.txt").read_text() == "0 0.500000 0.500000 0.200000 0.200000\n"
+    cls, cx, cy, w, h = (float(v) for v in (raw / "p3.txt").read_text().split())
+    assert (cls, round(w, 2), round(h, 2)) == (0, 0.25, 0.25)
+    assert abs(cx - 0.375) < 0.01 and abs(cy - 0.375) < 0.01
+    statuses = {f["name"]: f["status"] for f in json.loads(
+        (raw / "batch.json").read_text())["files"]}
+    assert set(statuses.values()) == {"labelled"}
+    assert ",done," in (queue / "tasks.csv").read_text()
+    with pytest.raises(RefusedError, match="no photos waiting"):
+        add_labels(labels, batch="b1", root=root)
+
+
+def _zip(path: Path, name: str, data: bytes = b"x", symlink: bool = False) -> Path:
+    with zipfile.ZipFile(path, "w") as zf:
+        info = zipfile.ZipInfo(name)
+        if symlink:
+            info.external_attr = (0o120777 << 16)
+        zf.writestr(info, data)
+    return path
+
+
+@pytest.mark.parametrize(("entry", "symlink", "match"), [
+    ("../../evil.jpg", False, "escapes"),
+    ("/abs/evil.jpg", False, "escapes"),
+    ("C:/evil.jpg", False, "escapes"),
+    ("link.jpg", True, "symbolic link"),
+])
+def test_hostile_zip_refused(tmp_path: Path, entry: str, symlink: bool, match: str) -> None:
+    root = project(tmp_path / "proj")
+    archive = _zip(tmp_path / "batch.zip", entry, smooth_photo(3), symlink)
+    with pytest.raises(InputError, match=match):
+        add_batch([archive], contributor="A", licence="CC0-1.0", root=root, batch="z")
+    assert not (root / "data/raw/z").exists() and not (tmp_path / "evil.jpg").exists()
+    assert sorted(p.name for p in (root / "data/raw").iterdir()) == ["README.md"]
+
+
+def test_archive_batch_accepted_and_tar_escape_refused(tmp_path: Path) -> None:
+    root = project(tmp_path / "proj")
+    good = tmp_path / "good.zip"
+    with zipfile.ZipFile(good, "w") as zf:
+        zf.writestr("photos/a.jpg", smooth_photo(4))
+        zf.writestr("photos/a.txt", "0 0.5 0.5 0.2 0.2\n")
+    r = add_batch([good], contributor="A", licence="CC0-1.0", root=root, batch="zipped")
+    assert r.labelled == ["a.jpg"]
+    bad = tmp_path / "bad.tar.gz"
+    with tarfile.open(bad, "w:gz") as tar:
+        data = smooth_photo(5)
+        info = tarfile.TarInfo("../x.jpg")
+        info.size = len(data)
+        tar.addfile(info, io.BytesIO(data))
+    with pytest.raises(InputError, match="escapes"):
+        add_batch([bad], contributor="A", licence="CC0-1.0", root=root, batch="t")
+
+
+def test_bad_input_refused_and_nothing_written(tmp_path: Path, contrib: Path) -> None:
+    root = project(tmp_path / "proj", max_file_mb=0.05)
+    big = tmp_path / "big"
+    big.mkdir()
+    (big / "huge.jpg").write_bytes(smooth_photo(6, size=(2000, 1500), quality=100))
+    with pytest.raises(InputError, match="too large"):
+        add_batch([big], contributor="A", licence="CC0-1.0", root=root, batch="big")
+    root = project(tmp_path / "proj2")
+    linked = tmp_path / "linked"
+    linked.mkdir()
+    (linked / "ok.jpg").write_bytes(smooth_photo(7))
+    os.symlink(contrib / "p1.jpg", linked / "link.jpg")
+    with pytest.raises(InputError, match="symbolic link"):
+        add_batch([linked], contributor="A", licence="CC0-1.0", root=root, batch="ln")
+    with pytest.raises(InputError, match="symbolic link"):
+        add_batch([linked / "link.jpg"], contributor="A", licence="CC0-1.0", root=root)
+    notimg = tmp_path / "notimg"
+    notimg.mkdir()
+    (notimg / "fake.jpg").write_bytes(b"not a jpeg at all")
+    with pytest.raises(InputError, match="not an image"):
+        add_batch([notimg], contributor="A", licence="CC0-1.0", root=root, batch="fake")
+    assert sorted(p.name for p in (root / "data/raw").iterdir()) == ["README.md"]
+    # file names that collide with an earlier batch's
+    add_batch([contrib / "p1.jpg"], contributor="A", licence="CC0-1.0", root=root, batch="b1")
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "P1.JPG").write_bytes(smooth_photo(8))
+    with pytest.raises(InputError, match="collides with data/raw/b1/p1.jpg"):
+        add_batch([other], contributor="A", licence="CC0-1.0", root=root, batch="b2")
+    assert not (root / "data/raw/b2").exists()
+    with pytest.raises(RefusedError, match="exists already"):
+        add_batch([other], contributor="A", licence="CC0-1.0", root=root, batch="b1")
+    with pytest.raises(UsageError, match="invalid batch id"):
+        add_batch([other], contributor="A", licence="CC0-1.0", root=root, batch="../x")
+    assert main(["add", str(other), "--contributor", "A", "--licence", "CC-BY",
+                 "--root", str(root), "--no-repro"]) == 2
+    assert main(["add", str(tmp_path / "missing"), "--contributor", "A", "--licence",
+                 "CC0-1.0", "--root", str(root), "--no-repro"]) == 3
+
+
+def test_licence_ids() -> None:
+    assert check_licence("CC-BY-4.0") == "CC-BY-4.0"
+    assert check_licence("LicenseRef-City-Of-Leeds") == "LicenseRef-City-Of-Leeds"
+    for bad in ("cc-by-4.0", "CC BY", "", "GPL"):
+        with pytest.raises(UsageError):
+            check_licence(bad)
+    with pytest.raises(UsageError, match="did you mean CC-BY-4.0"):
+        check_licence("cc-by-4.0")
