@@ -265,3 +265,33 @@ stages:
           cache: false
       - eval/localize/reproduce_errors.png:
           cache: false
+  geometry:
+    cmd: negobs synth geometry --out data/geometry
+      && negobs geometry evaluate --scenes data/geometry --out eval/geometry
+      && negobs geometry reproduce --json eval/geometry/reproduce.json
+    deps:
+      - src/negobs/geometry
+      - src/negobs/localize/camera.py
+      - src/negobs/localize/depth_noise.py
+      - src/negobs/reference/table_5_1_incline_lab.csv
+      - src/negobs/reference/table_5_2_incline_outdoor.csv
+      - src/negobs/reference/table_6_1_curb_edge.csv
+    params:
+      - seed
+      - geometry
+    outs:
+      - data/geometry
+      - eval/geometry/scenes.csv:
+          cache: false
+    metrics:
+      - eval/geometry/metrics.json:
+          cache: false
+      - eval/geometry/reproduce.json:
+          cache: false
+    plots:
+      - eval/geometry/angle_error.png:
+          cache: false
+      - eval/geometry/width_error.png:
+          cache: false
+      - eval/geometry/edge_error.png:
+          cache: false

@@ -191,14 +191,14 @@ geometry:
     crop_x_m: [-3.0, 3.0]     # passthrough on lateral X (level frame)
     crop_z_m: [-2.0, 2.0]     # passthrough on height Z (level frame)
     pixel_stride: 2           # every 2nd pixel of an 848x480 frame
-    voxel_m: 0.05             # voxel grid leaf (before the k-NN outlier filter)
-    sor_neighbors: 12
+    voxel_m: 0.06             # voxel grid leaf (before the k-NN outlier filter)
+    sor_neighbors: 8
     sor_std_ratio: 2.0
-    normal_neighbors: 12
+    normal_neighbors: 8
   planes:
     ransac_threshold_m: 0.02
     ransac_iterations: 300
-    max_planes: 4
+    max_planes: 6
     min_plane_points: 40
     normal_max_deg: 30.0
     cell_m: 0.04
@@ -217,8 +217,11 @@ geometry:
     min_incline_deg: 1.0
     max_incline_deg: 35.0
     ground_distance_tol_m: 0.025
-    ground_angle_tol_deg: 1.5
+    ground_angle_tol_deg: 4.0
+    adjacent_tol_m: 0.08
+    min_slope_length_m: 0.25
     fit_margin_m: 0.12
+    separation_m: 0.03
     end_offset_m: 0.05
     end_band_m: 0.25
     width_bin_m: 0.02
@@ -236,8 +239,6 @@ geometry:
     edge_gap_m: 0.10
     drop_m: 0.05
     min_ground_points: 200
-    planes:
-      max_planes: 6
   scenes:                     # negobs synth geometry
     widths_per_angle: 3       # ramps: 16 angles x up/down x with/without pre x this
     edge_step_m: 0.1          # curbs and stair tops every 0.1 m from 0.5 to 2.5 m
@@ -260,4 +261,6 @@ release:
   # `negobs add` (crowdsourced batches) and `negobs release` (docs/release.md)
   max_file_mb: 50           # a photo/label/archive entry larger than this is refused
   max_batch_files: 5000     # files in one `negobs add` batch
-  repro_target: stats       # `negobs add` runs `dvc repro <this>` (ingest..stats) afterwards
+  max_batch_mb: 4096        # bytes in one batch (it is read into memory once)
+  repro_target: stats       # `negobs add` runs `dvc repro <this>` (ingest..stats) afterwards;
+                            # `negobs release` needs `dvc status <this> --with-deps` clean

@@ -83,9 +83,9 @@ def _ultralytics_dataset(work: Path, train: Path, val: Path,
 def _train_yolov8n(data: Path, work: Path, imgsz: int, minutes: float, seed: int) -> Path:
     from ultralytics import YOLO, settings
 
-    settings.update({"sync": False, "dvc": False, "mlflow": False, "wandb": False,
-                     "tensorboard": False, "clearml": False, "comet": False, "neptune": False,
-                     "raytune": False, "hub": False})
+    quiet = {"sync": False, "dvc": False, "mlflow": False, "wandb": False, "tensorboard": False,
+             "clearml": False, "comet": False, "neptune": False, "raytune": False, "hub": False}
+    settings.update({k: v for k, v in quiet.items() if k in settings})
     model = YOLO("yolov8n.yaml")
     model.train(
         data=str(data), imgsz=imgsz, epochs=1000, time=minutes / 60.0, patience=1000,

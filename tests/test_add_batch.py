@@ -96,12 +96,14 @@ def test_add_copies_queues_and_refuses_exact_duplicates(tmp_path: Path, contrib:
     assert (record["contributor"], record["licence"]) == ("Alice Example", "CC-BY-4.0")
     assert {f["name"]: f["status"] for f in record["files"]} == {
         "p1.jpg": "labelled", "p2.jpg": "queued", "p3.jpg": "queued"}
-    assert "location" not in json.dumps(record)  # no --keep-location: no position anywhere
+    assert record["keep_location"] is False  # no --keep-location: no position anywhere
+    assert all("location" not in f for f in record["files"])
+    assert "51.29" not in json.dumps(record)
     queue = root / "data/labelling/b1"
     assert sorted(p.name for p in (queue / "images").iterdir()) == ["p2.jpg", "p3.jpg"]
     for p in (queue / "images").iterdir():
         img = Image.open(p)
-        assert min(img.size) == 412 and not img.getexif()  # upright, small, no EXIF/GPS
+        assert min(img.size) <= 412 and not img.getexif()  # upright, small, no EXIF/GPS
     assert (queue / "predefined_classes.txt").read_text() == "pothole\n"
     tasks = (queue / "tasks.csv").read_text().splitlines()
     assert tasks[0].startswith("image,source,status") and len(tasks) == 3
@@ -110,9 +112,12 @@ def test_add_copies_queues_and_refuses_exact_duplicates(tmp_path: Path, contrib:
     (tmp_path / "c2").mkdir()
     shutil.copy(contrib / "p2.jpg", tmp_path / "c2/again.jpg")
     (tmp_path / "c2/new.jpg").write_bytes(smooth_photo(9))
+    (tmp_path / "c2/p2small.jpg").write_bytes(reencoded((contrib / "p2.jpg").read_bytes()))
     r2 = add_batch([tmp_path / "c2"], contributor="Bob", licence="CC0-1.0", root=root)
-    assert r2.batch.endswith("-bob-1") and r2.added == ["new.jpg"]
+    assert r2.batch.endswith("-bob-1") and r2.added == ["new.jpg", "p2small.jpg"]
     assert r2.refused_duplicates[0]["duplicate_of"] == "data/raw/b1/p2.jpg"
+    # near-duplicate of a photo of batch 1 that is still waiting for its label
+    assert r2.near_duplicates == [["data/labelling/b1/images/p2.jpg", "new:p2small.jpg"]]
 
 
 def test_keep_location_records_gps(tmp_path: Path, contrib: Path) -> None:
@@ -122,6 +127,20 @@ def test_keep_location_records_gps(tmp_path: Path, contrib: Path) -> None:
     record = json.loads((root / "data/raw/geo/batch.json").read_text())
     assert record["keep_location"] is True
     assert record["files"][0]["location"] == {"lat": 51.291667, "lon": -1.083333}
+    queued = root / "data/labelling/geo/originals/p2.jpg"
+    assert queued.read_bytes() == (contrib / "p2.jpg").read_bytes()  # kept as it was
+
+
+def test_gps_in_a_format_that_cannot_be_stripped_is_refused(tmp_path: Path) -> None:
+    root = project(tmp_path / "proj")
+    img = Image.open(io.BytesIO(smooth_photo(11, gps=True)))
+    png = tmp_path / "geo.png"
+    img.save(png, exif=img.getexif())
+    with pytest.raises(InputError, match="GPS position"):
+        add_batch([png], contributor="A", licence="CC0-1.0", root=root, batch="png")
+    r = add_batch([png], contributor="A", licence="CC0-1.0", root=root, batch="png",
+                  keep_location=True)
+    assert r.queued == ["geo.jpg"]
 
 
 def test_labels_back_validated_then_merged_whole(tmp_path: Path, contrib: Path) -> None:
@@ -162,7 +181,11 @@ def test_labels_back_validated_then_merged_whole(tmp_path: Path, contrib: Path) 
     assert sorted(p.name for p in raw.iterdir()) == [
         "batch.json", "classes.txt", "p1.jpg", "p1.txt", "p2.jpg", "p2.txt", "p3.jpg",
         "p3.txt"]
-    assert (raw / "p2.jpg").read_bytes() == (contrib / "p2.jpg").read_bytes()
+    # our copy lost its GPS block, losslessly: same pixels, other EXIF kept
+    copy, original = Image.open(raw / "p2.jpg"), Image.open(contrib / "p2.jpg")
+    assert original.getexif().get_ifd(0x8825) and not copy.getexif().get_ifd(0x8825)
+    assert copy.getexif()[0x0112] == 1
+    assert np.array_equal(np.asarray(copy), np.asarray(original))
     assert (raw / "p2.txt").read_text() == "0 0.500000 0.500000 0.200000 0.200000\n"
     cls, cx, cy, w, h = (float(v) for v in (raw / "p3.txt").read_text().split())
     assert (cls, round(w, 2), round(h, 2)) == (0, 0.25, 0.25)
@@ -224,6 +247,9 @@ def test_bad_input_refused_and_nothing_written(tmp_path: Path, contrib: Path) ->
     (big / "huge.jpg").write_bytes(smooth_photo(6, size=(2000, 1500), quality=100))
     with pytest.raises(InputError, match="too large"):
         add_batch([big], contributor="A", licence="CC0-1.0", root=root, batch="big")
+    root = project(tmp_path / "proj1", max_batch_mb=0.01)
+    with pytest.raises(InputError, match="max_batch_mb"):
+        add_batch([contrib], contributor="A", licence="CC0-1.0", root=root, batch="many")
     root = project(tmp_path / "proj2")
     linked = tmp_path / "linked"
     linked.mkdir()
@@ -247,6 +273,12 @@ def test_bad_input_refused_and_nothing_written(tmp_path: Path, contrib: Path) ->
     with pytest.raises(InputError, match="collides with data/raw/b1/p1.jpg"):
         add_batch([other], contributor="A", licence="CC0-1.0", root=root, batch="b2")
     assert not (root / "data/raw/b2").exists()
+    # labels sent with the photos are validated first (a box outside the photo: an error)
+    (other / "P1.JPG").rename(other / "fresh.jpg")
+    (other / "fresh.txt").write_text("0 0.5 0.5 0.2 0.2\n0 1.5 0.5 0.2 0.2\n")
+    with pytest.raises(InputError, match=r"fresh.txt.*line 2.*label error"):
+        add_batch([other], contributor="A", licence="CC0-1.0", root=root, batch="b2")
+    assert not (root / "data/raw/b2").exists()
     with pytest.raises(RefusedError, match="exists already"):
         add_batch([other], contributor="A", licence="CC0-1.0", root=root, batch="b1")
     with pytest.raises(UsageError, match="invalid batch id"):
@@ -265,3 +297,28 @@ def test_licence_ids() -> None:
             check_licence(bad)
     with pytest.raises(UsageError, match="did you mean CC-BY-4.0"):
         check_licence("cc-by-4.0")
+
+
+def test_interrupted_add_leaves_nothing_behind(tmp_path: Path, contrib: Path,
+                                              monkeypatch) -> None:
+    import negobs.release.add as add_module
+
+    root = project(tmp_path / "proj")
+    real, calls = add_module._write_tree, []
+
+    def interrupted(dest: Path, files: dict) -> None:
+        calls.append(dest)
+        real(dest, dict(list(files.items())[:1]))
+        if len(calls) == 2:  # while writing the labelling queue
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(add_module, "_write_tree", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        add_batch([contrib], contributor="A", licence="CC0-1.0", root=root, batch="b1")
+    assert sorted(p.name for p in (root / "data/raw").iterdir()) == ["README.md"]
+    labelling = root / "data/labelling"
+    assert not labelling.exists() or not [p for p in labelling.iterdir()
+                                          if p.name != ".gitignore"]
+    monkeypatch.setattr(add_module, "_write_tree", real)
+    assert add_batch([contrib], contributor="A", licence="CC0-1.0", root=root,
+                     batch="b1").added  # the same batch id can be used again

@@ -94,7 +94,7 @@ def test_quantize_reports_ap50_change_and_speedup(tmp_path: Path, monkeypatch,
     monkeypatch.chdir(tmp_path)
     rc = main(["quantize", "toy.onnx", "--out", "toy.int8.onnx", "--mode", mode,
                "--calib", "train.txt", "--val", "val.txt", "--report", "int8.json",
-               "--threads", "1"])
+               "--threads", "1", "--seconds", "0.1"])
     assert rc == 0
     rep = json.loads(Path("int8.json").read_text())
     assert rep["fp32"]["ap50"] >= 0.8 and rep["fp32"]["images"] == 6
@@ -107,3 +107,20 @@ def test_quantize_reports_ap50_change_and_speedup(tmp_path: Path, monkeypatch,
     fp = OnnxDetector("toy.onnx")
     batch, _ = fp.preprocess(random_images(1))
     assert np.abs(int8.run_decoded(batch) - fp.run_decoded(batch))[..., 4:].max() < 0.2
+
+
+def test_int8_keeps_heads_and_decoding_float(tmp_path: Path) -> None:
+    import onnx
+
+    from negobs.export.quantize import float_tail, quantize_model
+
+    model = export_toy(tmp_path / "toy.onnx")[1]
+    kept = float_tail(model)
+    convs = [n.name for n in onnx.load(str(model)).graph.node if n.op_type == "Conv"]
+    heads = [n for n in convs if "head" in n]
+    assert len(heads) == 2 and set(heads) <= set(kept)
+    assert not set(convs) - set(heads) & set(kept)  # backbone convolutions are quantised
+    assert any("Sigmoid" in n for n in kept) and any("Exp" in n for n in kept)
+    q = quantize_model(model, tmp_path / "q.onnx", calib_images=random_images(3))
+    ops = {n.op_type for n in onnx.load(str(q)).graph.node}
+    assert {"QuantizeLinear", "DequantizeLinear"} <= ops

@@ -96,7 +96,8 @@ def test_toy_follows_contract() -> None:
     det = ToyDetector(num_classes=2)
     raw = det(torch.zeros(2, 3, 64, 64))
     assert len(raw) == 2 and raw[0].shape == (2, 21, 2, 2) and raw[1].shape == (2, 21, 4, 4)
-    dec = det(torch.zeros(2, 3, 64, 64), decode=True)
+    with torch.no_grad():
+        dec = det(torch.zeros(2, 3, 64, 64), decode=True)
     assert dec.shape == (2, 3 * (4 + 16), 7)
     assert float(dec[..., 4:].min()) >= 0 and float(dec[..., 4:].max()) <= 1
 

@@ -19,8 +19,8 @@ from negobs.geometry.incline import (
     decide_incline,
 )
 from negobs.geometry.scenes import (
-    SceneTruth,
     Scene,
+    SceneTruth,
     edge_polygons,
     ramp_polygons,
     raycast_depth,
@@ -128,3 +128,25 @@ def test_plane_too_small_to_assess() -> None:
     depth = ramp_depth(10.0, 0.5, 1.0, up=True)
     r = assess_incline(depth, INTR, ImuReading(30.0), replace(PARAMS, min_area_m2=2.0))
     assert r.verdict == CANNOT_ASSESS and "too small" in r.reason
+
+
+def test_a_slope_detached_from_the_chairs_ground_is_not_the_ramp() -> None:
+    # level ground ends 1.2 m ahead at a 0.6 m drop; the lower surface beyond slopes 5 deg:
+    # the chair cannot drive onto it, so it must not be assessed as "the ramp"
+    import math as m
+
+    from negobs.geometry.scenes import _quad
+
+    t = m.tan(m.radians(5.0))
+    polys = [_quad(-2.0, -0.53, 1.2, -0.53, -8, 8),
+             _quad(1.2, -1.13, 6.0, -1.13 + 4.8 * t, -8, 8)]
+    depth = raycast_depth(INTR, ImuReading(30.0), polys)
+    r = assess_incline(depth, INTR, ImuReading(30.0), PARAMS)
+    assert r.verdict == CANNOT_ASSESS and "starts at the ground" in r.reason
+
+
+def test_a_stride_that_does_not_divide_the_frame() -> None:
+    depth = ramp_depth(6.0, 1.2, 1.0, up=True)  # 212 x 120: 212 / 3 is not whole
+    r = assess_incline(depth, INTR, ImuReading(30.0), replace(PARAMS, cloud=CloudParams(
+        pixel_stride=3)))
+    assert r.angle_deg is not None and abs(r.angle_deg - 6.0) <= 0.5

@@ -38,7 +38,7 @@ def _project(root: Path, ids: list[str], boxes: dict[str, str] | None = None) ->
     (root / "data/splits/val.txt").write_text("\n".join(val) + "\n")
     (root / "labels/classes.txt").write_text("pothole\n")
     (root / "labels/report.json").write_text('{"files_checked": 1, "problems": []}')
-    (root / "eval/dataset/stats.json").write_text('{"images": %d}' % len(ids))
+    (root / "eval/dataset/stats.json").write_text(f'{{"images": {len(ids)}}}')
     return root
 
 
@@ -167,3 +167,40 @@ def test_not_an_archive_and_symlink_in_release(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="symbolic link|regular file"):
         build_archive(src, tmp_path / "out.tar.gz", prefix="p")
     assert not (tmp_path / "out.tar.gz").exists()
+
+
+def test_push_without_remote_is_refused_before_anything_is_built(tmp_path: Path) -> None:
+    root = _project(tmp_path, ["r1", "r2"])
+    _git_init(root)
+    with pytest.raises(RefusedError, match="DVC remote|dvc"):
+        build_release("1.0.0", root, tag=True, push=True, check_dvc=False)
+    assert not (root / "releases").exists() or not list((root / "releases").iterdir())
+    tags = subprocess.run(["git", "tag"], cwd=root, capture_output=True, text=True).stdout
+    assert tags == ""
+
+
+def test_failed_push_or_interrupt_leaves_no_partial_release(tmp_path: Path,
+                                                           monkeypatch) -> None:
+    import negobs.release.build as build_module
+
+    root = _project(tmp_path, ["f1", "f2"])
+    _git_init(root)
+    monkeypatch.setattr(build_module, "check_remote", lambda root, remote: None)
+
+    def failing_push(*args, **kwargs):  # noqa: ANN002, ANN003
+        raise RefusedError("`dvc push` failed: remote unreachable")
+
+    monkeypatch.setattr(build_module, "push_release", failing_push)
+    with pytest.raises(RefusedError, match="unreachable"):
+        build_release("1.0.0", root, tag=True, push=True, check_dvc=False)
+    assert sorted(p.name for p in (root / "releases").iterdir()) == []
+
+    def interrupted(*args, **kwargs):  # noqa: ANN002, ANN003
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(build_module, "build_archive", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        build_release("1.0.0", root, tag=True, push=False, check_dvc=False)
+    assert sorted(p.name for p in (root / "releases").iterdir()) == []
+    assert subprocess.run(["git", "tag"], cwd=root, capture_output=True,
+                          text=True).stdout == ""

@@ -120,3 +120,21 @@ def test_detect_bad_inputs_exit_codes(model: Path, tmp_path: Path, capsys) -> No
     empty.mkdir()
     assert main(["detect", str(empty), "--model", str(model), "--out",
                  str(tmp_path / "o2")]) == 3
+
+
+def test_detect_truncated_video_warns(model: Path, tmp_path: Path, capsys) -> None:
+    video = tmp_path / "clip.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (96, 64))
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        writer.write(rng.integers(0, 256, (64, 96, 3), dtype=np.uint8))
+    writer.release()
+    cut = tmp_path / "cut.avi"
+    cut.write_bytes(video.read_bytes()[: video.stat().st_size // 2])
+    out = tmp_path / "out"
+    assert main(["detect", str(cut), "--model", str(model), "--out", str(out),
+                 "--no-annotated"]) == 0
+    report = json.loads((out / "detections.json").read_text())
+    assert 0 < len(report["frames"]) < 20 and report["annotated_video"] is None
+    assert report["warnings"] and "of the 20 frames" in report["warnings"][0]
+    assert "truncated" in capsys.readouterr().err

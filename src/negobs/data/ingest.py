@@ -37,6 +37,9 @@ LABEL_SUFFIXES = {".txt": "yolo", ".xml": "voc"}
 CLASSES_FILE = "classes.txt"
 #: Provenance record of a crowdsourced batch (written by `negobs add`, docs/release.md).
 BATCH_FILE = "batch.json"
+#: Files that belong to the project's own bookkeeping beside the photos (git, DVC, the
+#: folder's README, the synthetic generator's truth): not photos, and not worth a warning.
+BOOKKEEPING_FILES = frozenset({".gitignore", ".dvcignore", "README.md", "scenes.json"})
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
 MAX_ID_LENGTH = 150
 
@@ -228,6 +231,8 @@ def scan(roots: Sequence[tuple[str, Path]]) -> Scan:
                     classes[rel_dir] = full
                 elif name == BATCH_FILE:
                     pass  # provenance of a `negobs add` batch (batch_provenance)
+                elif name in BOOKKEEPING_FILES or suffix == ".dvc":
+                    pass  # git / DVC / documentation files, never photos
                 elif suffix in IMAGE_SUFFIXES and not name.startswith("."):
                     images.append((rel, full))
                 elif suffix in LABEL_SUFFIXES and not name.startswith("."):

@@ -58,6 +58,7 @@ def quantize_cmd(
     report: Path = typer.Option(None, "--report",
                                 help="JSON report [default: <out>.json without .onnx]."),
     threads: int = typer.Option(0, "--threads", help="onnxruntime threads for the timing."),
+    seconds: float = typer.Option(2.0, "--seconds", help="Time each model at least this long."),
 ) -> None:
     """Quantise an exported model to int8; report its AP50 change and speed-up."""
     from negobs.export.quantize import quantize_and_compare
@@ -70,7 +71,7 @@ def quantize_cmd(
     out = out or model.with_name(model.stem + ".int8.onnx")
     result = quantize_and_compare(
         model, out, mode=mode, calib_split=calib, calib_images=calib_images, val_split=val,
-        root=root, report_path=report, threads=threads,
+        root=root, report_path=report, threads=threads, seconds=seconds,
     )
     typer.echo(
         f"wrote {out}: AP50 {result['fp32']['ap50']:.4f} -> {result['int8']['ap50']:.4f}, "

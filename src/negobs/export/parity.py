@@ -38,6 +38,18 @@ def _same_detections(a: np.ndarray, b: np.ndarray, box_tol: float, score_tol: fl
     )
 
 
+def _matched(a: np.ndarray, b: np.ndarray, box_tol: float, score_tol: float) -> int:
+    """How many rows of ``a`` have a row in ``b`` with the same class, box and score."""
+    if not len(a) or not len(b):
+        return 0
+    same = (
+        (a[:, None, 5] == b[None, :, 5])
+        & (np.abs(a[:, None, :4] - b[None, :, :4]).max(axis=2) <= box_tol)
+        & (np.abs(a[:, None, 4] - b[None, :, 4]) <= score_tol)
+    )
+    return int(same.any(axis=1).sum())
+
+
 def _near_tie(decoded: np.ndarray, conf_threshold: float, score_tol: float) -> bool:
     cls = decoded[:, 5:]
     score = np.sort(decoded[:, 4] * cls.max(axis=1))
@@ -66,13 +78,13 @@ def parity_report(
     box_tol: float = 1e-3,
     score_tol: float = 1e-4,
     raw_tolerance: float = RAW_TOLERANCE,
-    extra_conf_threshold: float | None = 0.25,
+    extra_conf_threshold: float | None = 0.001,
 ) -> dict[str, Any]:
     """Compare torch and onnxruntime on ``images`` (RGB uint8); a JSON-ready report.
 
     ``passed``: raw outputs within ``raw_tolerance`` and identical detections at
-    ``conf_threshold`` on every image. The same comparison at ``extra_conf_threshold`` (more
-    candidates, so a stricter test of a barely trained model) is reported beside it.
+    ``conf_threshold`` on every image. The same comparison at ``extra_conf_threshold`` (the
+    evaluation's AP threshold: many more candidates, a stricter test) is reported beside it.
     """
     detector = detector.eval()
     ort_det = OnnxDetector(onnx_path)
@@ -86,6 +98,7 @@ def parity_report(
     mismatched: list[str] = []
     near_ties: list[str] = []
     extra: dict[str, Any] = {"conf_threshold": extra_conf_threshold, "torch_detections": 0,
+                             "torch_detections_matched": 0,
                              "images_with_identical_detections": 0, "mismatched_images": [],
                              "mismatched_with_near_tied_scores": []}
     for start in range(0, len(images), batch_size):
@@ -115,6 +128,7 @@ def parity_report(
                 a = select_detections(t_dec[i], extra_conf_threshold, iou_threshold)
                 b = select_detections(o_dec[i], extra_conf_threshold, iou_threshold)
                 extra["torch_detections"] += len(a)
+                extra["torch_detections_matched"] += _matched(a, b, box_tol, score_tol)
                 if _same_detections(a, b, box_tol, score_tol):
                     extra["images_with_identical_detections"] += 1
                 else:
@@ -159,7 +173,9 @@ def parity_report(
     if extra_conf_threshold is not None:
         extra["mismatched_images"] = extra["mismatched_images"][:50]
         extra["mismatched_with_near_tied_scores"] = extra["mismatched_with_near_tied_scores"][:50]
-        report["at_lower_threshold"] = extra
+        extra["matched_fraction"] = (extra["torch_detections_matched"]
+                                     / max(extra["torch_detections"], 1))
+        report["at_evaluation_threshold"] = extra
     report["passed"] = bool(n > 0 and max_raw <= raw_tolerance and not mismatched)
     return report
 

@@ -1,9 +1,11 @@
 """int8 quantisation of an exported model with onnxruntime, and what it costs in AP50.
 
 ``static`` (default): QDQ, per-channel int8 weights and uint8 activations, calibrated (MinMax)
-on training images letterboxed and normalised exactly as the runtime does. The decoding tail
-(everything after the last convolutions: sigmoid, grid, anchors) stays float, since one
-int8 scale cannot hold box coordinates in pixels and probabilities in [0, 1] together.
+on training images letterboxed and normalised exactly as the runtime does. The head
+convolutions and the decoding after them (sigmoid, grid, anchors) stay float: one 8-bit
+scale cannot hold box coordinates in pixels and probabilities together, and quantising the
+heads' logits cost most of the AP50 of a small model in a test (0.052 -> 0.002; float heads:
+0.052 -> 0.052).
 ``dynamic``: weights only (``ConvInteger``/``MatMulInteger``), no calibration.
 The negobs metadata is copied to the int8 model, so the runtime runs it like any other.
 """
@@ -50,11 +52,12 @@ def _split_images(split: Path, root: Path, limit: int) -> list[Path]:
     return paths
 
 
-def decode_tail(model: Path) -> list[str]:
-    """Names of the nodes after the last convolutions (the box decoding): kept in float.
+def float_tail(model: Path) -> list[str]:
+    """Names of the nodes kept in float: the head convolutions and the box decoding after them.
 
-    A node belongs to the tail when it is not a convolution and no convolution lies
-    downstream of it.
+    The tail is every non-convolution node with no convolution downstream; the heads are
+    the convolutions that feed only the tail. Quantising the heads' logits (box offsets and
+    objectness share one activation scale) cost most of a small model's AP50 in a test.
     """
     graph = onnx.load(str(model), load_external_data=False).graph
     consumers: dict[str, list[onnx.NodeProto]] = {}
@@ -64,7 +67,7 @@ def decode_tail(model: Path) -> list[str]:
     memo: dict[str, bool] = {}
 
     def reaches_conv(node: onnx.NodeProto) -> bool:
-        key = node.name or id(node)
+        key = node.name or str(id(node))
         if key not in memo:
             memo[key] = False  # the graph is acyclic; guards recursion on bad input
             memo[key] = any(c.op_type == "Conv" or reaches_conv(c)
@@ -74,7 +77,13 @@ def decode_tail(model: Path) -> list[str]:
     import sys
 
     sys.setrecursionlimit(max(sys.getrecursionlimit(), 10 * len(graph.node) + 1000))
-    return [n.name for n in graph.node if n.op_type != "Conv" and not reaches_conv(n)]
+    tail = {n.name for n in graph.node if n.op_type != "Conv" and not reaches_conv(n)}
+    heads = {
+        n.name for n in graph.node
+        if n.op_type == "Conv"
+        and all(c.name in tail for out in n.output for c in consumers.get(out, []))
+    }
+    return sorted(tail | heads)
 
 
 def _pre_process(model: Path, out: Path) -> Path:
@@ -83,8 +92,10 @@ def _pre_process(model: Path, out: Path) -> Path:
 
     from onnxruntime.quantization.shape_inference import quant_pre_process
 
+    # symbolic shape inference does not get through the decoding's dynamic reshapes; plain
+    # ONNX shape inference does (the input size is fixed, only the batch is dynamic)
     try:
-        quant_pre_process(str(model), str(out), skip_symbolic_shape=False)
+        quant_pre_process(str(model), str(out), skip_symbolic_shape=True)
     except Exception as exc:  # not essential: quantise the model as it is
         logging.getLogger(__name__).warning("quantisation pre-processing skipped: %s", exc)
         return model
@@ -120,7 +131,7 @@ def quantize_model(
             prepared = _pre_process(model, Path(tmp) / "prepared.onnx")
             quantize_static(
                 str(prepared), str(tmp_out), _Calibration(batches),
-                quant_format=QuantFormat.QDQ, nodes_to_exclude=decode_tail(prepared),
+                quant_format=QuantFormat.QDQ, nodes_to_exclude=float_tail(prepared),
                 per_channel=True, activation_type=QuantType.QUInt8,
                 weight_type=QuantType.QInt8, calibrate_method=CalibrationMethod.MinMax,
             )
@@ -172,6 +183,7 @@ def quantize_and_compare(
     root: str | Path = ".",
     report_path: str | Path | None = None,
     threads: int = 0,
+    seconds: float = 2.0,
 ) -> dict[str, Any]:
     """Quantise, then AP50 and latency of both models measured in this one run."""
     from negobs.eval.bench import bench_model
@@ -186,7 +198,7 @@ def quantize_and_compare(
                               "calibration_split": str(calib_split) if calib else None,
                               "val_split": str(val_split)}
     for key, path in (("fp32", model), ("int8", out)):
-        speed = bench_model(path, threads=threads, min_seconds=2.0, min_iterations=30)
+        speed = bench_model(path, threads=threads, min_seconds=seconds, min_iterations=30)
         result[key] = {"model_file": str(path), "size_bytes": path.stat().st_size,
                        **evaluate_ap50(path, val_split, root, threads=threads),
                        "fps": speed["fps"], "latency_ms_p50": speed["latency_ms_p50"],

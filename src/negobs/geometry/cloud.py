@@ -67,12 +67,12 @@ def depth_to_level_cloud(
     s = max(1, int(params.pixel_stride))
     d = depth[::s, ::s]
     rays = cached_rays(intr)[::s, ::s]
-    valid = np.isfinite(d) & (d > 0) & (d >= params.depth_min_m) & (d <= params.depth_max_m)
+    with np.errstate(invalid="ignore"):
+        valid = (d > 0) & (d >= params.depth_min_m) & (d <= params.depth_max_m)  # NaN: False
     vv, uu = np.nonzero(valid)
-    z = d[vv, uu]
-    cam = rays[vv, uu] * z[:, None]
+    z = d[valid]
     rot = camera_to_level(imu)
-    pts = cam @ rot.T
+    pts = (rays[valid] @ rot.T) * z[:, None]
     keep = (
         (pts[:, 0] >= params.crop_x_m[0]) & (pts[:, 0] <= params.crop_x_m[1])
         & (pts[:, 2] >= params.crop_z_m[0]) & (pts[:, 2] <= params.crop_z_m[1])
@@ -131,9 +131,10 @@ class Plane:
 
 def fit_plane(points: np.ndarray, support: int | None = None) -> Plane:
     """Least-squares plane through ``points`` (smallest eigenvector of the scatter), up-facing."""
-    centroid = points.mean(axis=0)
-    centred = points - centroid
-    _, vecs = np.linalg.eigh(centred.T @ centred)
+    n_pts = len(points)
+    centroid = points.sum(axis=0) / n_pts
+    scatter = points.T @ points - n_pts * np.outer(centroid, centroid)
+    _, vecs = np.linalg.eigh(scatter)
     n = vecs[:, 0]
     if n[2] < 0:
         n = -n
@@ -142,14 +143,19 @@ def fit_plane(points: np.ndarray, support: int | None = None) -> Plane:
                  len(points) if support is None else support)
 
 
-def fit_plane_trimmed(points: np.ndarray, support: int | None = None) -> tuple[Plane, np.ndarray]:
-    """Least squares, then once more without the points beyond 3 robust sigmas."""
-    plane = fit_plane(points, support)
-    res = np.abs(plane.signed_distance(points))
-    keep = res <= 3 * (1.4826 * np.median(res) + 1e-6)
+def fit_plane_trimmed(points: np.ndarray, support: int | None = None,
+                      max_points: int = 20000) -> tuple[Plane, np.ndarray]:
+    """Least squares, then once more without the points beyond 3 robust sigmas (on at most
+    ``max_points`` evenly strided points: a plane needs no more)."""
+    step = max(1, len(points) // max_points)
+    sample = points[::step]
+    plane = fit_plane(sample, support)
+    res = np.abs(plane.signed_distance(sample))
+    sigma = 1.4826 * np.median(res) + 1e-6
+    keep = res <= 3 * sigma
     if keep.sum() >= 3:
-        plane = fit_plane(points[keep], support)
-    return plane, keep
+        plane = fit_plane(sample[keep], support)
+    return plane, np.abs(plane.signed_distance(points)) <= 3 * sigma
 
 
 def segment_planes(pcd, params: PlaneParams) -> list[Plane]:
@@ -161,7 +167,6 @@ def segment_planes(pcd, params: PlaneParams) -> list[Plane]:
     """
     import open3d as o3d
 
-    o3d.utility.random.seed(int(params.seed))
     pts = np.asarray(pcd.points)
     nrm = np.asarray(pcd.normals) if pcd.has_normals() else None
     remaining = np.arange(len(pts))
@@ -171,6 +176,7 @@ def segment_planes(pcd, params: PlaneParams) -> list[Plane]:
         if len(planes) >= params.max_planes or len(remaining) < max(3, params.min_plane_points):
             break
         sub = to_o3d(pts[remaining])
+        o3d.utility.random.seed(int(params.seed) + len(planes))  # reproducible runs
         model, inl = sub.segment_plane(
             params.ransac_threshold_m, 3, params.ransac_iterations
         )
@@ -243,8 +249,10 @@ def assign_to_planes(points: np.ndarray, planes: list[Plane], params: PlaneParam
     normals = np.array([p.normal for p in planes])
     offsets = np.array([p.offset for p in planes])
     r = points @ normals.T + offsets  # (points, planes) signed distances
-    mean = np.stack([np.bincount(inv, r[:, k], size) for k in range(len(planes))], 1)
-    msq = np.stack([np.bincount(inv, r[:, k] ** 2, size) for k in range(len(planes))], 1)
+    n_pl = len(planes)
+    flat = (inv[:, None] * n_pl + np.arange(n_pl)).ravel()  # one bincount for all planes
+    mean = np.bincount(flat, r.ravel(), size * n_pl).reshape(size, n_pl)
+    msq = np.bincount(flat, (r * r).ravel(), size * n_pl).reshape(size, n_pl)
     res = np.abs(mean) / safe[:, None]  # |mean residual| of each cell to each plane
     best = res.argmin(axis=1)
     rows = np.arange(size)
@@ -303,38 +311,22 @@ def largest_component(regions: PlaneRegions, label: int, seed_mask: np.ndarray |
     return out
 
 
-def refine_planes(points: np.ndarray, planes: list[Plane], params: PlaneParams,
-                  iterations: int = 1) -> tuple[list[Plane], PlaneRegions]:
-    """Alternate assigning full-resolution points to planes and refitting each plane on its
-    points (least squares, 3-sigma trimmed): the RANSAC planes of a downsampled cloud become
-    full-resolution fits, and nearly coplanar surfaces (a 2 deg ramp beside its ground)
-    separate better."""
-    regions = assign_to_planes(points, planes, params)
-    for _ in range(iterations):
+def refine_planes(points: np.ndarray, planes: list[Plane], params: PlaneParams
+                  ) -> tuple[list[Plane], PlaneRegions]:
+    """Refit each RANSAC plane of the downsampled cloud on the full-resolution points within
+    ``assign_tol_m`` of it (least squares, 3-sigma trimmed), then assign every point to the
+    refitted planes. Nearly coplanar surfaces (a 2 deg ramp beside its ground) separate
+    better with full-resolution fits."""
+    if planes:
+        sub = points[:: max(1, len(points) // 40000)]  # a plane needs no more points
+        normals = np.array([p.normal for p in planes])
+        offsets = np.array([p.offset for p in planes])
+        dist = np.abs(sub @ normals.T + offsets)
+        nearest = dist.argmin(axis=1)
+        close = dist[np.arange(len(sub)), nearest] <= params.assign_tol_m
         new = []
         for i, plane in enumerate(planes):
-            own = points[regions.labels == i]
+            own = sub[close & (nearest == i)]
             new.append(plane if len(own) < 50 else fit_plane_trimmed(own, plane.support)[0])
         planes = new
-        regions = assign_to_planes(points, planes, params)
-    return planes, regions
-
-
-def interior(regions: PlaneRegions, mask: np.ndarray, margin_m: float) -> np.ndarray:
-    """Points of ``mask`` whose grid cell lies at least ``margin_m`` inside the masked cells
-    (a plane's fit stays clear of the walls and neighbouring planes that blur its border)."""
-    from scipy import ndimage
-
-    k = int(math.ceil(margin_m / regions.cell_m))
-    if k <= 0 or not mask.any():
-        return mask
-    ij = regions.cell_ij[mask]
-    ij = ij - ij.min(axis=0) + k
-    grid = np.zeros(tuple(ij.max(axis=0) + k + 1), dtype=bool)
-    grid[ij[:, 0], ij[:, 1]] = True
-    # close small holes first (sparse rows), then erode
-    filled = ndimage.binary_closing(grid, iterations=2)
-    inner = ndimage.binary_erosion(filled, iterations=k)
-    out = np.zeros(len(mask), dtype=bool)
-    out[np.nonzero(mask)[0]] = inner[ij[:, 0], ij[:, 1]]
-    return out
+    return planes, assign_to_planes(points, planes, params)

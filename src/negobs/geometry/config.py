@@ -27,10 +27,10 @@ class CloudParams:
     crop_x_m: tuple[float, float] = (-3.0, 3.0)  # passthrough on the level frame's X
     crop_z_m: tuple[float, float] = (-2.0, 2.0)  # passthrough on the level frame's Z (height)
     pixel_stride: int = 2  # use every n-th pixel of the frame in both directions
-    voxel_m: float = 0.05  # voxel grid leaf (downsample BEFORE the k-NN outlier filter)
-    sor_neighbors: int = 12  # statistical outlier removal: k nearest neighbours
+    voxel_m: float = 0.06  # voxel grid leaf (downsample BEFORE the k-NN outlier filter)
+    sor_neighbors: int = 8  # statistical outlier removal: k nearest neighbours
     sor_std_ratio: float = 2.0  # ... and the standard-deviation multiplier
-    normal_neighbors: int = 12  # normals from the k nearest neighbours
+    normal_neighbors: int = 8  # normals from the k nearest neighbours
 
 
 @dataclass(frozen=True)
@@ -39,7 +39,7 @@ class PlaneParams:
 
     ransac_threshold_m: float = 0.02
     ransac_iterations: int = 300
-    max_planes: int = 4
+    max_planes: int = 6
     min_plane_points: int = 40  # on the downsampled cloud
     normal_max_deg: float = 30.0  # inlier normal vs plane normal
     cell_m: float = 0.04  # grid cell for assigning full-resolution points to planes
@@ -65,8 +65,11 @@ class InclineParams:
     min_incline_deg: float = 1.0  # planes tilted less than this are level ground
     max_incline_deg: float = 35.0  # planes tilted more than this are walls
     ground_distance_tol_m: float = 0.025  # chair's own ground: |distance - height| below this
-    ground_angle_tol_deg: float = 1.5  # ... and normal within this of the expected one
+    ground_angle_tol_deg: float = 4.0  # ... and normal within this of the IMU's expectation
+    adjacent_tol_m: float = 0.08  # the ramp's near end lies this close to the chair's ground
+    min_slope_length_m: float = 0.25  # a slope is measured over at least this length
     fit_margin_m: float = 0.12  # the slope is fitted this far inside the ramp's border
+    separation_m: float = 0.03  # the width is measured where ramp and ground are this apart
     end_offset_m: float = 0.05  # near-end band starts this far into the ramp
     end_band_m: float = 0.25  # ... and is this long (along the slope)
     width_bin_m: float = 0.02  # lateral bins of the near-end band

@@ -53,14 +53,19 @@ def evaluate_scenes(folder: Path, incline: InclineParams, edge: EdgeParams,
     """Metrics and one row per scene."""
     folder = Path(folder)
     index = read_scene_index(folder)
-    intr = load_intrinsics(folder / index.get("intrinsics", "intrinsics.json"))
+    # file names only: a scene index never points outside its own folder
+    intr = load_intrinsics(folder / Path(str(index.get("intrinsics", "intrinsics.json"))).name)
     rows: list[dict[str, Any]] = []
-    for meta in index["scenes"][:limit]:
-        truth = meta["truth"]
-        imu = ImuReading(**meta["imu"])
-        depth = load_depth(folder / meta["depth"], intr.depth_scale)
-        row: dict[str, Any] = {"name": meta["name"], "kind": truth["kind"]}
-        if truth["kind"].startswith("ramp"):
+    for k, meta in enumerate(index["scenes"][:limit]):
+        try:
+            truth, imu = dict(meta["truth"]), ImuReading(**meta["imu"])
+            kind, name, depth_name = str(truth["kind"]), str(meta["name"]), str(meta["depth"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"scene {k} is malformed: {exc!r}", path=folder / "scenes.json",
+                             field="scenes") from None
+        depth = load_depth(folder / Path(depth_name).name, intr.depth_scale)
+        row: dict[str, Any] = {"name": name, "kind": kind}
+        if kind.startswith("ramp"):
             r = assess_incline(depth, intr, imu, incline)
             t_ok = ramp_truth_traversable(truth, incline)
             row.update(
@@ -188,7 +193,7 @@ def plot_errors(rows: list[dict[str, Any]], out: Path) -> list[Path]:
                              ("curb", "tab:green"), ("stairs", "tab:purple")):
             pts = [(r[xk], r[yk]) for r in sel if r["kind"] == kind]
             if pts:
-                x, y = zip(*pts)
+                x, y = zip(*pts, strict=False)
                 ax.scatter(x, y, s=12, label=kind, color=colour)
         if tol is not None:
             ax.axhline(tol, color="grey", ls="--", lw=0.8)

@@ -122,7 +122,7 @@ def _core(points: np.ndarray, mask: np.ndarray, plane: Plane, margin: float) -> 
     u_ax, v_ax = _in_plane_axes(np.asarray(plane.normal), pts.mean(axis=0))
     u, v = pts @ u_ax, pts @ v_ax
     lo, hi = np.quantile(u, [0.01, 0.99])
-    keep = (u >= lo + margin) & (u <= hi - margin) & (v >= np.quantile(v, 0.01) + margin)
+    keep = (u >= lo + margin) & (u <= hi - margin) & (v >= np.quantile(v, 0.01) + margin / 3)
     if keep.sum() < 100:
         return mask
     out = np.zeros(len(mask), dtype=bool)
@@ -130,12 +130,31 @@ def _core(points: np.ndarray, mask: np.ndarray, plane: Plane, margin: float) -> 
     return out
 
 
+def _near_end_height(points: np.ndarray, plane: Plane, ground: Plane) -> float:
+    """Mean height above ``ground`` of the ramp points nearest the camera (10 cm band)."""
+    if len(points) == 0:
+        return math.inf
+    _, v_ax = _in_plane_axes(np.asarray(plane.normal), points.mean(axis=0))
+    v = points @ v_ax
+    near = points[v <= np.quantile(v, 0.02) + 0.1]
+    return float(np.mean(ground.signed_distance(near)))
+
+
+def _slope_length(points: np.ndarray, plane: Plane) -> float:
+    """Extent (2-98 % quantiles) of ``points`` along the plane's slope direction."""
+    if len(points) < 3:
+        return 0.0
+    _, v_ax = _in_plane_axes(np.asarray(plane.normal), points.mean(axis=0))
+    lo, hi = np.quantile(points @ v_ax, [0.02, 0.98])
+    return float(hi - lo)
+
+
 def pixel_contiguity(cloud: LevelCloud, mask: np.ndarray) -> float:
     """Share of the masked points whose pixel has a 4-neighbour (at the stride) in the mask."""
     if not mask.any():
         return 0.0
     s = cloud.stride
-    grid = np.zeros((cloud.intr.height // s + 2, cloud.intr.width // s + 2), dtype=bool)
+    grid = np.zeros((-(-cloud.intr.height // s) + 2, -(-cloud.intr.width // s) + 2), dtype=bool)
     uv = cloud.pixels[mask] // s + 1
     grid[uv[:, 1], uv[:, 0]] = True
     nb = grid[:-2, 1:-1] | grid[2:, 1:-1] | grid[1:-1, :-2] | grid[1:-1, 2:]
@@ -153,8 +172,14 @@ def _footprint(cloud: LevelCloud, sel: np.ndarray, normal: np.ndarray) -> np.nda
 
 
 def near_end_width(cloud: LevelCloud, ramp: np.ndarray, plane: Plane, params: InclineParams,
-                   crop_x: tuple[float, float]) -> dict[str, Any] | None:
-    """Width across the near end of the ramp points ``ramp`` (boolean mask of the cloud)."""
+                   crop_x: tuple[float, float], relative_deg: float = 90.0
+                   ) -> dict[str, Any] | None:
+    """Width across the near end of the ramp points ``ramp`` (boolean mask of the cloud).
+
+    ``relative_deg`` is the angle between the ramp and the ground beside it: the band starts
+    where the two are ``separation_m`` apart, so the ground is not counted as ramp. If the
+    ramp is not seen that far, ``separable`` is False and the width is not trusted.
+    """
     n = np.asarray(plane.normal)
     pts = cloud.points[ramp]
     u_ax, v_ax = _in_plane_axes(n, pts.mean(axis=0))
@@ -162,7 +187,10 @@ def near_end_width(cloud: LevelCloud, ramp: np.ndarray, plane: Plane, params: In
     v = pts @ v_ax
     v_near = float(np.quantile(v, 0.005))
     v_far = float(np.quantile(v, 0.995))
-    start = v_near + params.end_offset_m
+    rel = math.radians(max(relative_deg, 1e-3))
+    offset = max(params.end_offset_m, params.separation_m / math.tan(rel))
+    separable = v_near + offset + 0.1 <= v_far
+    start = v_near + (offset if separable else params.end_offset_m)
     length = min(params.end_band_m, v_far - start)
     if length < 0.05:
         return None
@@ -199,7 +227,8 @@ def near_end_width(cloud: LevelCloud, ramp: np.ndarray, plane: Plane, params: In
     b_end = base + (u0 + width) * u_ax
     near_pts = pts[(v >= v_near) & (v <= v_near + 0.05)]
     return {
-        "width": width, "complete": complete, "direction": "up" if v_ax[2] > 0 else "down",
+        "width": width, "complete": complete, "separable": separable,
+        "direction": "up" if v_ax[2] > 0 else "down",
         "near_end": float(np.median(near_pts[:, 1])) if len(near_pts) else float("nan"),
         "ends": (a_end.round(4).tolist(), b_end.round(4).tolist()),
     }
@@ -225,12 +254,14 @@ def assess_incline(depth_m: np.ndarray, intr: Intrinsics, imu: ImuReading,
     p = math.radians(pre)
     expected_ground = np.array([0.0, math.sin(p), math.cos(p)])
     ground_cos = math.cos(math.radians(params.ground_angle_tol_deg))
-    candidates = []
+    candidates, grounds = [], []
     for i, plane in enumerate(planes):
         is_ground = (abs(plane.distance_to_camera - params.camera_height_m)
                      <= params.ground_distance_tol_m
                      and abs(np.asarray(plane.normal) @ expected_ground) >= ground_cos)
-        if not is_ground and params.min_incline_deg <= plane.tilt_deg <= params.max_incline_deg:
+        if is_ground:
+            grounds.append(i)
+        elif params.min_incline_deg <= plane.tilt_deg <= params.max_incline_deg:
             candidates.append(i)
     common = {"planes_found": len(planes), "points": len(cloud), **base}
     if not candidates:
@@ -238,17 +269,38 @@ def assess_incline(depth_m: np.ndarray, intr: Intrinsics, imu: ImuReading,
         return InclineResult(CANNOT_ASSESS, f"no inclined plane in view (plane tilts: {tilts} "
                              "deg)", **common)
     planes, regions = refine_planes(cloud.points, planes, params.planes)
+    if grounds:
+        chair = planes[max(grounds, key=lambda i: planes[i].support)]
+    else:  # the ground the IMU expects under the chair
+        chair = Plane(tuple(expected_ground), params.camera_height_m, 0)
     best, best_mask, best_area = None, None, 0.0
+    steepest = 0.0  # of the other inclined planes large enough to matter
+    detached = 0
     for i in candidates:
         mask = largest_component(regions, i)
         area = regions.area_m2(mask)
+        if area >= params.min_area_m2:
+            steepest = max(steepest, planes[i].tilt_deg)
+        # the chair drives onto a ramp from its ground: the ramp's near end meets it
+        if abs(_near_end_height(cloud.points[mask], planes[i], chair)) > params.adjacent_tol_m:
+            detached += 1
+            continue
         if area > best_area:
             best, best_mask, best_area = i, mask, area
+    if best is None and detached:
+        return InclineResult(CANNOT_ASSESS, "no inclined plane starts at the ground the chair "
+                             f"stands on ({detached} detached)", **common)
     if best is None or best_area < params.min_area_m2:
         return InclineResult(CANNOT_ASSESS, f"inclined plane too small to assess "
                              f"({best_area:.2f} m^2 < {params.min_area_m2:g} m^2)", **common)
     # the slope from the ramp's interior (its border mixes with walls and the ground)
     core = _core(cloud.points, best_mask, planes[best], params.fit_margin_m)
+    if _slope_length(cloud.points[core], planes[best]) < params.min_slope_length_m:
+        core = best_mask  # too thin a core: a strip across the slope fixes no slope
+    length = _slope_length(cloud.points[core], planes[best])
+    if length < params.min_slope_length_m:
+        return InclineResult(CANNOT_ASSESS, f"the inclined plane is seen over {length:.2f} m "
+                             f"along its slope, too short to measure it", **common)
     plane = fit_plane_trimmed(cloud.points[core], planes[best].support)[0]
     res = np.abs(plane.signed_distance(cloud.points[best_mask]))
     ramp = best_mask.copy()
@@ -264,12 +316,22 @@ def assess_incline(depth_m: np.ndarray, intr: Intrinsics, imu: ImuReading,
               "other_points": cloud.points[~ramp][:: max(1, int((~ramp).sum() // 20000))]}
     plane_d = {"normal": [round(v, 6) for v in plane.normal], "offset": round(plane.offset, 6),
                "area_m2": round(best_area, 3), "points": int(ramp.sum())}
-    w = near_end_width(cloud, ramp, plane, params, params.cloud.crop_x_m)
+    ground_n = (np.asarray(planes[max(grounds, key=lambda i: planes[i].support)].normal)
+                if grounds else expected_ground)
+    relative = math.degrees(math.acos(min(1.0, abs(float(ground_n @ np.asarray(plane.normal))))))
+    w = near_end_width(cloud, ramp, plane, params, params.cloud.crop_x_m, relative)
     if w is None:
         return InclineResult(CANNOT_ASSESS, "the ramp's near end is too small to measure its "
                              "width", angle_deg=round(angle, 4), plane=plane_d, **common,
                              **render)
     verdict, reason = decide_incline(angle, pre, w["width"], w["complete"], params)
+    if verdict == TRAVERSABLE and not w["separable"]:
+        verdict, reason = CANNOT_ASSESS, (
+            f"the ramp differs from the ground beside it by only {relative:.1f} deg and is not "
+            f"seen far enough to tell its sides from the ground: width unknown")
+    if verdict == TRAVERSABLE and steepest + params.angle_margin_deg > limit:
+        verdict, reason = NOT_TRAVERSABLE, (f"{reason}, but a steeper inclined plane "
+                                            f"({steepest:.1f} deg) is also in view")
     return InclineResult(
         verdict, reason, angle_deg=round(angle, 4), width_m=round(w["width"], 4),
         width_complete=w["complete"], direction=w["direction"],

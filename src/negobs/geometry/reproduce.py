@@ -68,16 +68,16 @@ def incline_figures(name: str, table: str, claims: dict[str, str]) -> list[Figur
     wid = [_num(r, "width", name, i + 2) for i, r in enumerate(rows)]
     real = [_num(r, "real_angle", name, i + 2) for i, r in enumerate(rows)]
     rwid = [_num(r, "real_width", name, i + 2) for i, r in enumerate(rows)]
-    eq59 = _mean([(a + p) / t * 100 for a, p, t in zip(ang, pre, real)])
-    alone = _mean([a / t * 100 for a, t in zip(ang, real)])
-    width_acc = _mean([w / t * 100 for w, t in zip(wid, rwid)])
-    below = sum(w < t for w, t in zip(wid, rwid))
-    err_sum = [abs(t - (a + p)) for a, p, t in zip(ang, pre, real)]
-    err_alone = [abs(t - a) for a, t in zip(ang, real)]
+    eq59 = _mean([(a + p) / t * 100 for a, p, t in zip(ang, pre, real, strict=False)])
+    alone = _mean([a / t * 100 for a, t in zip(ang, real, strict=False)])
+    width_acc = _mean([w / t * 100 for w, t in zip(wid, rwid, strict=False)])
+    below = sum(w < t for w, t in zip(wid, rwid, strict=False))
+    err_sum = [abs(t - (a + p)) for a, p, t in zip(ang, pre, real, strict=False)]
+    err_alone = [abs(t - a) for a, t in zip(ang, real, strict=False)]
     rule = thesis_rule()
     std = InclineParams(angle_margin_deg=0.0, width_margin_m=0.0, check_pre_inclination=False)
     disagree = []
-    for r, a, w in zip(rows, ang, wid):
+    for r, a, w in zip(rows, ang, wid, strict=False):
         ours = decide_incline(a, 0.0, w, True, rule)[0] == TRAVERSABLE
         if ours != (r["traversable_system"].strip().upper() == "YES"):
             disagree.append(r["name"])
@@ -85,9 +85,9 @@ def incline_figures(name: str, table: str, claims: dict[str, str]) -> list[Figur
     std_fail = sum(
         r["traversable_real"].strip().upper() == "YES"
         and decide_incline(t, 0.0, w, True, std)[0] != TRAVERSABLE
-        for r, t, w in zip(rows, real, rwid)
+        for r, t, w in zip(rows, real, rwid, strict=False)
     )
-    pre_eq_real = sum(abs(p - t) < 1e-9 for p, t in zip(pre, real))
+    pre_eq_real = sum(abs(p - t) < 1e-9 for p, t in zip(pre, real, strict=False))
     f = [
         Figure(table, "test cases", claims.get("cases", "-"), str(n), "rows of the table"),
         Figure(table, "angle accuracy, Eq. 5.9 as written", claims["angle_acc"],

@@ -7,7 +7,8 @@ unlabelled photos in ``data/labelling/<batch>/`` (a LabelImg/CVAT-ready folder).
 photos wait there (``originals/``) and join ``data/raw/<batch>/`` only when ``add_labels``
 has validated labels for *every* one of them: a batch merges whole or not at all, and an
 unlabelled photo never enters the dataset as a "no pothole" image. The contributor's files
-are only ever read. See docs/release.md.
+are only ever read; the copies lose their GPS position (EXIF GPS, XMP, IPTC; losslessly, JPEG)
+unless ``keep_location``. See docs/release.md.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import re
 import shutil
 import stat
 import tarfile
+import unicodedata
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
@@ -56,6 +58,7 @@ class AddParams:
 
     max_file_mb: float = 50.0
     max_batch_files: int = 5000
+    max_batch_mb: float = 4096.0
     repro_target: str = "stats"
 
     @classmethod
@@ -65,6 +68,8 @@ class AddParams:
                           and p.max_file_mb > 0),
                          ("max_batch_files", isinstance(p.max_batch_files, int)
                           and p.max_batch_files > 0),
+                         ("max_batch_mb", isinstance(p.max_batch_mb, (int, float))
+                          and p.max_batch_mb > 0),
                          ("repro_target", isinstance(p.repro_target, str))):
             if not ok or isinstance(getattr(p, name), bool):
                 raise InputError("invalid value", path=where, field=f"release.{name}")
@@ -106,7 +111,8 @@ def contributor_slug(contributor: str) -> str:
     if not name or len(name) > 100 or any(ord(c) < 32 for c in name):
         raise UsageError("give the contributor's name (1-100 printable characters)",
                          field="--contributor")
-    slug = re.sub(r"[^a-z0-9]+", "-", name.lower()).strip("-")
+    ascii_name = unicodedata.normalize("NFKD", name).encode("ascii", "ignore").decode()
+    slug = re.sub(r"[^a-z0-9]+", "-", ascii_name.lower()).strip("-")
     return slug[:32] or "contributor"
 
 
@@ -233,10 +239,26 @@ def _read_file(path: Path, limit: int) -> Incoming:
     return Incoming(path.name, str(path), data)
 
 
-def read_inputs(paths: list[Path], limit: int, max_files: int,
-                notes: list[str]) -> list[Incoming]:
+class _Found(list):
+    """Files read so far; refuses the batch as soon as it grows past ``max_total`` bytes."""
+
+    def __init__(self, max_total: int) -> None:
+        super().__init__()
+        self.max_total, self.total = max_total, 0
+
+    def add(self, items: list[Incoming]) -> None:
+        self.extend(items)
+        self.total += sum(len(i.data) for i in items)
+        if self.total > self.max_total:
+            raise InputError(f"refused: the batch holds more than params release.max_batch_mb "
+                             f"({self.max_total / 1024 / 1024:g} MB): split it",
+                             path=items[-1].shown)
+
+
+def read_inputs(paths: list[Path], limit: int, max_files: int, notes: list[str],
+                max_total: int = 1 << 62) -> list[Incoming]:
     """Every file offered (folders walked without following links, archives unpacked)."""
-    found: list[Incoming] = []
+    found = _Found(max_total)
     for given in paths:
         if given.is_symlink():
             raise InputError("refused: symbolic link (give the file or folder itself)",
@@ -261,20 +283,20 @@ def read_inputs(paths: list[Path], limit: int, max_files: int,
                     if full.is_symlink():
                         raise InputError("refused: symbolic link in the batch", path=full)
                     if _is_archive(full):
-                        found += _read_archive(full, limit, max_files)
+                        found.add(_read_archive(full, limit, max_files))
                     else:
-                        found.append(_read_file(full, limit))
+                        found.add([_read_file(full, limit)])
                     if len(found) > max_files:
                         raise InputError(f"refused: more than {max_files} files "
                                          "(params release.max_batch_files)", path=given)
         elif _is_archive(given):
-            found += _read_archive(given, limit, max_files)
+            found.add(_read_archive(given, limit, max_files))
         else:
-            found.append(_read_file(given, limit))
+            found.add([_read_file(given, limit)])
     if len(found) > max_files:
         raise InputError(f"refused: more than {max_files} files (params "
                          "release.max_batch_files)")
-    return found
+    return list(found)
 
 
 # --------------------------------------------------------------------------- the dataset so far
@@ -311,7 +333,8 @@ def known_hashes(root: Path, batches: dict[str, dict]) -> dict[str, str]:
                              f"{row['source_root']}/{row['source_path']} (id {row['id']})")
     for batch, record in batches.items():
         for f in record.get("files", []):
-            known.setdefault(f.get("sha256", ""), f"data/raw/{batch}/{f.get('name')}")
+            for key in ("sha256", "original_sha256"):
+                known.setdefault(f.get(key, ""), f"data/raw/{batch}/{f.get('name')}")
     known.pop("", None)
     return known
 
@@ -333,6 +356,63 @@ def gps_location(img: Any) -> dict[str, float] | None:
         return None
 
 
+def _exif_without_gps(payload: bytes) -> bytes | None:
+    """An APP1 ``Exif`` payload without its GPS block (None when it cannot be parsed)."""
+    from PIL import Image
+
+    try:
+        exif = Image.Exif()
+        exif.load(payload)
+        if GPS_IFD not in exif:
+            return payload
+        del exif[GPS_IFD]
+        new = exif.tobytes()
+    except Exception:
+        return None
+    return new if len(new) + 2 <= 0xFFFF else None
+
+
+def strip_location(data: bytes) -> bytes | None:
+    """JPEG bytes without the EXIF GPS block, XMP and IPTC segments, pixels untouched.
+
+    Only metadata segments before the image data are rewritten (no re-encoding: the other
+    EXIF tags, orientation and capture time included, stay). None when not a JPEG.
+    """
+    if data[:2] != b"\xff\xd8":
+        return None
+    out = bytearray(b"\xff\xd8")
+    i = 2
+    while i + 4 <= len(data):
+        if data[i] != 0xFF:
+            return None
+        marker = data[i + 1]
+        if marker == 0xFF:
+            i += 1
+            continue
+        if marker in (0xDA, 0xD9):  # start of scan / end: the rest is copied as it is
+            out += data[i:]
+            return bytes(out)
+        if 0xD0 <= marker <= 0xD7 or marker == 0x01:
+            out += data[i:i + 2]
+            i += 2
+            continue
+        length = int.from_bytes(data[i + 2:i + 4], "big")
+        if length < 2 or i + 2 + length > len(data):
+            return None
+        payload = data[i + 4:i + 2 + length]
+        segment = data[i:i + 2 + length]
+        i += 2 + length
+        if marker == 0xE1 and payload.startswith(b"Exif\x00\x00"):
+            new = _exif_without_gps(payload)
+            if new is not None:
+                out += b"\xff\xe1" + (len(new) + 2).to_bytes(2, "big") + new
+        elif marker in (0xE1, 0xED):  # XMP / Photoshop IPTC: may hold a location
+            continue
+        else:
+            out += segment
+    return None
+
+
 @dataclass
 class Photo:
     """A photo of the batch, decoded once for checks, hashes and the labelling queue."""
@@ -346,9 +426,14 @@ class Photo:
     dhash: str
     location: dict[str, float] | None
     labels: list[Incoming] = field(default_factory=list)
+    stored: bytes = b""  # what goes into data/raw (location removed unless kept)
+
+    @property
+    def stored_sha256(self) -> str:
+        return sha256_bytes(self.stored)
 
 
-def _decode(inc: Incoming, ingest_params: Any) -> Photo:
+def _decode(inc: Incoming, ingest_params: Any, keep_location: bool) -> Photo:
     from negobs.data.dedupe import image_hashes
     from negobs.imageio import encode_jpeg, load_rgb, open_untrusted
 
@@ -361,12 +446,64 @@ def _decode(inc: Incoming, ingest_params: Any) -> Photo:
     loaded = load_rgb(inc.shown, data=inc.data, size=p.size, side=p.side, upscale=p.upscale,
                       interpolation=p.interpolation, alpha=p.alpha, max_pixels=p.max_pixels)
     phash, dhash = image_hashes(loaded.image)
+    stored = inc.data
+    if not keep_location:
+        stripped = strip_location(inc.data)
+        if stripped is not None:
+            stored = stripped
+        elif location is not None:
+            raise InputError(f"the photo ({loaded.format}) carries a GPS position that negobs "
+                             "removes losslessly only from JPEG: remove it (e.g. `exiftool "
+                             "-gps:all= FILE`) or add the batch with --keep-location",
+                             path=inc.shown)
     return Photo(inc, sha256_bytes(inc.data), loaded.displayed_size,
                  encode_jpeg(loaded.image, p.jpeg_quality), loaded.image.size, phash, dhash,
-                 location)
+                 location, stored=stored)
 
 
 # --------------------------------------------------------------------------- add a batch
+def check_batch_labels(labelled: list[Photo], extra: list[Incoming], classes: list[str]) -> None:
+    """Validate the labels sent with the photos (in the photos' frame); any error refuses."""
+    import tempfile
+
+    from negobs.labels.classes import parse_classes
+    from negobs.labels.validate import validate_dir
+
+    if not labelled:
+        return
+    class_file = next((i for i in extra if i.kind == "classes"), None)
+    if class_file is not None:
+        names = parse_classes(class_file.data.decode("utf-8-sig", "replace"),
+                              path=class_file.shown)
+        unknown = [n for n in names if n not in classes]
+        if unknown:
+            raise InputError(f"classes {unknown} are not the project's classes {classes}",
+                             path=class_file.shown)
+    with tempfile.TemporaryDirectory(prefix="negobs-add-") as tmp:
+        images, labels = Path(tmp) / "images", Path(tmp) / "labels"
+        images.mkdir()
+        labels.mkdir()
+        shown: dict[str, str] = {}
+        for p in labelled:
+            (images / f"{p.incoming.stem}.jpg").write_bytes(p.queue_jpeg)
+            for lab in p.labels:
+                target = labels / lab.name
+                target.write_bytes(lab.data)
+                shown[str(target)] = lab.shown
+        if class_file is not None:
+            (labels / "classes.txt").write_bytes(class_file.data)
+        report = validate_dir(labels, images, class_names=None if class_file else classes,
+                              image_sizes={p.incoming.stem: p.displayed for p in labelled})
+        errors = report.errors
+        if errors:
+            first = errors[0]
+            raise InputError(
+                f"{len(errors)} label error(s) in the batch, first: {first.message} (fix the "
+                "labels, or send those photos without labels to have them queued; nothing "
+                "was added)", path=shown.get(str(first.file), str(first.file)),
+                line=first.line)
+
+
 @dataclass
 class AddResult:
     """What ``add_batch`` did."""
@@ -389,16 +526,21 @@ class AddResult:
                 "queue_dir": str(self.queue_dir) if self.queue_dir else None}
 
 
-def _near_duplicates(root: Path, photos: list[Photo], ingest_params: Any) -> list[list[str]]:
-    """Groups of near-duplicates involving a new photo (same hashes and thresholds as ingest)."""
+def _near_duplicates(root: Path, photos: list[Photo], ingest_params: Any,
+                     batches: dict[str, dict]) -> list[list[str]]:
+    """Groups of near-duplicates involving a new photo (same hashes and thresholds as ingest):
+    against the ingested dataset, photos of earlier batches still queued, and the batch."""
     from negobs.data.dedupe import duplicate_groups, near_duplicate_pairs
 
-    existing = [r for r in _manifest_rows(root) if r.get("phash") and r.get("dhash")
-                and not r.get("duplicate_of")]
-    names = [f"data/images/{r['id']}.jpg" for r in existing] + [
-        f"new:{p.incoming.name}" for p in photos]
-    ph = [r["phash"] for r in existing] + [p.phash for p in photos]
-    dh = [r["dhash"] for r in existing] + [p.dhash for p in photos]
+    existing = [(f"data/images/{r['id']}.jpg", r["phash"], r["dhash"])
+                for r in _manifest_rows(root)
+                if r.get("phash") and r.get("dhash") and not r.get("duplicate_of")]
+    existing += [(f"data/labelling/{b}/images/{Path(f['name']).stem}.jpg", f["phash"],
+                  f["dhash"]) for b, rec in batches.items() for f in rec.get("files", [])
+                 if f.get("status") == "queued" and f.get("phash") and f.get("dhash")]
+    names = [e[0] for e in existing] + [f"new:{p.incoming.name}" for p in photos]
+    ph = [e[1] for e in existing] + [p.phash for p in photos]
+    dh = [e[2] for e in existing] + [p.dhash for p in photos]
     pairs = near_duplicate_pairs(ph, dh, ingest_params.near_duplicate_phash,
                                  ingest_params.near_duplicate_dhash)
     reps = duplicate_groups(len(names), pairs)
@@ -421,9 +563,9 @@ def _queue_files(photos: list[Photo], batch: str, classes: list[str]) -> dict[st
     for p in sorted(photos, key=lambda q: q.incoming.name):
         image = f"{p.incoming.stem}.jpg"
         files[f"images/{image}"] = p.queue_jpeg
-        files[f"originals/{p.incoming.name}"] = p.incoming.data
+        files[f"originals/{p.incoming.name}"] = p.stored
         writer.writerow([image, p.incoming.name, "todo", *p.queue_size, *p.displayed,
-                         p.sha256])
+                         p.stored_sha256])
     files[TASKS_FILE] = buf.getvalue().encode()
     files["classes.txt"] = format_classes(classes).encode()
     files["predefined_classes.txt"] = format_classes(classes).encode()
@@ -451,9 +593,11 @@ def _batch_record(batch: str, contributor: str, licence: str, today: dt.date,
                   keep_location: bool, labelled: list[Photo], queued: list[Photo],
                   refused: list[dict[str, str]], extra: list[Incoming]) -> dict:
     def entry(p: Photo, status: str) -> dict:
-        e: dict[str, Any] = {"name": p.incoming.name, "sha256": p.sha256,
-                             "size": len(p.incoming.data), "status": status,
-                             "labels": sorted(lab.name for lab in p.labels)}
+        e: dict[str, Any] = {"name": p.incoming.name, "sha256": p.stored_sha256,
+                             "original_sha256": p.sha256,
+                             "size": len(p.stored), "status": status,
+                             "labels": sorted(lab.name for lab in p.labels),
+                             "phash": p.phash, "dhash": p.dhash}
         if keep_location and p.location:
             e["location"] = p.location
         return e
@@ -499,7 +643,8 @@ def add_batch(
 
     notes: list[str] = []
     incoming = read_inputs([Path(p) for p in photos], add_params.max_file_bytes,
-                           add_params.max_batch_files, notes)
+                           add_params.max_batch_files, notes,
+                           int(add_params.max_batch_mb * 1024 * 1024))
     by_name: dict[str, Incoming] = {}
     for inc in incoming:
         if inc.name.startswith(".") or "/" in inc.name or "\\" in inc.name or not inc.name:
@@ -522,7 +667,7 @@ def add_batch(
                          ".tif .tiff, in folders or .zip/.tar archives)")
 
     # Decode every photo (refusing non-images, bombs) before anything is written.
-    decoded = [_decode(inc, ingest_params) for inc in photo_in]
+    decoded = [_decode(inc, ingest_params, keep_location) for inc in photo_in]
     by_stem = {p.incoming.stem.lower(): p for p in decoded}
     extra: list[Incoming] = []
     for inc in incoming:
@@ -566,14 +711,15 @@ def add_batch(
     if not keep:
         return AddResult(batch, [], [], [], refused, [], notes, None, None)
     labelled = [p for p in keep if p.labels]
+    check_batch_labels(labelled, extra, classes)
     queued = [p for p in keep if not p.labels]
-    near = _near_duplicates(root, keep, ingest_params)
+    near = _near_duplicates(root, keep, ingest_params, batches)
     record = _batch_record(batch, contributor, licence, today, keep_location, labelled,
                            queued, refused, extra)
 
     raw_files: dict[str, bytes] = {}
     for p in labelled:
-        raw_files[p.incoming.name] = p.incoming.data
+        raw_files[p.incoming.name] = p.stored
         for lab in p.labels:
             raw_files[lab.name] = lab.data
     for inc in extra:

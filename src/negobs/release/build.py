@@ -83,10 +83,16 @@ def check_validation_clean(root: Path) -> None:
         )
 
 
-def check_dvc_committed(root: Path) -> None:
-    """Refuse unless every pipeline output is committed to DVC (``dvc status`` clean)."""
+def check_dvc_committed(root: Path, target: str | None = None) -> None:
+    """Refuse unless the data is committed to DVC: ``dvc status`` of ``target`` (a stage)
+    and everything upstream of it (the raw batches included) is clean; all stages if None.
+
+    A dataset release needs the curation stages (``release.repro_target``, default
+    ``stats``), not trained models.
+    """
+    args = [target, "--with-deps"] if target else []
     proc = subprocess.run(
-        [dvc_bin(), "status", "--json"], cwd=root, capture_output=True, text=True,
+        [dvc_bin(), "status", *args, "--json"], cwd=root, capture_output=True, text=True,
         env={**os.environ, "DVC_NO_ANALYTICS": "1"},
     )
     if proc.returncode != 0:
@@ -259,6 +265,22 @@ def collect_files(root: Path) -> tuple[dict[str, bytes | Path], list[dict[str, s
 # --------------------------------------------------------------------------- datasheet
 
 
+def _batch_table(rows: list[dict[str, str]]) -> list[str]:
+    """Crowdsourced batches (``negobs add``) in the release, one line each."""
+    batches: dict[str, list[dict[str, str]]] = {}
+    for r in rows:
+        if r.get("batch"):
+            batches.setdefault(r["batch"], []).append(r)
+    if not batches:
+        return []
+    lines = ["| batch (`negobs add`) | added | contributor | licence | images |",
+             "|---|---|---|---|---:|"]
+    for b, rs in sorted(batches.items()):
+        lines.append(f"| {b} | {rs[0].get('added', '')} | {rs[0]['contributor']} | "
+                     f"{rs[0]['licence']} | {len(rs)} |")
+    return [*lines, ""]
+
+
 def datasheet(version: str, rows: list[dict[str, str]], date: dt.datetime,
               previous: str | None, commit: str) -> str:
     """The release README: what is in it, where it comes from, and its limits."""
@@ -295,6 +317,7 @@ def datasheet(version: str, rows: list[dict[str, str]], date: dt.datetime,
         "|---|---:|",
         *[f"| {lic} | {n} |" for lic, n in sorted(licences.items())],
         "",
+        *_batch_table(rows),
         "## Collection and preprocessing",
         "",
         "Phone photos of road and footpath potholes, seen from 0.5-2 m, contributed in batches",
@@ -391,7 +414,10 @@ def build_release(
         raise RefusedError(f"git tag {tag_name} already exists", path=root)
     check_validation_clean(root)
     if check_dvc:
-        check_dvc_committed(root)
+        from negobs.params import section
+
+        stage = section("release", root / "params.yaml").get("repro_target", "stats")
+        check_dvc_committed(root, str(stage) if stage else None)
     if push:
         check_remote(root, remote)
 

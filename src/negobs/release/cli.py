@@ -115,7 +115,9 @@ def _track_and_repro(root: Path, batch_dir: Path, target: str) -> None:
     from negobs.release.dvc import is_dvc_project, run_dvc
 
     if not is_dvc_project(root):
-        typer.echo(f"not a DVC project ({root}): run `negobs ingest ...` yourself", err=True)
+        typer.echo(f"{root} is not a DVC project: `dvc add` / `dvc repro` skipped (run the "
+                   "ingest stage yourself: negobs ingest data/synthetic data/raw --out data)",
+                   err=True)
         return
     rel = batch_dir.relative_to(root).as_posix()
     run_dvc(root, "add", rel, what=f"the batch is in {rel}; run `dvc add {rel}` yourself")
@@ -127,23 +129,11 @@ def _track_and_repro(root: Path, batch_dir: Path, target: str) -> None:
                "git commit, then `dvc push`")
 
 
-def _print_near(root: Path, batch: str, fallback: list[list[str]]) -> None:
-    """Near-duplicate groups of the batch: from the manifest after ingest, else the preview."""
-    from negobs.data.manifest import read_manifest
-
-    rows, _ = read_manifest(root / "data" / "manifest.csv")
-    groups: dict[str, list[str]] = {}
-    mine: set[str] = set()
-    for r in rows or []:
-        if r["duplicate_group"]:
-            groups.setdefault(r["duplicate_group"], []).append(f"{r['source_root']}/"
-                                                              f"{r['source_path']}")
-            if r["source_path"].startswith(f"{batch}/"):
-                mine.add(r["duplicate_group"])
-    in_manifest = any(r["source_path"].startswith(f"{batch}/") for r in rows or [])
-    shown = [sorted(groups[g]) for g in sorted(mine)] if in_manifest else fallback
-    for g in shown:
-        typer.secho("near-duplicates (kept, same split): " + ", ".join(g), fg="yellow", err=True)
+def _print_near(groups: list[list[str]]) -> None:
+    """Near-duplicate groups involving the batch (ingest groups them the same way)."""
+    for g in groups:
+        typer.secho("near-duplicates (all kept; ingest groups them so the split keeps them "
+                    "together): " + ", ".join(g), fg="yellow", err=True)
 
 
 def add_cmd(
@@ -168,10 +158,10 @@ def add_cmd(
 ) -> None:
     """Add a contributor's batch of photos, or bring labels back for one (docs/release.md).
 
-    Exit codes: 0 added; 1 exact duplicates were refused (listed; the rest was added) or the
-    labels have problems (nothing merged); 2 usage error; 3 bad input (symlink, archive
-    escape, file too large, name collision, not an image; nothing added); 5 refused (batch
-    exists, DVC failed).
+    Exit codes: 0 added. 1 exact duplicates refused (listed; the rest was added), or the
+    labels brought back have problems (nothing merged). 2 usage error. 3 bad input: symlink,
+    archive escape, file too large, name collision, not an image, bad label (nothing added).
+    5 refused: the batch exists, or DVC failed.
     """
     from negobs.errors import UsageError
     from negobs.io import atomic_write_json
@@ -220,7 +210,7 @@ def add_cmd(
     if repro:
         params: AddParams = load_params(root)[0]
         _track_and_repro(root, result.raw_dir, params.repro_target)
-    _print_near(root, result.batch, result.near_duplicates)
+    _print_near(result.near_duplicates)
     if result.queue_dir:
         typer.echo(f"label them: see {result.queue_dir}/README.md, then "
                    f"`negobs add --labels {result.queue_dir}/labels --batch {result.batch}`")

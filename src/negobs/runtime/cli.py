@@ -37,6 +37,8 @@ def detect_cmd(
     else:
         n = sum(len(i["detections"]) for i in report["images"])
         typer.echo(f"{len(report['images'])} images, {n} detections -> {out / REPORT_NAME}")
+    for warning in report.get("warnings", []):
+        typer.secho(f"warning: {warning}", fg=typer.colors.YELLOW, err=True)
     for err in report["errors"]:
         typer.secho(f"error: {err['error']}", fg=typer.colors.RED, err=True)
     if report["errors"]:

@@ -114,6 +114,7 @@ def _detect_images(
             cv2.imwrite(str(tmp / f"{path.stem}.jpg"), annotate(rgb, dets, detector.class_names))
     report["images"] = images
     report["errors"] = errors
+    report["warnings"] = []
     report["seconds"] = round(time.perf_counter() - started, 3)
 
 
@@ -121,7 +122,7 @@ def _detect_video(
     detector: OnnxDetector, source: Path, tmp: Path, report: dict[str, Any],
     conf: float, iou: float, save: bool,
 ) -> None:
-    fps, frames = video_frames(source)
+    fps, claimed, frames = video_frames(source)
     report["kind"] = "video"
     report["fps"] = fps
     suffix = ".avi" if source.suffix.lower() == ".avi" else ".mp4"
@@ -147,3 +148,8 @@ def _detect_video(
     report["seconds"] = round(elapsed, 3)
     report["processing_fps"] = round(len(rows) / elapsed, 2) if elapsed > 0 else None
     report["errors"] = []
+    report["warnings"] = []
+    if claimed and len(rows) < claimed:
+        report["warnings"].append(
+            f"{source}: read {len(rows)} of the {claimed} frames the file claims "
+            "(truncated or partly corrupt video?)")

@@ -53,8 +53,11 @@ def is_video(path: str | Path) -> bool:
     return Path(path).suffix.lower() in VIDEO_SUFFIXES
 
 
-def video_frames(path: str | Path) -> tuple[float, Iterator[np.ndarray]]:
-    """``(fps, frames)`` of a video file; frames are RGB uint8. :class:`InputError` if bad."""
+def video_frames(path: str | Path) -> tuple[float, int, Iterator[np.ndarray]]:
+    """``(fps, frame count the container claims (0: unknown), frames)``; RGB uint8 frames.
+
+    :class:`InputError` when the file cannot be opened or has no readable frame.
+    """
     path = Path(path)
     if not path.is_file():
         raise InputError("video file not found", path=path)
@@ -67,6 +70,7 @@ def video_frames(path: str | Path) -> tuple[float, Iterator[np.ndarray]]:
         raise InputError("video has no readable frames (corrupt or unsupported codec)",
                          path=path)
     fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
+    claimed = max(0, int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0))
 
     def frames() -> Iterator[np.ndarray]:
         try:
@@ -79,7 +83,7 @@ def video_frames(path: str | Path) -> tuple[float, Iterator[np.ndarray]]:
         finally:
             cap.release()
 
-    return (fps if fps > 0 else 30.0), frames()
+    return (fps if fps > 0 else 30.0), claimed, frames()
 
 
 def annotate(
