@@ -80,12 +80,13 @@ train:
   family: cpu            # the family `negobs train` and `dvc repro` use
   families:
     cpu:                 # small: trains on the synthetic default in minutes on 2 cores
-      input_size: 320    # letterbox 412 px images to 320 x 320
-      batch_size: 16
+      input_size: 256    # letterbox 412 px images to 256 x 256 (320: ~1.6x the compute)
+      batch_size: 8      # small batches: more updates in a short budget
+      val_interval: 2    # validate (AP50 on val, best.pt) every 2 epochs and at the end
       epochs: 300        # upper bound; the time budget below normally ends training first
       optimizer: adamw   # adamw | sgd
-      lr: 0.002
-      final_lr_ratio: 0.05   # cosine decays to lr * this
+      lr: 0.004          # high for a short run from scratch (tuned on the synthetic default)
+      final_lr_ratio: 0.1    # cosine decays to lr * this
       momentum: 0.937        # AdamW beta1 / SGD momentum
       weight_decay: 0.0005
       warmup_epochs: 1

@@ -18,6 +18,9 @@ for _var, _value in {
     "ITERATIVE_DO_NOT_TRACK": "1",
     "YOLO_OFFLINE": "True",
     "YOLO_AUTOINSTALL": "0",
+    # OpenMP threads sleep instead of spinning while waiting: much faster training on a
+    # machine whose cores are shared with other work
+    "OMP_WAIT_POLICY": "PASSIVE",
 }.items():
     os.environ.setdefault(_var, _value)
 

@@ -13,7 +13,8 @@ def evaluate_cmd(
     checkpoint: Path = typer.Option(None, "--checkpoint", "-c", help="A checkpoint file."),
     data_root: Path = typer.Option(Path("."), "--data-root",
                                    help="Folder holding data/splits, data/images, labels/."),
-    split: Path = typer.Option(None, "--split", help="Split list (default <data-root>/data/splits/val.txt)."),
+    split: Path = typer.Option(None, "--split",
+                               help="Split list (default <data-root>/data/splits/val.txt)."),
     out: Path = typer.Option(None, "--out", "-o", help="Output folder (default eval/<model>)."),
     params: Path = typer.Option(Path("params.yaml"), "--params", help="The params file."),
     device: str = typer.Option(None, "--device", help="cpu or cuda (default cuda if present)."),
@@ -36,9 +37,10 @@ def evaluate_cmd(
 def compare_cmd(
     eval_dir: Path = typer.Option(Path("eval"), "--eval-dir",
                                   help="Folder with <model>/metrics.json (and bench.json)."),
-    bench: Path = typer.Option(None, "--bench", help="negobs bench report (default <eval-dir>/bench.json)."),
+    bench: Path = typer.Option(None, "--bench",
+                               help="negobs bench report (default <eval-dir>/bench.json)."),
     out: Path = typer.Option(None, "--out", "-o",
-                             help="Output stem: writes .md, .csv, .json (default <eval-dir>/compare)."),
+                             help="Output stem for .md, .csv, .json (default <eval-dir>/compare)."),
     models: str = typer.Option("tinyyolo,resnet,densenet", "--models",
                                help="Comma-separated models to include."),
 ) -> None:

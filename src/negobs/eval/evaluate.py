@@ -127,7 +127,8 @@ def evaluate(
     }
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(out / "metrics.json", result)
-    curves = {f"{name} IoU {t:.2f}": precision_recall_curve(gt, preds, t) for t in (0.5, 0.7)}
+    curves = {f"{name}, AP{round(t * 100)}": precision_recall_curve(gt, preds, t)
+              for t in (0.5, 0.7)}
     plot_pr_curve(curves, out / "pr_curve.png", title=f"{name}: {split.name}")
     image_ids = _coco_image_ids(split, [s.annotation.image for s in samples])
     atomic_write_json(out / "predictions.json", to_coco_results(preds, image_ids))
