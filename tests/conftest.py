@@ -17,7 +17,7 @@ for _var, _value in {
     os.environ.setdefault(_var, _value)
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = REPO.parent / "shared"
+SHARED = Path(os.environ.get("NEGOBS_SHARED", REPO.parent / "shared"))
 REAL_PHOTOS = SHARED / "datasets" / "chitholian-potholes-665"
 
 

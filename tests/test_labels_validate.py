@@ -252,7 +252,7 @@ def test_build_stage_writes_report_and_outputs(tmp_path, monkeypatch):
     assert main(args) == 3
 
 
-REAL = Path("/work/shared/datasets/chitholian-potholes-665")
+from conftest import REAL_PHOTOS as REAL  # noqa: E402
 
 
 @pytest.mark.skipif(not REAL.is_dir(), reason="real pothole dataset not present")

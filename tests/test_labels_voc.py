@@ -5,7 +5,6 @@ from __future__ import annotations
 import builtins
 import io
 import os
-from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
@@ -241,7 +240,7 @@ def test_never_raises_on_arbitrary_bytes(data):
     assert (root is None) == bool(problems)
 
 
-REAL = Path("/work/shared/datasets/chitholian-potholes-665")
+from conftest import REAL_PHOTOS as REAL  # noqa: E402
 
 
 @pytest.mark.skipif(not REAL.is_dir(), reason="real pothole dataset not present")
