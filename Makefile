@@ -20,12 +20,13 @@ export MPLBACKEND := Agg
 # dvc.yaml stages call `negobs`: use the project's own.
 export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 
-.PHONY: help install demo test test-slow bench lint clean-outputs
+.PHONY: help install demo test test-slow bench bench-real lint
 
 help:
 	@echo "make demo   - set up .venv and run the whole pipeline (dvc repro) on synthetic data"
 	@echo "make test   - set up .venv and run the fast test suite"
 	@echo "make bench  - run the benchmarks (speed goals, ratios against baselines)"
+	@echo "make bench-real DATASET=DIR - train+evaluate the cpu family on a real photo folder"
 	@echo "make test-slow - run the slow tests"
 	@echo "make lint   - ruff"
 
@@ -50,6 +51,10 @@ test-slow: install
 
 bench: install
 	@bash scripts/bench.sh
+
+bench-real: install
+	@test -n "$(DATASET)" || { echo "usage: make bench-real DATASET=path/to/photos [MINUTES=8]"; exit 2; }
+	$(BIN)/python benchmarks/bench_real_photos.py "$(DATASET)" --minutes $(or $(MINUTES),8)
 
 lint: install
 	$(BIN)/ruff check src tests benchmarks
