@@ -34,19 +34,10 @@ def _read_bag(path: Path, frame: int):
     import numpy as np
 
     from negobs.geometry.imu import imu_from_accel
-    from negobs.localize.camera import Intrinsics
+    from negobs.localize.frames import open_recording, recording_intrinsics
 
-    if not path.is_file():
-        raise InputError("no such .bag file", path=path)
-    pipeline, config = rs.pipeline(), rs.config()
-    rs.config.enable_device_from_file(config, str(path), repeat_playback=False)
-    try:
-        profile = pipeline.start(config)
-    except RuntimeError as exc:
-        raise InputError(f"cannot play the recording: {exc}", path=path) from None
-    try:
-        profile.get_device().as_playback().set_real_time(False)
-        scale = profile.get_device().first_depth_sensor().get_depth_scale()
+    with open_recording(rs, path) as (pipeline, device):
+        scale = device.first_depth_sensor().get_depth_scale()
         accel, seen = None, -1
         while True:
             ok, frames = pipeline.try_wait_for_frames(2000)
@@ -62,13 +53,8 @@ def _read_bag(path: Path, frame: int):
             seen += 1
             if seen < frame or accel is None:
                 continue
-            i = depth.profile.as_video_stream_profile().intrinsics
-            intr = Intrinsics(i.width, i.height, i.fx, i.fy, i.ppx, i.ppy, str(i.model),
-                              tuple(i.coeffs), scale)
             depth_m = np.asanyarray(depth.get_data()).astype(np.float64) * scale
-            return depth_m, intr, imu_from_accel(accel)
-    finally:
-        pipeline.stop()
+            return depth_m, recording_intrinsics(depth, scale), imu_from_accel(accel)
 
 
 def _inputs(depth: Path, intrinsics: Path | None, pitch: float | None, roll: float,
