@@ -158,14 +158,52 @@ def fit_plane_trimmed(points: np.ndarray, support: int | None = None,
     return plane, np.abs(plane.signed_distance(points)) <= 3 * sigma
 
 
+def ransac_plane(points: np.ndarray, threshold: float, iterations: int, seed: int
+                 ) -> tuple[np.ndarray, float, np.ndarray]:
+    """The plane ``n . p = d`` with the most inliers among ``iterations`` random triplets.
+
+    Deterministic for a given ``seed`` (Open3D's ``segment_plane`` is not reproducible between
+    calls even when seeded, which made safety verdicts change from run to run).
+    Returns ``(unit normal, d, inlier indices)``.
+    """
+    rng = np.random.default_rng(seed)
+    tri = rng.integers(0, len(points), size=(iterations, 3))  # repeats: degenerate, dropped
+    a, b, c = points[tri[:, 0]], points[tri[:, 1]], points[tri[:, 2]]
+    normals = np.cross(b - a, c - a)
+    norm = np.linalg.norm(normals, axis=1)
+    ok = norm > 1e-12
+    normals, a = normals[ok] / norm[ok, None], a[ok]
+    if len(normals) == 0:
+        return np.array([0.0, 0.0, 1.0]), 0.0, np.zeros(0, dtype=np.int64)
+    offsets = np.einsum("ij,ij->i", normals, a)
+    counts = np.concatenate([
+        (np.abs(points @ normals[i:i + 64].T - offsets[i:i + 64]) <= threshold).sum(axis=0)
+        for i in range(0, len(normals), 64)  # bounded memory: 64 candidates at a time
+    ])
+    # locally optimised RANSAC: refit the best few candidates on their inliers, keep the best
+    best_n, best_d, best_in = normals[0], float(offsets[0]), np.zeros(0, dtype=np.int64)
+    for k in np.argsort(-counts, kind="stable")[:3]:
+        n, d = normals[k], float(offsets[k])
+        inl = np.flatnonzero(np.abs(points @ n - d) <= threshold)
+        for _ in range(3):
+            if len(inl) < 3:
+                break
+            centre = points[inl].mean(axis=0)
+            n = np.linalg.svd(points[inl] - centre, full_matrices=False)[2][-1]
+            d = float(n @ centre)
+            inl = np.flatnonzero(np.abs(points @ n - d) <= threshold)
+        if len(inl) > len(best_in):
+            best_n, best_d, best_in = n, d, inl
+    return best_n, best_d, best_in
+
+
 def segment_planes(pcd, params: PlaneParams) -> list[Plane]:
-    """Repeated RANSAC (Open3D ``segment_plane``): the largest planes, largest first.
+    """Repeated RANSAC (:func:`ransac_plane`, seeded): the largest planes, largest first.
 
     Inliers must also have a normal within ``normal_max_deg`` of the plane's (the thesis's
     normal-plane model); each plane is refitted by least squares on those inliers.
     Planes steeper than 60 deg (walls) are kept out of the list but their points removed.
     """
-    import open3d as o3d
 
     pts = np.asarray(pcd.points)
     nrm = np.asarray(pcd.normals) if pcd.has_normals() else None
@@ -175,16 +213,10 @@ def segment_planes(pcd, params: PlaneParams) -> list[Plane]:
     for _ in range(params.max_planes * 2):
         if len(planes) >= params.max_planes or len(remaining) < max(3, params.min_plane_points):
             break
-        sub = to_o3d(pts[remaining])
-        o3d.utility.random.seed(int(params.seed) + len(planes))  # reproducible runs
-        model, inl = sub.segment_plane(
-            params.ransac_threshold_m, 3, params.ransac_iterations
-        )
-        inl = np.asarray(inl, dtype=np.int64)
+        n, _, inl = ransac_plane(pts[remaining], params.ransac_threshold_m,
+                                 params.ransac_iterations, int(params.seed) + len(planes))
         if len(inl) < params.min_plane_points:
             break
-        n = np.asarray(model[:3], dtype=np.float64)
-        n = n / np.linalg.norm(n)
         idx = remaining[inl]
         if nrm is not None:
             agree = np.abs(nrm[idx] @ n) >= cos_max
