@@ -4,9 +4,9 @@ stages:
   synth:
     cmd: negobs synth photos --out data/synthetic
     deps:
-      - src/negobs/data/synth.py
-      - src/negobs/data/render.py
-      - src/negobs/data/synth_cli.py
+      - src/negobs/synth/photos.py
+      - src/negobs/synth/render.py
+      - src/negobs/synth/cli.py
     params:
       - seed
       - synth
@@ -156,8 +156,8 @@ stages:
         - data/images
         - labels/yolo
         - src/negobs/eval/evaluate.py
-        - src/negobs/eval/predict.py
-        - src/negobs/eval/metrics.py
+        - src/negobs/training/predict.py
+        - src/negobs/metrics.py
       params:
         - evaluate
       outs:
@@ -218,7 +218,7 @@ stages:
       - data/splits/val.txt
       - data/images
       - labels/yolo
-      - src/negobs/eval/bench.py
+      - src/negobs/runtime/bench.py
       - src/negobs/export/quantize.py
       - src/negobs/runtime
     params:
@@ -241,7 +241,7 @@ stages:
     deps:
       - export/tinyyolo.onnx
       - src/negobs/localize
-      - src/negobs/data/render.py
+      - src/negobs/synth/render.py
       - src/negobs/runtime
       - src/negobs/reference/table_4_3_pothole_localisation.csv
     params:
@@ -271,8 +271,8 @@ stages:
       && negobs geometry reproduce --json eval/geometry/reproduce.json
     deps:
       - src/negobs/geometry
-      - src/negobs/localize/camera.py
-      - src/negobs/localize/depth_noise.py
+      - src/negobs/camera
+      - src/negobs/synth/depth_noise.py
       - src/negobs/reference/table_5_1_incline_lab.csv
       - src/negobs/reference/table_5_2_incline_outdoor.csv
       - src/negobs/reference/table_6_1_curb_edge.csv

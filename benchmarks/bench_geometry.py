@@ -22,8 +22,8 @@ GOAL_FPS = 15.0
 
 
 def _frames(n: int):
-    from negobs.geometry.scenes import edge_scene, ramp_scene, render
-    from negobs.localize.camera import d435i_depth_intrinsics
+    from negobs.camera.intrinsics import d435i_depth_intrinsics
+    from negobs.synth.depth_scenes import edge_scene, ramp_scene, render
 
     intr = d435i_depth_intrinsics(848, 480)
     rng = np.random.default_rng(0)

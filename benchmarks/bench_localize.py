@@ -1,6 +1,6 @@
 """Benchmark: localising one detection (goal: <= 1 ms) and detect + localize frames per second.
 
-On synthetic 640x480 RGB-D scenes (``negobs.localize.scenes``), times
+On synthetic 640x480 RGB-D scenes (``negobs.synth.rgbd``), times
 
 * ``localize_detection``: A-E windows, medians, deprojection, decision for one box (the goal);
 * a naive baseline in the same process: deproject the whole frame (``depth_to_points``) and
@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from negobs.localize.camera import depth_to_points
+from negobs.camera.intrinsics import depth_to_points
 from negobs.localize.points import LocalizeConfig, localize_detection, localize_frame, point_pixels
-from negobs.localize.scenes import SceneConfig, make_scene
+from negobs.synth.rgbd import SceneConfig, make_scene
 
 GOAL_MS_PER_DETECTION = 1.0
 

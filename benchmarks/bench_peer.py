@@ -5,7 +5,7 @@ downloaded), trained fully offline on CPU on the same train split for the same w
 budget as our tinyyolo (``train.families.<family>.models.tinyyolo.time_budget_minutes`` in
 params.yaml, or ``--minutes``), exported to ONNX at the same input size, and then both
 models are measured in this one run: AP50 on the same validation split with the same
-letterbox, NMS (IoU 0.45) and AP code (:func:`negobs.eval.metrics.average_precision`), and
+letterbox, NMS (IoU 0.45) and AP code (:func:`negobs.metrics.average_precision`), and
 onnxruntime CPU throughput at batch 1 with the same threads.
 
 Needs the optional extra ``peer`` (``pip install -e '.[peer]'``, i.e.
@@ -63,7 +63,7 @@ def _budget_minutes(family: str | None) -> float:
 def _ultralytics_dataset(work: Path, train: Path, val: Path,
                          root: Path) -> tuple[Path, list[str]]:
     """An Ultralytics layout (images/{train,val} links, labels from labels/yolo) in ``work``."""
-    from negobs.training.dataset import class_names, label_path, read_split
+    from negobs.dataset import class_names, label_path, read_split
 
     names = class_names(root)
     for split, lst in (("train", train), ("val", val)):
@@ -136,9 +136,9 @@ class PeerOnnx:
 
 
 def _ap50(detect, val: Path, root: Path, num_classes: int) -> float:
-    from negobs.eval.metrics import average_precision
+    from negobs.dataset import read_annotation, read_split
+    from negobs.metrics import average_precision
     from negobs.runtime.media import read_image_rgb
-    from negobs.training.dataset import read_annotation, read_split
 
     gt, preds = [], []
     for path in read_split(val, root):
@@ -179,8 +179,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"bench_peer: skipped - {need} not found (run `dvc repro export` first)")
             return 0
 
-    from negobs.eval.bench import sample_image, time_calls
     from negobs.io import atomic_write_json
+    from negobs.runtime.bench import sample_image, time_calls
     from negobs.runtime.detector import OnnxDetector
 
     ours = OnnxDetector(args.ours, threads=args.threads)

@@ -52,7 +52,9 @@ def main(argv: list[str] | None = None) -> int:
 
     import torch
 
-    from negobs.eval.bench import (
+    from negobs.export.quantize import quantize_model
+    from negobs.params import section
+    from negobs.runtime.bench import (
         bench_model,
         environment,
         frames_per_metre_table,
@@ -60,8 +62,6 @@ def main(argv: list[str] | None = None) -> int:
         sample_image,
         time_calls,
     )
-    from negobs.export.quantize import quantize_model
-    from negobs.params import section
     from negobs.runtime.detector import OnnxDetector
 
     family = args.family or section("train").get("family", "cpu")

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from negobs.cli import main
-from negobs.eval.bench import MPH_TO_MS, frames_per_metre_table, time_calls
+from negobs.runtime.bench import MPH_TO_MS, frames_per_metre_table, time_calls
 from negobs.runtime.detector import OnnxDetector
 from test_export_toy import export_toy, random_images
 

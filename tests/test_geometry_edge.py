@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
+from negobs.camera.intrinsics import d435i_depth_intrinsics
 from negobs.geometry.config import CloudParams, EdgeParams, PlaneParams
 from negobs.geometry.edge import assess_edge, min_safe_distance
 from negobs.geometry.imu import ImuReading
 from negobs.geometry.incline import CANNOT_ASSESS, NOT_TRAVERSABLE, TRAVERSABLE
-from negobs.geometry.scenes import edge_polygons, raycast_depth
-from negobs.localize.camera import d435i_depth_intrinsics
+from negobs.synth.depth_scenes import edge_polygons, raycast_depth
 
 INTR = d435i_depth_intrinsics(212, 120)
 PARAMS = EdgeParams(cloud=CloudParams(pixel_stride=1), planes=PlaneParams(max_planes=6),

@@ -8,6 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from negobs.camera.intrinsics import d435i_depth_intrinsics
 from negobs.errors import InputError
 from negobs.geometry.config import CloudParams, InclineParams, gradient_to_deg, incline_params
 from negobs.geometry.imu import ImuReading
@@ -18,7 +19,8 @@ from negobs.geometry.incline import (
     assess_incline,
     decide_incline,
 )
-from negobs.geometry.scenes import (
+from negobs.synth.depth_noise import apply_d435i_noise
+from negobs.synth.depth_scenes import (
     Scene,
     SceneTruth,
     edge_polygons,
@@ -26,8 +28,6 @@ from negobs.geometry.scenes import (
     raycast_depth,
     render,
 )
-from negobs.localize.camera import d435i_depth_intrinsics
-from negobs.localize.depth_noise import apply_d435i_noise
 
 INTR = d435i_depth_intrinsics(212, 120)
 PARAMS = InclineParams(cloud=CloudParams(pixel_stride=1))
@@ -135,7 +135,7 @@ def test_a_slope_detached_from_the_chairs_ground_is_not_the_ramp() -> None:
     # the chair cannot drive onto it, so it must not be assessed as "the ramp"
     import math as m
 
-    from negobs.geometry.scenes import _quad
+    from negobs.synth.depth_scenes import _quad
 
     t = m.tan(m.radians(5.0))
     polys = [_quad(-2.0, -0.53, 1.2, -0.53, -8, 8),

@@ -8,8 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from negobs.errors import InputError
-from negobs.localize.camera import (
+from negobs.camera.intrinsics import (
     MODELS,
     Intrinsics,
     d435i_color_intrinsics,
@@ -20,6 +19,7 @@ from negobs.localize.camera import (
     load_intrinsics,
     project_point_to_pixel,
 )
+from negobs.errors import InputError
 
 COEFFS = {
     "none": (0.0,) * 5,

@@ -12,11 +12,11 @@ import cv2
 import numpy as np
 import pytest
 
+from negobs.camera.intrinsics import d435i_color_intrinsics, pixel_rays
 from negobs.cli import main
-from negobs.localize.camera import d435i_color_intrinsics, pixel_rays
 from negobs.localize.evaluate import evaluate_scenes
 from negobs.localize.points import LocalizeConfig
-from negobs.localize.scenes import SceneConfig, cast_depth, write_scenes
+from negobs.synth.rgbd import SceneConfig, cast_depth, write_scenes
 
 
 @pytest.fixture(scope="module")
@@ -203,8 +203,8 @@ def test_usage_errors(scenes: Path, tmp_path: Path) -> None:
 
 
 def test_bag_without_pyrealsense2_is_a_clear_error(tmp_path: Path, monkeypatch) -> None:
+    from negobs.camera.frames import read_bag_frames
     from negobs.errors import InputError
-    from negobs.localize.frames import read_bag_frames
 
     monkeypatch.setitem(sys.modules, "pyrealsense2", None)  # as if not installed
     with pytest.raises(InputError, match="needs pyrealsense2"):

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from negobs.camera.intrinsics import Intrinsics, deproject_pixel_to_point
 from negobs.errors import InputError
-from negobs.localize.camera import Intrinsics, deproject_pixel_to_point
 from negobs.localize.evaluate import decision_case
 from negobs.localize.points import (
     LocalizeConfig,

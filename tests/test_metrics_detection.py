@@ -7,7 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from negobs.eval.metrics import (
+from negobs.labels.types import Annotation, Box
+from negobs.metrics import (
     COCO_IOU_THRESHOLDS,
     average_precision,
     coco_ap,
@@ -17,7 +18,6 @@ from negobs.eval.metrics import (
     precision_recall_curve,
     to_coco_results,
 )
-from negobs.labels.types import Annotation, Box
 
 NAMES = ["pothole"]
 

@@ -120,8 +120,7 @@ import sys
 import numpy as np
 from negobs.runtime.detector import OnnxDetector
 from negobs.runtime.media import read_image_rgb
-from negobs.runtime import detect, cli, letterbox, postprocess, metadata  # noqa: F401
-from negobs.eval import bench  # noqa: F401
+from negobs.runtime import bench, detect, cli, letterbox, postprocess, metadata  # noqa: F401
 det = OnnxDetector({str(path)!r})
 found = det.detect(read_image_rgb({str(img_path)!r}), 0.5)
 assert found.ndim == 2 and found.shape[1] == 6 and len(found) > 0, found.shape

@@ -13,9 +13,10 @@ from PIL import Image, ImageOps
 
 from negobs import imageio
 from negobs.cli import main
-from negobs.data import render, synth
 from negobs.errors import InputError
 from negobs.io import sha256_file
+from negobs.synth import photos as synth
+from negobs.synth import render
 
 SMALL = {
     "count": 10, "size": [640, 480], "work_size": [320, 240], "background_fraction": 0.15,

@@ -1,7 +1,7 @@
 """``negobs evaluate``: a trained checkpoint on the validation split.
 
 Decode + score + NMS (:func:`negobs.runtime.postprocess.select_detections`), boxes mapped back
-to original pixels through the letterbox, then :func:`negobs.eval.metrics.evaluate_detections`:
+to original pixels through the letterbox, then :func:`negobs.metrics.evaluate_detections`:
 COCO AP@[.5:.95], AP50 and AP70 (pycocotools) and Darknet-style TP/FP/FN/precision/recall/F1
 at IoU 0.70 (the thesis's threshold) and confidence 0.25 (Darknet's ``detector map``) and 0.60
 (the thesis's candidate threshold). Writes ``metrics.json``, ``pr_curve.png`` and
@@ -71,15 +71,15 @@ def evaluate(
     """Evaluate ``checkpoint`` on ``split``; returns (and writes) the metrics."""
     import torch
 
-    from negobs.eval.metrics import (
+    from negobs.metrics import (
         evaluate_detections,
         plot_pr_curve,
         precision_recall_curve,
         to_coco_results,
     )
-    from negobs.eval.predict import predict_samples
     from negobs.training.checkpoint import load_checkpoint
     from negobs.training.dataset import load_samples
+    from negobs.training.predict import predict_samples
     from negobs.training.train import training_threads
 
     cfg = {**DEFAULTS, **(params or {})}

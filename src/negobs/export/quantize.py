@@ -43,7 +43,7 @@ class _Calibration:
 
 
 def _split_images(split: Path, root: Path, limit: int) -> list[Path]:
-    from negobs.training.dataset import read_split
+    from negobs.dataset import read_split
 
     paths = read_split(split, root)
     if limit > 0 and len(paths) > limit:
@@ -156,10 +156,10 @@ def evaluate_ap50(
     model: str | Path, split: str | Path, root: str | Path = ".", *, threads: int = 0
 ) -> dict[str, Any]:
     """AP50 (COCO 101-point) of an exported model on a split, through the runtime."""
-    from negobs.eval.metrics import average_precision
+    from negobs.dataset import read_annotation, read_split
+    from negobs.metrics import average_precision
     from negobs.runtime.detector import OnnxDetector
     from negobs.runtime.media import read_image_rgb
-    from negobs.training.dataset import read_annotation, read_split
 
     det = OnnxDetector(model, threads=threads)
     gt, preds = [], []
@@ -186,7 +186,7 @@ def quantize_and_compare(
     seconds: float = 2.0,
 ) -> dict[str, Any]:
     """Quantise, then AP50 and latency of both models measured in this one run."""
-    from negobs.eval.bench import bench_model
+    from negobs.runtime.bench import bench_model
     from negobs.runtime.media import read_image_rgb
 
     model, out, root = Path(model), Path(out), Path(root)

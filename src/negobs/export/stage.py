@@ -41,7 +41,7 @@ def _load(checkpoint: Path):
 
 def validation_images(split_file: Path, root: Path, limit: int = 0) -> list[Path]:
     """The image paths of a split list (the first ``limit`` when > 0)."""
-    from negobs.training.dataset import read_split
+    from negobs.dataset import read_split
 
     paths = read_split(split_file, root)
     return paths[:limit] if limit > 0 else paths

@@ -1,7 +1,7 @@
 """CLI commands of the `geometry` stage (registered by negobs.cli).
 
-``negobs incline``, ``negobs edge``, ``negobs geometry evaluate|reproduce`` and
-``negobs synth geometry``. Heavy imports (open3d, matplotlib) happen inside the commands.
+``negobs incline``, ``negobs edge``, ``negobs geometry evaluate|reproduce``.
+Heavy imports (open3d, matplotlib) happen inside the commands.
 """
 
 from __future__ import annotations
@@ -33,8 +33,8 @@ def _read_bag(path: Path, frame: int):
         ) from None
     import numpy as np
 
+    from negobs.camera.frames import open_recording, recording_intrinsics
     from negobs.geometry.imu import imu_from_accel
-    from negobs.localize.frames import open_recording, recording_intrinsics
 
     with open_recording(rs, path) as (pipeline, device):
         scale = device.first_depth_sensor().get_depth_scale()
@@ -59,9 +59,9 @@ def _read_bag(path: Path, frame: int):
 
 def _inputs(depth: Path, intrinsics: Path | None, pitch: float | None, roll: float,
             yaw: float, frame: int):
+    from negobs.camera.frames import load_depth
+    from negobs.camera.intrinsics import load_intrinsics
     from negobs.geometry.imu import ImuReading
-    from negobs.localize.camera import load_intrinsics
-    from negobs.localize.frames import load_depth
 
     if depth.suffix.lower() == ".bag":
         return _read_bag(depth, frame)
@@ -220,35 +220,8 @@ def reproduce_cmd(
     _write_json(json_out, figures_json(figures))
 
 
-def synth_geometry_cmd(
-    out: Path = typer.Option(Path("data/geometry"), "--out", help="output folder (replaced)"),
-    seed: int = typer.Option(None, "--seed", help="random seed (default: params.yaml seed)"),
-    params_file: Path = typer.Option(Path("params.yaml"), "--params", help="params file"),
-    width: int = typer.Option(848, "--width", help="depth frame width (px)"),
-    height: int = typer.Option(480, "--height", help="depth frame height (px)"),
-) -> None:
-    """Synthetic depth scenes with exact truth: ramps, curbs and stair tops (D435i noise)."""
-    from negobs.geometry.scenes import evaluation_scenes, write_scenes
-    from negobs.io import atomic_dir
-    from negobs.localize.camera import d435i_depth_intrinsics
-    from negobs.params import load_params
-
-    all_params = load_params(params_file)
-    cfg = (all_params.get("geometry") or {}).get("scenes") or {}
-    if not isinstance(cfg, dict):
-        raise InputError("must be a mapping", path=params_file, field="geometry.scenes")
-    seed = int(all_params.get("seed", 0)) if seed is None else seed
-    intr = d435i_depth_intrinsics(width, height)
-    scenes = evaluation_scenes(seed, n_widths=int(cfg.get("widths_per_angle", 3)),
-                               edge_step_m=float(cfg.get("edge_step_m", 0.1)), intr=intr)
-    with atomic_dir(out) as tmp:
-        summary = write_scenes(tmp, scenes, intr, seed)
-    typer.echo(f"wrote {summary['count']} scenes to {out}")
-
-
 def register(app: typer.Typer, synth: typer.Typer) -> None:
-    """Add this stage's commands to the root app (and to `negobs synth`)."""
+    """Add this stage's commands to the root app."""
     app.command("incline")(incline_cmd)
     app.command("edge")(edge_cmd)
     app.add_typer(geometry_app, name="geometry")
-    synth.command("geometry")(synth_geometry_cmd)

@@ -1,6 +1,6 @@
 """Depth frame -> level point cloud, and the Open3D operations on it.
 
-The pipeline of chapters 5 and 6: deproject (``negobs.localize.camera``), level with the
+The pipeline of chapters 5 and 6: deproject (``negobs.camera.intrinsics``), level with the
 IMU (``negobs.geometry.imu``), passthrough crop, voxel downsampling, statistical outlier
 removal (after downsampling, so the k-NN search stays cheap), normals, RANSAC planes.
 Missing depth (0 or NaN) is never a point.
@@ -14,10 +14,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from negobs.camera.intrinsics import Intrinsics, pixel_rays
 from negobs.errors import InputError
 from negobs.geometry.config import CloudParams, PlaneParams
 from negobs.geometry.imu import ImuReading, camera_to_level
-from negobs.localize.camera import Intrinsics, pixel_rays
 
 
 @functools.lru_cache(maxsize=8)

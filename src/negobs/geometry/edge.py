@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from negobs.camera.intrinsics import Intrinsics
 from negobs.geometry.cloud import (
     cached_rays,
     depth_to_level_cloud,
@@ -36,7 +37,6 @@ from negobs.geometry.cloud import (
 from negobs.geometry.config import EdgeParams
 from negobs.geometry.imu import ImuReading
 from negobs.geometry.incline import CANNOT_ASSESS, NOT_TRAVERSABLE, TRAVERSABLE
-from negobs.localize.camera import Intrinsics
 
 
 def min_safe_distance(camera_height_m: float, tilt_deg: float) -> float:

@@ -10,25 +10,39 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from negobs.camera.frames import load_depth
+from negobs.camera.intrinsics import load_intrinsics
 from negobs.errors import InputError
 from negobs.geometry.config import EdgeParams, InclineParams
 from negobs.geometry.edge import assess_edge
 from negobs.geometry.imu import ImuReading
 from negobs.geometry.incline import TRAVERSABLE, assess_incline
-from negobs.geometry.scenes import read_scene_index
-from negobs.localize.camera import load_intrinsics
-from negobs.localize.frames import load_depth
 
 ANGLE_TOL_DEG = 0.5
 WIDTH_TOL_M = 0.10
 EDGE_OVERSHOOT_TOL_M = 0.02
 
+
+
+def read_scene_index(folder: Path) -> dict[str, Any]:
+    """``scenes.json`` of a scene folder (InputError if missing or malformed)."""
+    path = Path(folder) / "scenes.json"
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError("no scenes.json: run `negobs synth geometry` first", path=path) from None
+    except (OSError, json.JSONDecodeError) as exc:
+        raise InputError(f"unreadable scene index: {exc}", path=path) from None
+    if not isinstance(data, dict) or not isinstance(data.get("scenes"), list):
+        raise InputError("scene index must hold a 'scenes' list", path=path)
+    return data
 
 def _pct(values: list[float]) -> dict[str, float | None]:
     if not values:

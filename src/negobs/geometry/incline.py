@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from negobs.camera.intrinsics import Intrinsics
 from negobs.geometry.cloud import (
     LevelCloud,
     Plane,
@@ -37,7 +38,6 @@ from negobs.geometry.cloud import (
 )
 from negobs.geometry.config import InclineParams
 from negobs.geometry.imu import ImuReading, pre_inclination_deg
-from negobs.localize.camera import Intrinsics
 
 TRAVERSABLE = "traversable"
 NOT_TRAVERSABLE = "not_traversable"

@@ -1,7 +1,7 @@
 """CLI commands of the `localize` stage (registered by negobs.cli).
 
 ``negobs localize`` (one frame or a .bag), ``negobs localize evaluate``,
-``negobs localize reproduce`` and ``negobs synth rgbd``. Library modules are imported inside
+``negobs localize reproduce``. Library modules are imported inside
 the commands; nothing here imports torch.
 """
 
@@ -220,30 +220,6 @@ def reproduce_cmd(
         typer.echo(f"-> {json_out}")
 
 
-def synth_rgbd_cmd(
-    out: Path = typer.Option(Path("data/rgbd"), "--out", "-o",
-                             help="Output folder (replaced as a whole)."),
-    count: int = typer.Option(None, "--count", min=1, help="Scenes (localize.synth.count)."),
-    seed: int = typer.Option(None, "--seed", help="Random seed (params.yaml seed)."),
-) -> None:
-    """Synthetic RGB-D pothole scenes with exact truth (colour, aligned depth, labels, truth)."""
-    from negobs.localize.scenes import SceneConfig, write_scenes
-    from negobs.params import load_params
-
-    params = load_params()
-    synth = dict((params.get("localize") or {}).get("synth") or {})
-    if count is not None:
-        synth["count"] = count
-    if seed is not None:
-        synth["seed"] = seed
-    cfg = SceneConfig.from_dict(synth, seed=int(params.get("seed", 0) or 0))
-    cfg_warn = float((params.get("localize") or {}).get("warn_distance_m", 1.0))
-    index = write_scenes(out, cfg, warn_distance_m=cfg_warn)
-    warn = sum(t["warning"] for t in index)
-    typer.echo(f"{len(index)} scenes ({warn} within {cfg_warn} m) -> {out}")
-
-
 def register(app: typer.Typer, synth: typer.Typer) -> None:
-    """Add this stage's commands to the root app (and to `negobs synth`)."""
+    """Add this stage's commands to the root app."""
     app.add_typer(localize_app, name="localize")
-    synth.command("rgbd")(synth_rgbd_cmd)

@@ -21,9 +21,9 @@ from typing import Any
 
 import numpy as np
 
+from negobs.camera.frames import check_frame, load_color, load_depth, read_boxes
+from negobs.camera.intrinsics import Intrinsics, load_intrinsics
 from negobs.errors import InputError
-from negobs.localize.camera import Intrinsics, load_intrinsics
-from negobs.localize.frames import check_frame, load_color, load_depth, read_boxes
 from negobs.localize.points import DECISION_POINTS, POINT_NAMES, LocalizeConfig, localize_frame
 
 #: Thesis column prefixes of Table 4.3 -> our point names.

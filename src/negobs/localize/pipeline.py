@@ -7,9 +7,9 @@ from typing import Any
 
 import numpy as np
 
+from negobs.camera.frames import check_frame, load_color, load_depth, read_boxes
+from negobs.camera.intrinsics import load_intrinsics
 from negobs.errors import UsageError
-from negobs.localize.camera import load_intrinsics
-from negobs.localize.frames import check_frame, load_color, load_depth, read_boxes
 from negobs.localize.points import LocalizeConfig, localize_frame
 
 
@@ -49,7 +49,7 @@ def localize_bag(
     max_frames: int | None = None,
 ) -> dict[str, Any]:
     """Localise every frame of a RealSense ``.bag`` (needs pyrealsense2), in order."""
-    from negobs.localize.frames import read_bag_frames
+    from negobs.camera.frames import read_bag_frames
     from negobs.runtime.detector import OnnxDetector
 
     detector = OnnxDetector(model)

@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from negobs.camera.intrinsics import Intrinsics, deproject_pixels
 from negobs.errors import InputError
-from negobs.localize.camera import Intrinsics, deproject_pixels
 
 POINT_NAMES = ("A", "B", "C", "D", "E")
 DECISION_POINTS = ("B", "C", "D")

@@ -60,9 +60,9 @@ def bench_cmd(
 ) -> None:
     """Latency p50/p95 and FPS at batch 1 on CPU, and the frames-per-metre table (Eq. 4.6)."""
     from negobs.errors import InputError
-    from negobs.eval.bench import DEFAULTS, bench_models, markdown
     from negobs.io import atomic_write_json, atomic_write_text
     from negobs.params import section
+    from negobs.runtime.bench import DEFAULTS, bench_models, markdown
 
     p = {**DEFAULTS, **{k: v for k, v in section("bench").items() if k in DEFAULTS}}
     if threads is not None:

@@ -1,7 +1,7 @@
 """The training loop shared by the three detectors (``negobs train --model NAME``).
 
 AdamW or SGD, linear warm-up then cosine decay, EMA weights, per-epoch validation AP
-(:func:`negobs.eval.metrics.average_precision` on the EMA model), best (EMA) and last
+(:func:`negobs.metrics.average_precision` on the EMA model), best (EMA) and last
 checkpoints, resume, deterministic seeds, early stopping, a time budget, dvclive logging and
 DistributedDataParallel under ``torchrun``.
 
@@ -203,8 +203,8 @@ def _device(requested: str | None) -> str:
 def validation_metrics(model: torch.nn.Module, samples: list, cfg: dict[str, Any],
                        device: str) -> dict[str, float]:
     """Validation AP50 and AP70 (COCO 101-point) of ``model`` on letterboxed samples."""
-    from negobs.eval.metrics import average_precision
-    from negobs.eval.predict import predict_samples
+    from negobs.metrics import average_precision
+    from negobs.training.predict import predict_samples
 
     preds = predict_samples(model, samples, conf_threshold=float(cfg["conf_threshold_val"]),
                             nms_iou=float(cfg["nms_iou"]), device=device)
@@ -235,16 +235,11 @@ def train(
     progress_bar: bool = True,
 ) -> dict[str, Any]:
     """Train one detector; returns the training summary (also written as ``summary.json``)."""
+    from negobs.dataset import class_names
     from negobs.training.anchors import compute_anchors
     from negobs.training.augment import Augment
     from negobs.training.checkpoint import read_checkpoint, save_checkpoint
-    from negobs.training.dataset import (
-        DetectionDataset,
-        class_names,
-        collate,
-        dataset_version,
-        load_samples,
-    )
+    from negobs.training.dataset import DetectionDataset, collate, dataset_version, load_samples
     from negobs.training.loss import YoloLoss
 
     cfg = model_config(train_params, model_name, family)

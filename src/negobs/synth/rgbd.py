@@ -4,7 +4,7 @@ The world: ground plane ``y = 0`` (x right, y up, z forward), camera at height `
 down by ``tilt``. Each scene has one pothole, a depression below the ground with a random
 outline, at a known place. Depth is ray-cast in the *colour* camera's frame (so it is aligned
 to colour, like librealsense's ``align`` to colour), then made D435i-like by
-:func:`negobs.localize.depth_noise.apply_d435i_noise`. The truth per scene is the exact
+:func:`negobs.synth.depth_noise.apply_d435i_noise`. The truth per scene is the exact
 camera-to-surface distance at each point of interest of the true box (the box a labeller
 would draw around the pothole's visible pixels).
 """
@@ -18,14 +18,14 @@ from typing import Any
 
 import numpy as np
 
-from negobs.localize.camera import (
+from negobs.camera.intrinsics import (
     Intrinsics,
     d435i_color_intrinsics,
     d435i_depth_intrinsics,
     pixel_rays,
 )
-from negobs.localize.depth_noise import apply_d435i_noise
 from negobs.localize.points import DECISION_POINTS, POINT_NAMES, point_pixels
+from negobs.synth.depth_noise import apply_d435i_noise
 
 THESIS_MOUNT = {"height_m": 0.35, "tilt_deg": 35.0}  # ch. 4
 CH5_MOUNT = {"height_m": 0.53, "tilt_deg": 30.0}  # ch. 5-6
@@ -131,13 +131,13 @@ class Pothole:
 def make_road(rng: np.random.Generator, cfg: SceneConfig) -> tuple[np.ndarray, Pothole]:
     """A top-down road texture with one pothole painted in, and the pothole's depression.
 
-    Uses the shared renderer (:mod:`negobs.data.render`): ``road_texture``,
+    Uses the shared renderer (:mod:`negobs.synth.render`): ``road_texture``,
     ``pothole_outline`` and ``paint_pothole``; the depression's depth follows the painted
     outline (smooth walls, flat-ish floor), so colour and depth agree.
     """
     import cv2
 
-    from negobs.data.render import paint_pothole, pothole_outline, road_texture
+    from negobs.synth.render import paint_pothole, pothole_outline, road_texture
 
     px_per_m = 1.0 / _TEX_RES
     cols = int(round((_TEX_X1 - _TEX_X0) * px_per_m))
@@ -231,7 +231,7 @@ def render_color(
     """RGB image (the top-down texture sampled where each ray hits) + the pothole pixel mask."""
     import cv2
 
-    from negobs.data.render import apply_lighting
+    from negobs.synth.render import apply_lighting
 
     col = ((hx - _TEX_X0) / _TEX_RES).astype(np.float32)
     row = ((_TEX_Z1 - hz) / _TEX_RES).astype(np.float32)

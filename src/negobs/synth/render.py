@@ -1,6 +1,6 @@
 """Rendering road photos with potholes: top-down textures in metres, a pinhole ground camera.
 
-The synthetic photo set (``negobs.data.synth``) and the synthetic RGB-D scenes of the
+The synthetic photo set (``negobs.synth.photos``) and the synthetic RGB-D scenes of the
 localisation stage both build on these functions:
 
 * :func:`road_texture` paints a top-down road surface (one texel = ``m_per_px`` metres);

@@ -1,15 +1,14 @@
 """Synthetic depth scenes with exact truth: ramps, curbs and stair tops, ray-cast.
 
 A scene is a set of planar convex polygons in the level frame (X right, Y forward, Z up,
-camera at the origin). Each pixel's ray (``negobs.localize.camera.pixel_rays``, Z = 1 in
+camera at the origin). Each pixel's ray (``negobs.camera.intrinsics.pixel_rays``, Z = 1 in
 the camera frame, so the hit parameter is the depth) is rotated into the level frame by
 the camera's attitude and intersected with every polygon; the nearest hit is the depth.
-D435i-like noise comes from ``negobs.localize.depth_noise``.
+D435i-like noise comes from ``negobs.synth.depth_noise``.
 """
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -17,11 +16,11 @@ from typing import Any
 
 import numpy as np
 
+from negobs.camera.intrinsics import Intrinsics, d435i_depth_intrinsics
 from negobs.errors import InputError
 from negobs.geometry.cloud import cached_rays
 from negobs.geometry.imu import ImuReading, camera_to_level
-from negobs.localize.camera import Intrinsics, d435i_depth_intrinsics
-from negobs.localize.depth_noise import apply_d435i_noise
+from negobs.synth.depth_noise import apply_d435i_noise
 
 FAR_M = 14.0  # extent of the synthetic world
 
@@ -262,17 +261,3 @@ def write_scenes(out: Path, scenes: list[Scene], intr: Intrinsics, seed: int) ->
                "scenes": index}
     atomic_write_json(out / "scenes.json", summary)
     return summary
-
-
-def read_scene_index(folder: Path) -> dict[str, Any]:
-    """``scenes.json`` of a scene folder (InputError if missing or malformed)."""
-    path = Path(folder) / "scenes.json"
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError("no scenes.json: run `negobs synth geometry` first", path=path) from None
-    except (OSError, json.JSONDecodeError) as exc:
-        raise InputError(f"unreadable scene index: {exc}", path=path) from None
-    if not isinstance(data, dict) or not isinstance(data.get("scenes"), list):
-        raise InputError("scene index must hold a 'scenes' list", path=path)
-    return data

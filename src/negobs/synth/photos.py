@@ -1,7 +1,7 @@
 """Synthetic phone photos of roads with potholes, with exact labels (``negobs synth photos``).
 
 Each scene is a top-down road texture in metres with potholes at known ground places
-(:mod:`negobs.data.render`), photographed by a pinhole camera at a random height, tilt and
+(:mod:`negobs.synth.render`), photographed by a pinhole camera at a random height, tilt and
 roll (a ground-plane homography and ``cv2.warpPerspective``). A pothole's box is the bounding
 box of its projected outline, clipped to the frame; potholes less than ``min_visible`` inside
 the frame, or smaller than ``min_box_frac`` of the shorter side, are left unlabelled.
@@ -34,10 +34,10 @@ import cv2
 import numpy as np
 from PIL import Image
 
-from negobs.data import render
 from negobs.errors import InputError, RefusedError
 from negobs.io import atomic_dir
 from negobs.labels.types import DEFAULT_CLASSES, Box
+from negobs.synth import render
 
 # (make, model, focal length in mm, horizontal field of view in degrees)
 PHONES: tuple[tuple[str, str, float, float], ...] = (

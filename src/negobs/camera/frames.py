@@ -12,9 +12,9 @@ from typing import Any
 
 import numpy as np
 
+from negobs.camera.intrinsics import Intrinsics
 from negobs.errors import InputError
 from negobs.imageio import open_untrusted
-from negobs.localize.camera import Intrinsics
 
 
 def load_color(path: str | Path) -> np.ndarray:

@@ -1,0 +1,108 @@
+"""``negobs synth photos|rgbd|geometry``: every synthetic-data generator behind one CLI."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from negobs.errors import InputError
+
+
+def photos_cmd(
+    out: Path = typer.Option(..., "--out", help="Output folder (replaced whole, atomically)."),
+    count: int | None = typer.Option(
+        None, "--count", help="Number of image files (default: synth.count)."),
+    seed: int | None = typer.Option(
+        None, "--seed", help="Random seed (default: synth.seed, else the top-level seed)."),
+    params: Path = typer.Option(Path("params.yaml"), "--params",
+                                help="Params file; its `synth:` section sets the defaults."),
+) -> None:
+    """Generate synthetic phone photos of roads with potholes, labelled in YOLO and VOC."""
+    import time
+
+    from negobs.errors import UsageError
+    from negobs.params import load_params
+    from negobs.synth.photos import SynthConfig, generate_photos
+
+    all_params = load_params(params)
+    section = all_params.get("synth") or {}
+    if not isinstance(section, dict):
+
+        raise InputError("section 'synth' must be a mapping", path=params, field="synth")
+    section = dict(section)
+    if "seed" not in section and isinstance(all_params.get("seed"), int):
+        section["seed"] = all_params["seed"]
+    if count is not None:
+        if count < 1:
+            raise UsageError(f"--count must be at least 1 (got {count})")
+        section["count"] = count
+    if seed is not None:
+        section["seed"] = seed
+    cfg = SynthConfig.from_params(section, source=str(params))
+    start = time.perf_counter()
+    summary = generate_photos(out, cfg)
+    images = summary["images"]
+    kinds = {k: sum(r["kind"] == k for r in images)
+             for k in ("original", "exact_duplicate", "reencoded", "reshot")}
+    n_boxes = sum(r["n_potholes"] for r in images)
+    typer.echo(
+        f"wrote {len(images)} photos ({', '.join(f'{v} {k}' for k, v in kinds.items())}) "
+        f"with {n_boxes} pothole boxes to {out} in {time.perf_counter() - start:.1f} s"
+    )
+
+
+def synth_rgbd_cmd(
+    out: Path = typer.Option(Path("data/rgbd"), "--out", "-o",
+                             help="Output folder (replaced as a whole)."),
+    count: int = typer.Option(None, "--count", min=1, help="Scenes (localize.synth.count)."),
+    seed: int = typer.Option(None, "--seed", help="Random seed (params.yaml seed)."),
+) -> None:
+    """Synthetic RGB-D pothole scenes with exact truth (colour, aligned depth, labels, truth)."""
+    from negobs.params import load_params
+    from negobs.synth.rgbd import SceneConfig, write_scenes
+
+    params = load_params()
+    synth = dict((params.get("localize") or {}).get("synth") or {})
+    if count is not None:
+        synth["count"] = count
+    if seed is not None:
+        synth["seed"] = seed
+    cfg = SceneConfig.from_dict(synth, seed=int(params.get("seed", 0) or 0))
+    cfg_warn = float((params.get("localize") or {}).get("warn_distance_m", 1.0))
+    index = write_scenes(out, cfg, warn_distance_m=cfg_warn)
+    warn = sum(t["warning"] for t in index)
+    typer.echo(f"{len(index)} scenes ({warn} within {cfg_warn} m) -> {out}")
+
+
+def synth_geometry_cmd(
+    out: Path = typer.Option(Path("data/geometry"), "--out", help="output folder (replaced)"),
+    seed: int = typer.Option(None, "--seed", help="random seed (default: params.yaml seed)"),
+    params_file: Path = typer.Option(Path("params.yaml"), "--params", help="params file"),
+    width: int = typer.Option(848, "--width", help="depth frame width (px)"),
+    height: int = typer.Option(480, "--height", help="depth frame height (px)"),
+) -> None:
+    """Synthetic depth scenes with exact truth: ramps, curbs and stair tops (D435i noise)."""
+    from negobs.camera.intrinsics import d435i_depth_intrinsics
+    from negobs.io import atomic_dir
+    from negobs.params import load_params
+    from negobs.synth.depth_scenes import evaluation_scenes, write_scenes
+
+    all_params = load_params(params_file)
+    cfg = (all_params.get("geometry") or {}).get("scenes") or {}
+    if not isinstance(cfg, dict):
+        raise InputError("must be a mapping", path=params_file, field="geometry.scenes")
+    seed = int(all_params.get("seed", 0)) if seed is None else seed
+    intr = d435i_depth_intrinsics(width, height)
+    scenes = evaluation_scenes(seed, n_widths=int(cfg.get("widths_per_angle", 3)),
+                               edge_step_m=float(cfg.get("edge_step_m", 0.1)), intr=intr)
+    with atomic_dir(out) as tmp:
+        summary = write_scenes(tmp, scenes, intr, seed)
+    typer.echo(f"wrote {summary['count']} scenes to {out}")
+
+
+def register(app: typer.Typer, synth: typer.Typer) -> None:
+    """Add this stage's commands."""
+    synth.command("photos")(photos_cmd)
+    synth.command("rgbd")(synth_rgbd_cmd)
+    synth.command("geometry")(synth_geometry_cmd)
