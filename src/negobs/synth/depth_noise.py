@@ -11,22 +11,12 @@ from __future__ import annotations
 
 import numpy as np
 
-#: D435i stereo baseline (m) and a typical subpixel disparity accuracy (px).
-D435I_BASELINE_M = 0.050
-D435I_SUBPIXEL = 0.08
-#: Focal length (px) of the D435i depth imager at 848x480 (~87 deg HFOV).
-D435I_DEPTH_FOCAL_PX = 447.0
-
-
-def depth_rms_m(
-    z_m: np.ndarray | float,
-    *,
-    focal_px: float = D435I_DEPTH_FOCAL_PX,
-    baseline_m: float = D435I_BASELINE_M,
-    subpixel: float = D435I_SUBPIXEL,
-) -> np.ndarray | float:
-    """Expected RMS depth error (m) at depth ``z_m``: grows with z squared."""
-    return np.asarray(z_m) ** 2 * subpixel / (focal_px * baseline_m)
+from negobs.camera.stereo import (  # noqa: F401 - re-exported for the simulator's users
+    D435I_BASELINE_M,
+    D435I_DEPTH_FOCAL_PX,
+    D435I_SUBPIXEL,
+    depth_rms_m,
+)
 
 
 def depth_edges(depth_m: np.ndarray, jump_m: float) -> np.ndarray:

@@ -1,0 +1,93 @@
+"""Tunables of the hazard map and the path decision (``hazards:`` in params.yaml)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+from typing import Any
+
+from negobs.errors import InputError
+from negobs.params import DEFAULT_PARAMS, section
+
+
+@dataclass(frozen=True)
+class HazardParams:
+    """Every tunable of :func:`negobs.hazards.build_hazard_map` and
+    :func:`negobs.hazards.decide_path`, with the defaults of ``params.yaml``."""
+
+    # the camera and the depth it reads
+    camera_height_m: float = 0.53  # expected height of the camera above its ground
+    ground_height_tol_m: float = 0.12  # the fitted ground must lie this close to that height
+    max_ground_tilt_deg: float = 10.0  # ... and be at most this steep (after IMU levelling)
+    ground_band_m: float = 0.04  # points this close to the ground fit it
+    depth_min_m: float = 0.2  # readings outside [depth_min_m, depth_max_m] are no depth
+    depth_max_m: float = 6.0
+    pixel_stride: int = 2  # every n-th pixel in both directions
+    min_ground_points: int = 500  # fewer ground points: cannot assess
+    # the grid on the ground ahead (level frame: X right, Y forward)
+    cell_m: float = 0.10
+    range_m: float = 3.0  # forward extent
+    lateral_m: float = 1.5  # the grid covers |X| <= lateral_m
+    # cell classification
+    depression_m: float = 0.03  # below the ground by more than this: depression / drop
+    raised_m: float = 0.05  # above the ground by more than this: raised
+    noise_sigmas: float = 3.0  # ... and by more than this many sigmas of the cell's mean
+    height_sigma_floor_m: float = 0.004  # ground-fit / IMU uncertainty added to every cell
+    stereo_baseline_m: float = 0.050  # depth noise model (negobs.camera.stereo)
+    stereo_subpixel: float = 0.08
+    min_expected: int = 4  # fewer pixel rays reach a cell: it is out of view
+    min_valid_fraction: float = 0.5  # fewer valid readings than this share: unknown
+    min_hazard_cells: int = 2  # smaller connected groups of hazard cells are noise
+    # the path decision
+    chair_width_m: float = 0.70
+    corridor_margin_m: float = 0.15  # corridor = |X| <= chair_width / 2 + this
+    margin_m: float = 1.0  # stop this far before the nearest hazard / end of the known ground
+    warn_distance_m: float = 1.0  # localisation: a depression within this warns
+
+    @property
+    def corridor_half_width_m(self) -> float:
+        return self.chair_width_m / 2 + self.corridor_margin_m
+
+    def __post_init__(self) -> None:
+        positive = ("cell_m", "range_m", "lateral_m", "camera_height_m", "depth_max_m",
+                    "chair_width_m", "stereo_baseline_m")
+        for name in positive:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or value <= 0:
+                raise InputError(f"must be a number > 0, got {value!r}", field=f"hazards.{name}")
+        if self.pixel_stride < 1 or self.min_expected < 1 or self.min_hazard_cells < 1:
+            raise InputError("pixel_stride, min_expected and min_hazard_cells must be >= 1",
+                             field="hazards.pixel_stride")
+        if not 0 < self.min_valid_fraction <= 1:
+            raise InputError(f"must lie in (0, 1], got {self.min_valid_fraction}",
+                             field="hazards.min_valid_fraction")
+        if self.depth_min_m >= self.depth_max_m:
+            raise InputError("depth_min_m must be < depth_max_m", field="hazards.depth_min_m")
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any] | None) -> HazardParams:
+        """From a ``hazards:`` mapping; unknown keys and wrong types are refused by name."""
+        data = data or {}
+        if not isinstance(data, dict):
+            raise InputError(f"must be a mapping, got {data!r}", field="hazards")
+        base = cls()
+        known = {f.name for f in fields(cls)}
+        values: dict[str, Any] = {}
+        for key, value in data.items():
+            if key not in known:
+                raise InputError(f"unknown key '{key}' (known: {', '.join(sorted(known))})",
+                                 field=f"hazards.{key}")
+            want = type(getattr(base, key))
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise InputError(f"must be a number, got {value!r}", field=f"hazards.{key}")
+            if want is int and value != int(value):
+                raise InputError(f"must be an integer, got {value!r}", field=f"hazards.{key}")
+            values[key] = want(value)
+        return replace(base, **values)
+
+
+def hazard_params(path: str | Path = DEFAULT_PARAMS, **overrides: Any) -> HazardParams:
+    """``hazards:`` of the params file (defaults where a key is absent), then ``overrides``."""
+    data = dict(section("hazards", path))
+    data.update({k: v for k, v in overrides.items() if v is not None})
+    return HazardParams.from_dict(data)
