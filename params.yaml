@@ -258,6 +258,36 @@ geometry:
                 crop_z_m: [-2.0, 2.0], sor_neighbors: 50, sor_std_ratio: 8.0}
         planes: {ransac_threshold_m: 0.05}
 
+hazards:
+  # Negative obstacles from one depth frame (`negobs.hazards`, docs/hazards.md): the hazard
+  # map of the ground ahead and the path decision. `negobs edge`, `negobs geometry evaluate`
+  # and the depth channel of `negobs localize evaluate` use it.
+  camera_height_m: 0.53       # expected camera height above its ground (RGB-D scenes: the mount's)
+  ground_height_tol_m: 0.12   # the fitted ground must lie this close to that height ...
+  max_ground_tilt_deg: 10.0   # ... and tilt at most this much after IMU levelling
+  ground_band_m: 0.04         # points this close to the ground fit its plane
+  depth_min_m: 0.2            # readings outside [min, max] are no depth
+  depth_max_m: 6.0
+  pixel_stride: 2             # every 2nd pixel of the frame in both directions
+  min_ground_points: 500      # fewer ground points: cannot assess (STOP)
+  cell_m: 0.10                # grid cell on the ground
+  range_m: 3.0                # grid: this far ahead ...
+  lateral_m: 1.5              # ... and this far to each side
+  depression_m: 0.03          # below the ground by more than this: depression / drop (thesis: 3-10 cm)
+  rim_fraction: 0.5           # cells half as low that touch a depression join it (its rim)
+  raised_m: 0.05              # above the ground by more than this: raised
+  noise_sigmas: 3.0           # ... and by this many standard errors of the cell's mean height
+  height_sigma_floor_m: 0.004 # ground-fit / IMU uncertainty added to every cell's error
+  stereo_baseline_m: 0.05     # D435i noise model: rms(z) = z^2 * subpixel / (fx * baseline)
+  stereo_subpixel: 0.08
+  min_expected: 4             # fewer pixel rays reach a cell: out of view
+  min_valid_fraction: 0.5     # fewer valid readings than this share of them: unknown
+  min_hazard_cells: 2         # smaller groups of hazard cells are noise
+  chair_width_m: 0.70         # corridor = |X| <= chair_width / 2 + corridor_margin
+  corridor_margin_m: 0.15
+  margin_m: 1.0               # GO at most (nearest in-corridor hazard or view end) - this
+  warn_distance_m: 1.0        # localisation depth channel: a depression this close warns
+
 release:
   # `negobs add` (crowdsourced batches) and `negobs release` (docs/release.md)
   max_file_mb: 50           # a photo/label/archive entry larger than this is refused

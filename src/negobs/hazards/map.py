@@ -216,7 +216,8 @@ def _fit_ground(pts: np.ndarray, params: HazardParams) -> tuple[Plane | None, st
     cand = pts[band]
     cand = cand[:: max(1, len(cand) // 5000)]  # a plane needs no more points
     # the chair's own ground: the most common height among the nearest candidates
-    near = cand[cand[:, 1] <= np.partition(cand[:, 1], len(cand) // 3)[len(cand) // 3] + 0.3]
+    k = len(cand) // 10
+    near = cand[cand[:, 1] <= np.partition(cand[:, 1], k)[k] + 0.1]
     bins = np.floor((near[:, 2] + h + params.ground_height_tol_m) / 0.01).astype(np.int64)
     z0 = (np.bincount(bins).argmax() + 0.5) * 0.01 - h - params.ground_height_tol_m
     sel = np.abs(cand[:, 2] - z0) <= params.ground_band_m
@@ -309,6 +310,9 @@ def build_hazard_map(depth_m: np.ndarray, intrinsics: Intrinsics, imu: ImuReadin
     unknown = in_view & (count < params.min_valid_fraction * expected)
     measured = (count > 0) & ~unknown
     low = measured & (mean < -np.maximum(params.depression_m, params.noise_sigmas * sem))
+    # hysteresis: cells half as low that touch a low cell (a pothole's rim) join it
+    rim = measured & ~low & (mean < -params.rim_fraction * np.maximum(
+        params.depression_m, params.noise_sigmas * sem))
     high = measured & (mean > np.maximum(params.raised_m, params.noise_sigmas * sem))
     # measured cells out of view (e.g. the floor of a hole beyond the ground's view) count too
     kinds[measured & ~in_view] = GROUND
@@ -317,12 +321,21 @@ def build_hazard_map(depth_m: np.ndarray, intrinsics: Intrinsics, imu: ImuReadin
     kinds[high] = RAISED
     kinds = kinds.reshape(ny, nx)
     mean = mean.reshape(ny, nx)
-    labels, hazards = _hazards(kinds, mean, plane, params)
+    labels, hazards = _hazards(kinds, mean, rim.reshape(ny, nx), plane, params)
     # pixels -> hazard ids: valid pixels where they landed, others where their ray meets ground
     flat_labels = np.append(labels.reshape(-1), 0).astype(np.int32)
     pix_cell = np.where(valid, meas_cell, pred_cell)
     image_labels = flat_labels[pix_cell].reshape(depth[::s, ::s].shape)
-    hazards = _with_pixels(hazards, image_labels, s, shape)
+    # a negative hazard begins where the line of sight of its first pixel that reads no
+    # depth or a point below the ground crosses the ground (a rim cell half on the ground
+    # would put it up to a cell too far)
+    pix = image_labels.reshape(-1)
+    sight = (pix > 0) & reach & (~valid | (height < -params.rim_fraction * params.depression_m))
+    near = np.flatnonzero(sight)
+    tn = t[near]
+    cross = (pix[near], tn * np.sqrt(lx[near] ** 2 + ly[near] ** 2 + lz[near] ** 2),
+             ly[near] * tn)
+    hazards = _with_pixels(hazards, image_labels, s, shape, cross)
     hmap = HazardMap(OK, "", params, hazards, kinds, mean, labels, image_labels, shape, s,
                      plane, valid_fraction=frac)
     hmap.seen_to_m = _seen_to(kinds, params)
@@ -359,9 +372,10 @@ def _seen_to(kinds: np.ndarray, params: HazardParams) -> float | None:
     return float(min(ends)) if ends else None
 
 
-def _hazards(kinds: np.ndarray, mean: np.ndarray, plane: Plane, params: HazardParams
-             ) -> tuple[np.ndarray, list[Hazard]]:
-    """Connected groups of hazard cells -> (label grid, Hazard records without pixels)."""
+def _hazards(kinds: np.ndarray, mean: np.ndarray, rim: np.ndarray, plane: Plane,
+             params: HazardParams) -> tuple[np.ndarray, list[Hazard]]:
+    """Connected groups of hazard cells -> (label grid, Hazard records without pixels).
+    ``rim`` cells (half as low as a depression) join a group that holds a low cell."""
     import cv2
 
     ny, nx = kinds.shape
@@ -371,9 +385,21 @@ def _hazards(kinds: np.ndarray, mean: np.ndarray, plane: Plane, params: HazardPa
     half = params.corridor_half_width_m
     h = plane.distance_to_camera
     for group in ((DEPRESSION, UNKNOWN), (RAISED,)):
-        mask = np.isin(kinds, group).astype(np.uint8)
-        count, comp, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        mask = np.isin(kinds, group)
+        if DEPRESSION in group:
+            mask |= rim
+        count, comp, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8),
+                                                                 connectivity=8)
         for k in range(1, count):
+            if DEPRESSION in group:
+                part = comp == k
+                if not (kinds[part] == DEPRESSION).any():  # rim cells alone, or unknown only
+                    comp[part & rim] = 0
+                    if not (kinds[part] == UNKNOWN).any():
+                        continue
+                    stats[k, cv2.CC_STAT_AREA] = int((part & ~rim).sum())
+                else:
+                    kinds[part & rim] = DEPRESSION
             if stats[k, cv2.CC_STAT_AREA] < params.min_hazard_cells:
                 small = comp == k
                 kinds[small & (kinds != UNKNOWN)] = GROUND  # isolated noise cells
@@ -424,8 +450,10 @@ def _ground_behind(kinds: np.ndarray, iy: np.ndarray, ix: np.ndarray) -> bool:
 
 
 def _with_pixels(hazards: list[Hazard], image_labels: np.ndarray, s: int,
-                 shape: tuple[int, int]) -> list[Hazard]:
-    """Fill each hazard's image box and pixel count from the strided label image."""
+                 shape: tuple[int, int], cross: tuple[np.ndarray, np.ndarray, np.ndarray]
+                 ) -> list[Hazard]:
+    """Fill each hazard's image box and pixel count from the strided label image, and bring
+    a negative hazard's distances to where its pixels' lines of sight cross the ground."""
     from dataclasses import replace
 
     if not hazards:
@@ -441,5 +469,11 @@ def _with_pixels(hazards: list[Hazard], image_labels: np.ndarray, s: int,
         rows, cols = np.nonzero(image_labels == hz.id)
         box = (int(cols.min() * s), int(rows.min() * s), int(min(w, (cols.max() + 1) * s)),
                int(min(h, (rows.max() + 1) * s)))
-        out.append(replace(hz, box=box, pixels=int(counts[hz.id]) * s * s))
+        dist, along = hz.distance_m, hz.along_path_m
+        own = cross[0] == hz.id
+        if hz.kind in NEGATIVE_KINDS and own.any():
+            dist = min(dist, float(cross[1][own].min()))
+            along = min(along, float(cross[2][own].min()))
+        out.append(replace(hz, box=box, pixels=int(counts[hz.id]) * s * s, distance_m=dist,
+                           along_path_m=along))
     return out

@@ -30,6 +30,7 @@ class HazardParams:
     lateral_m: float = 1.5  # the grid covers |X| <= lateral_m
     # cell classification
     depression_m: float = 0.03  # below the ground by more than this: depression / drop
+    rim_fraction: float = 0.5  # cells this share as low, touching a depression, join it
     raised_m: float = 0.05  # above the ground by more than this: raised
     noise_sigmas: float = 3.0  # ... and by more than this many sigmas of the cell's mean
     height_sigma_floor_m: float = 0.004  # ground-fit / IMU uncertainty added to every cell
