@@ -243,6 +243,8 @@ geometry:
   scenes:                     # negobs synth geometry
     widths_per_angle: 3       # ramps: 16 angles x up/down x with/without pre x this
     edge_step_m: 0.1          # curbs and stair tops every 0.1 m from 0.5 to 2.5 m
+    hazard_step_m: 0.2        # hazard scenes (pothole, trench, no_return, beside, flat, shallow)
+                              # every 0.2 m from 0.6 to 2.6 m
   presets:
     thesis:
       incline:                # chapter 5

@@ -54,7 +54,10 @@ def test_no_edge_in_range_allows_only_the_ground_seen() -> None:
     assert r.verdict == TRAVERSABLE
     # the ground is seen to about sqrt(4^2 - h^2) at most (the 4 m depth range)
     assert r.edge_distance_m <= math.sqrt(4.0 ** 2 - H ** 2) + 0.01
-    assert r.traversable_distance_m == pytest.approx(r.edge_distance_m - 1.0, abs=1e-3)
+    # the hazard map checked the ground only to its range (3 m): the GO ends before that
+    assert r.hazard_decision["bound"] == "view_end"
+    assert r.traversable_distance_m == pytest.approx(r.hazard_decision["distance_m"], abs=1e-3)
+    assert 1.0 <= r.traversable_distance_m <= min(r.edge_distance_m, 3.0) - 1.0 + 1e-3
 
 
 def test_no_ground_is_stop() -> None:

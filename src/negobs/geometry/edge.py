@@ -13,6 +13,10 @@
    ``edge - margin_m`` (the 1 m margin); STOP when that is <= 0, when no walkable ground is
    found, or when the ground is too small to assess. Without an edge in view the allowed
    distance ends ``margin_m`` before the last ground seen.
+   What lies *inside* the ground bounds it too: the hazard map (``negobs.hazards``) of the
+   same frame, whose nearest hazard or unknown region in the corridor (a pothole, a trench,
+   a band of missing depth) or whose own end of the ground in view is nearer wins; a frame
+   the hazard map cannot assess is a STOP.
 5. The thesis's own quantities are reported beside: DC and DA (Eq. 6.2), minSafeDistance
    (Eq. 6.3) and the verdict of its conditions (i)-(iv), which contradict its examples.
 """
@@ -20,7 +24,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -37,6 +41,7 @@ from negobs.geometry.cloud import (
 from negobs.geometry.config import EdgeParams
 from negobs.geometry.imu import ImuReading
 from negobs.geometry.incline import CANNOT_ASSESS, NOT_TRAVERSABLE, TRAVERSABLE
+from negobs.hazards import HazardParams, build_hazard_map, decide_path
 
 
 def min_safe_distance(camera_height_m: float, tilt_deg: float) -> float:
@@ -65,6 +70,8 @@ class EdgeResult:
     min_safe_distance_m: float | None = None
     thesis_rule_traversable: bool | None = None
     ground_plane: dict[str, Any] | None = None
+    hazard_decision: dict[str, Any] | None = None  # negobs.hazards.decide_path of the frame
+    hazards: list[dict[str, Any]] | None = None  # the hazard map's hazards
     planes_found: int = 0
     points: int = 0
     ground_pixels: np.ndarray | None = field(default=None, repr=False)
@@ -83,9 +90,36 @@ def _stop(reason: str, verdict: str = CANNOT_ASSESS, **kw: Any) -> EdgeResult:
 
 
 def assess_edge(depth_m: np.ndarray, intr: Intrinsics, imu: ImuReading,
-                params: EdgeParams | None = None) -> EdgeResult:
-    """Find where the walkable ground ends ahead and how far the chair may go."""
+                params: EdgeParams | None = None, hazards: HazardParams | None = None
+                ) -> EdgeResult:
+    """Find where the walkable ground ends ahead and how far the chair may go, bounded by
+    the hazards inside it (``hazards``: the hazard map's parameters; its camera height,
+    margin and pixel stride are this assessor's)."""
     params = params or EdgeParams()
+    result = _assess_edge(depth_m, intr, imu, params)
+    if result.action == "STOP":
+        return result
+    hp = replace(hazards or HazardParams(), camera_height_m=params.camera_height_m,
+                 margin_m=params.margin_m, pixel_stride=params.cloud.pixel_stride)
+    hmap = build_hazard_map(depth_m, intr, imu, hp)
+    decision = decide_path(hmap, hp)
+    result.hazard_decision = decision.to_dict()
+    result.hazards = [h.to_dict() for h in hmap.hazards]
+    if decision.go and decision.distance_m >= (result.traversable_distance_m or 0.0):
+        return result
+    result.reason = f"{decision.reason} (ground plane: {result.reason})"
+    if decision.go:
+        result.traversable_distance_m = round(decision.distance_m, 4)
+        result.action = f"GO {decision.distance_m:.2f} m"
+    else:
+        result.verdict, result.action, result.traversable_distance_m = (
+            decision.verdict, "STOP", None)
+    return result
+
+
+def _assess_edge(depth_m: np.ndarray, intr: Intrinsics, imu: ImuReading,
+                 params: EdgeParams) -> EdgeResult:
+    """The ground plane's end alone (steps 1-5 of the module docstring, no hazard map)."""
     msd = min_safe_distance(params.camera_height_m, imu.pitch_deg)
     base = {"margin_m": params.margin_m, "min_safe_distance_m": round(msd, 6)}
     cloud = depth_to_level_cloud(depth_m, intr, imu, params.cloud)

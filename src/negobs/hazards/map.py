@@ -292,6 +292,7 @@ def build_hazard_map(depth_m: np.ndarray, intrinsics: Intrinsics, imu: ImuReadin
     with np.errstate(divide="ignore", invalid="ignore"):
         t = -plane.offset / np.where(denom < -1e-9, denom, -1e-30)
     reach = (t >= params.depth_min_m) & (t <= params.depth_max_m)
+    t = np.where(reach, t, 0.0)
     pred_cell = cell_index(lx * t, ly * t, reach)
     expected = np.bincount(pred_cell, minlength=size + 1)[:size]
     # what the valid readings measured, per cell (where they really landed)

@@ -82,7 +82,8 @@ def synth_geometry_cmd(
     width: int = typer.Option(848, "--width", help="depth frame width (px)"),
     height: int = typer.Option(480, "--height", help="depth frame height (px)"),
 ) -> None:
-    """Synthetic depth scenes with exact truth: ramps, curbs and stair tops (D435i noise)."""
+    """Synthetic depth scenes with exact truth: ramps, curbs, stair tops and hazards inside
+    or beside the path (D435i noise)."""
     from negobs.camera.intrinsics import d435i_depth_intrinsics
     from negobs.io import atomic_dir
     from negobs.params import load_params
@@ -95,7 +96,8 @@ def synth_geometry_cmd(
     seed = int(all_params.get("seed", 0)) if seed is None else seed
     intr = d435i_depth_intrinsics(width, height)
     scenes = evaluation_scenes(seed, n_widths=int(cfg.get("widths_per_angle", 3)),
-                               edge_step_m=float(cfg.get("edge_step_m", 0.1)), intr=intr)
+                               edge_step_m=float(cfg.get("edge_step_m", 0.1)),
+                               hazard_step_m=float(cfg.get("hazard_step_m", 0.2)), intr=intr)
     with atomic_dir(out) as tmp:
         summary = write_scenes(tmp, scenes, intr, seed)
     typer.echo(f"wrote {summary['count']} scenes to {out}")

@@ -74,6 +74,11 @@ class SceneTruth:
     width_visible: bool | None = None  # the whole near end lies in the field of view
     edge_distance_m: float | None = None  # forward distance of the end of the ground
     drop_m: float | None = None
+    # hazard scenes: every hazard (kind, footprint x0 x1 y0 y1 in the level frame, distance
+    # from the camera's foot and from the camera, depth, in the corridor or not), and the
+    # forward distance of the nearest one in the corridor (None: the path is clear)
+    hazards: list[dict[str, Any]] = field(default_factory=list)
+    hazard_distance_m: float | None = None
 
 
 @dataclass
@@ -82,6 +87,9 @@ class Scene:
     truth: SceneTruth
     polygons: list[np.ndarray] = field(repr=False)
     imu: ImuReading  # the reading the assessor gets (true attitude + IMU noise)
+    # ground rectangles (x0, x1, y0, y1, level frame) that return no depth (a puddle's
+    # specular return): the ground continues there, the camera just cannot see it
+    no_return: list[tuple[float, float, float, float]] = field(default_factory=list)
 
 
 def _ground_z(h: float, pre_deg: float):
@@ -145,11 +153,31 @@ def edge_polygons(distance_m: float, *, height_m: float, kind: str = "curb",
     return polys
 
 
+def hole_polygons(x0: float, x1: float, y0: float, y1: float, depth_m: float, *,
+                  height_m: float) -> list[np.ndarray]:
+    """Level ground ``height_m`` below the camera with a box-shaped hole (floor + 4 walls)
+    over ``[x0, x1] x [y0, y1]``; ``x0 <= -8`` and ``x1 >= 8`` make it a trench across."""
+    g, b = -height_m, -height_m - depth_m
+    polys = [_quad(-2.0, g, y0, g, -8.0, 8.0), _quad(y1, g, FAR_M, g, -8.0, 8.0),
+             _quad(y0, b, y1, b, x0, x1),  # floor
+             _quad(y0, g, y0, b, x0, x1), _quad(y1, b, y1, g, x0, x1)]  # near, far walls
+    if x0 > -8.0:
+        polys += [_quad(y0, g, y1, g, -8.0, x0), _side(x0, [(y0, g), (y1, g), (y1, b), (y0, b)])]
+    if x1 < 8.0:
+        polys += [_quad(y0, g, y1, g, x1, 8.0), _side(x1, [(y0, g), (y1, g), (y1, b), (y0, b)])]
+    return polys
+
+
 def render(scene: Scene, intr: Intrinsics, rng: np.random.Generator | None) -> np.ndarray:
     """The scene's depth frame (m): exact if ``rng`` is None, else with D435i-like noise."""
     t = scene.truth
     true_imu = ImuReading(t.pitch_deg, t.roll_deg, 0.0)
     depth = raycast_depth(intr, true_imu, scene.polygons)
+    if scene.no_return:
+        rays = cached_rays(intr) @ camera_to_level(true_imu).T
+        x, y = rays[..., 0] * depth, rays[..., 1] * depth
+        for x0, x1, y0, y1 in scene.no_return:
+            depth[(x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)] = 0.0
     if rng is None:
         return depth
     return apply_d435i_noise(depth, rng, focal_px=intr.fx)
@@ -206,10 +234,84 @@ def edge_scene(name: str, distance_m: float, kind: str, *, mount: tuple[float, f
     return Scene(name, truth, polys, imu)
 
 
+#: Hazard scene kinds: in the path (``pothole``, ``trench``, ``no_return``), beside it
+#: (``beside``), and nothing to find (``flat``: noise only, ``shallow``: below threshold).
+HAZARD_SCENE_KINDS = ("pothole", "trench", "no_return", "beside", "flat", "shallow")
+
+
+def _hazard_truth(kind: str, x0: float, x1: float, y0: float, y1: float, depth: float | None,
+                  h: float, corridor_half_m: float) -> dict[str, Any]:
+    dx = 0.0 if x0 <= 0.0 <= x1 else min(abs(x0), abs(x1))
+    return {"kind": kind, "footprint_m": [round(v, 4) for v in (x0, x1, y0, y1)],
+            "along_path_m": round(y0, 4), "distance_m": round(math.sqrt(y0 ** 2 + dx ** 2 + h ** 2), 4),
+            "depth_m": None if depth is None else round(depth, 4),
+            "in_corridor": bool(x0 < corridor_half_m and x1 > -corridor_half_m)}
+
+
+def hazard_scene(name: str, distance_m: float, kind: str, *, mount: tuple[float, float],
+                 rng: np.random.Generator, corridor_half_m: float = 0.5,
+                 imu_noise_deg: float = 0.1) -> Scene:
+    """Flat ground with one hazard whose near edge lies ``distance_m`` ahead (the ground
+    continues behind it), or none: ``kind`` in :data:`HAZARD_SCENE_KINDS`.
+
+    pothole: 0.3-0.6 m box-shaped hole 4-10 cm deep in the path; trench: 12 cm deep,
+    0.45 m long, across the view (the issue's case); no_return: a 0.5 m band of missing depth
+    across the path; beside: a pothole whose near side lies 0.25-0.6 m outside the corridor;
+    flat: noise only; shallow: a pothole 1-1.5 cm deep (below the 3 cm threshold).
+    """
+    if kind not in HAZARD_SCENE_KINDS:
+        raise InputError(f"unknown hazard scene kind {kind!r}", field="kind")
+    h, tilt = mount
+    pitch = tilt + float(rng.normal(0, 0.5))
+    roll = float(rng.normal(0, 1.0))
+    y0 = float(distance_m)
+    no_return: list[tuple[float, float, float, float]] = []
+    hazards: list[dict[str, Any]] = []
+    if kind == "flat":
+        polys = [_quad(-2.0, -h, FAR_M, -h, -8.0, 8.0)]
+    elif kind == "no_return":
+        y1 = y0 + 0.5
+        polys = [_quad(-2.0, -h, FAR_M, -h, -8.0, 8.0)]
+        no_return.append((-8.0, 8.0, y0, y1))
+        hazards.append(_hazard_truth("unknown", -8.0, 8.0, y0, y1, None, h, corridor_half_m))
+    elif kind == "trench":
+        y1, depth = y0 + 0.45, 0.12
+        polys = hole_polygons(-8.0, 8.0, y0, y1, depth, height_m=h)
+        hazards.append(_hazard_truth("depression", -8.0, 8.0, y0, y1, depth, h, corridor_half_m))
+    else:
+        w = float(rng.uniform(0.3, 0.6))
+        length = float(rng.uniform(0.3, 0.6))
+        if kind == "shallow":
+            depth = float(rng.uniform(0.01, 0.015))
+        else:
+            depth = float(rng.uniform(0.04, 0.10))
+        if kind == "beside":
+            side = 1.0 if rng.random() < 0.5 else -1.0
+            gap = float(rng.uniform(0.25, 0.6))
+            xa = side * (corridor_half_m + gap)
+            x0, x1 = (xa, xa + w) if side > 0 else (xa - w, xa)
+        else:
+            xc = float(rng.uniform(-0.25, 0.25))
+            x0, x1 = xc - w / 2, xc + w / 2
+        y1 = y0 + length
+        polys = hole_polygons(x0, x1, y0, y1, depth, height_m=h)
+        if kind != "shallow":
+            hazards.append(_hazard_truth("depression", x0, x1, y0, y1, depth, h,
+                                         corridor_half_m))
+    in_path = [z["along_path_m"] for z in hazards if z["in_corridor"]]
+    truth = SceneTruth(f"hazard_{kind}", h, pitch, roll, hazards=hazards,
+                       hazard_distance_m=min(in_path) if in_path else None)
+    imu = ImuReading(pitch + float(rng.normal(0, imu_noise_deg)),
+                     roll + float(rng.normal(0, imu_noise_deg)), 0.0)
+    return Scene(name, truth, polys, imu, no_return)
+
+
 def evaluation_scenes(seed: int = 0, *, n_widths: int = 3, edge_step_m: float = 0.1,
-                      intr: Intrinsics | None = None) -> list[Scene]:
+                      hazard_step_m: float = 0.2, intr: Intrinsics | None = None
+                      ) -> list[Scene]:
     """Ramps 2-17 deg (widths 0.5-2.6 m, up/down, with/without pre-inclination), curbs and
-    stair tops 0.5-2.5 m ahead with the thesis's mounts."""
+    stair tops 0.5-2.5 m ahead with the thesis's mounts, and the hazard scenes
+    (:func:`hazard_scene`, every kind 0.6-2.6 m ahead in ``hazard_step_m`` steps)."""
     intr = intr or d435i_depth_intrinsics(848, 480)
     rng = np.random.default_rng(seed)
     widths = np.array([0.5, 0.7, 0.9, 0.95, 1.05, 1.1, 1.3, 1.6, 2.0, 2.3, 2.6])
@@ -234,6 +336,14 @@ def evaluation_scenes(seed: int = 0, *, n_widths: int = 3, edge_step_m: float = 
             mount = EDGE_MOUNTS[i % len(EDGE_MOUNTS)]
             scenes.append(edge_scene(f"{kind}_{d:.2f}m_tilt{mount[1]:.0f}", float(d), kind,
                                      mount=mount, rng=rng))
+    # hazards inside the walkable ground (ground continuing behind them), beside the path,
+    # and nothing to find; their own generator, so the scenes above stay as they were
+    hrng = np.random.default_rng([seed, 10])
+    for kind in HAZARD_SCENE_KINDS:
+        for i, d in enumerate(np.round(np.arange(0.6, 2.6 + 1e-9, hazard_step_m), 3)):
+            mount = EDGE_MOUNTS[i % len(EDGE_MOUNTS)]
+            scenes.append(hazard_scene(f"hazard_{kind}_{d:.2f}m_tilt{mount[1]:.0f}", float(d),
+                                       kind, mount=mount, rng=hrng))
     return scenes
 
 
