@@ -138,13 +138,16 @@ def edge_cmd(
     png: Path = typer.Option(None, "--png", help="write the segmented ground to this PNG"),
     json_out: Path = typer.Option(None, "--json", help="write the result as JSON"),
 ) -> None:
-    """Find where the walkable ground ends (curb, downward stair): distance to go, or STOP."""
+    """Find where the walkable ground ends (curb, downward stair) and the hazards inside it
+    (potholes, trenches, missing depth): distance to go, or STOP."""
     from negobs.geometry.config import edge_params
     from negobs.geometry.edge import assess_edge
 
+    from negobs.hazards import hazard_params
+
     params = edge_params(preset, params_file)
     depth_m, intr, imu = _inputs(depth, intrinsics, pitch, roll, yaw, frame)
-    r = assess_edge(depth_m, intr, imu, params)
+    r = assess_edge(depth_m, intr, imu, params, hazard_params(params_file))
     edge = "n/a" if r.edge_distance_m is None else (
         f"{r.edge_distance_m:.3f} m ahead ({r.edge_kind})" if r.edge_found
         else f"none seen (ground seen to {r.edge_distance_m:.3f} m)")
@@ -153,6 +156,10 @@ def edge_cmd(
     typer.echo(f"minSafeDistance:  {_fmt(r.min_safe_distance_m, 'm')} (Eq. 6.3)")
     typer.echo(f"traversable dist: {_fmt(r.traversable_distance_m, 'm')} "
                f"(margin {r.margin_m:g} m)")
+    for h in r.hazards or []:
+        typer.echo(f"hazard:           {h['kind']} at {h['along_path_m']:.2f} m ahead "
+                   f"({h['distance_m']:.2f} m from the camera), x {h['x_range_m'][0]:+.2f}.."
+                   f"{h['x_range_m'][1]:+.2f} m{'' if h['in_corridor'] else ' (beside the path)'}")
     typer.echo(f"verdict:          {r.verdict} ({r.reason})")
     typer.echo(f"action:           {r.action}")
     if png is not None:
@@ -174,10 +181,11 @@ def evaluate_cmd(
     """Score the assessors on the synthetic scenes: errors, confusion, unsafe verdicts."""
     from negobs.geometry.config import edge_params, incline_params
     from negobs.geometry.evaluate import check_finite, evaluate_scenes, plot_errors, rows_csv
+    from negobs.hazards import hazard_params
     from negobs.io import atomic_write_json, atomic_write_text
 
     inc, edg = incline_params(preset, params_file), edge_params(preset, params_file)
-    metrics, rows = evaluate_scenes(scenes, inc, edg, limit)
+    metrics, rows = evaluate_scenes(scenes, inc, edg, limit, hazard_params(params_file))
     metrics = check_finite({"preset": preset, **metrics})
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(out / "metrics.json", metrics)
@@ -199,6 +207,13 @@ def evaluate_cmd(
     typer.echo(f"  confusion: {json.dumps(e['confusion'])}")
     typer.echo(f"  UNSAFE GO verdicts: {e['unsafe_go']}, allowed distance too long: "
                f"{e['overshoot_go']} {e['unsafe_scenes'] or ''}")
+    hz = metrics["hazards"]
+    typer.echo(f"hazards: {hz['scenes']} scenes ({hz['in_path_scenes']} with a hazard in the "
+               f"path, {hz['clear_scenes']} clear: flat, shallow, beside the path)")
+    typer.echo(f"  UNSAFE GO into an in-path hazard: {hz['unsafe_go']}, allowed distance past "
+               f"it: {hz['overshoot_go']} {hz['unsafe_scenes'] or ''}")
+    typer.echo(f"  false STOPs on a clear path: {hz['false_stops']} of {hz['clear_scenes']} "
+               f"({hz['false_stop_rate']}) {hz['false_stop_scenes'] or ''}")
     typer.echo(f"wrote {out}/metrics.json, scenes.csv and plots")
 
 

@@ -3,7 +3,10 @@
 Ramps: angle and width errors, the decision confusion (truth traversable or not vs
 traversable / not_traversable / cannot_assess) with unsafe "traversable" verdicts counted
 apart. Edges: edge-distance errors, STOP/GO confusion, unsafe GO verdicts and allowed
-distances longer than the truth's.
+distances longer than the truth's. Hazard scenes (``hazard_*``, assessed by ``negobs edge``,
+which the hazard map bounds): a GO whose distance reaches past an in-path hazard less the
+margin is unsafe; a STOP on a scene whose path is clear (flat, shallow, beside the path) is
+a false stop.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from negobs.geometry.config import EdgeParams, InclineParams
 from negobs.geometry.edge import assess_edge
 from negobs.geometry.imu import ImuReading
 from negobs.geometry.incline import TRAVERSABLE, assess_incline
+from negobs.hazards import HazardParams
 
 ANGLE_TOL_DEG = 0.5
 WIDTH_TOL_M = 0.10
@@ -63,7 +67,8 @@ def ramp_truth_traversable(truth: dict[str, Any], params: InclineParams) -> bool
 
 
 def evaluate_scenes(folder: Path, incline: InclineParams, edge: EdgeParams,
-                    limit: int | None = None) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+                    limit: int | None = None, hazards: HazardParams | None = None
+                    ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """Metrics and one row per scene."""
     folder = Path(folder)
     index = read_scene_index(folder)
@@ -93,8 +98,23 @@ def evaluate_scenes(folder: Path, incline: InclineParams, edge: EdgeParams,
                 width_err=None if r.width_m is None else r.width_m - truth["width_m"],
                 unsafe=r.verdict == TRAVERSABLE and not t_ok,
             )
+        elif kind.startswith("hazard"):
+            r = assess_edge(depth, intr, imu, edge, hazards)
+            limit_m = truth.get("hazard_distance_m")
+            go = r.verdict == TRAVERSABLE
+            allowed = r.traversable_distance_m
+            row.update(
+                truth_hazard=limit_m, truth_traversable=limit_m is None
+                or limit_m - edge.margin_m > 0, verdict=r.verdict, reason=r.reason,
+                action=r.action, allowed=allowed,
+                bound=(r.hazard_decision or {}).get("bound"),
+                unsafe=go and limit_m is not None and limit_m - edge.margin_m <= 0,
+                overshoot=go and limit_m is not None
+                and (allowed or 0) > limit_m - edge.margin_m + EDGE_OVERSHOOT_TOL_M,
+                false_stop=not go and limit_m is None,
+            )
         else:
-            r = assess_edge(depth, intr, imu, edge)
+            r = assess_edge(depth, intr, imu, edge, hazards)
             true_go = truth["edge_distance_m"] - edge.margin_m
             go = r.verdict == TRAVERSABLE
             row.update(
@@ -124,7 +144,8 @@ def _confusion(rows: list[dict[str, Any]]) -> dict[str, dict[str, int]]:
 def summarize(rows: list[dict[str, Any]], incline: InclineParams, edge: EdgeParams
               ) -> dict[str, Any]:
     ramps = [r for r in rows if r["kind"].startswith("ramp")]
-    edges = [r for r in rows if not r["kind"].startswith("ramp")]
+    hazards = [r for r in rows if r["kind"].startswith("hazard")]
+    edges = [r for r in rows if not r["kind"].startswith(("ramp", "hazard"))]
     ang = [r["angle_err"] for r in ramps if r["angle_err"] is not None]
     wid = [r["width_err"] for r in ramps if r["width_err"] is not None and r["width_visible"]]
     visible = [r for r in ramps if r["width_visible"]]
@@ -165,6 +186,33 @@ def summarize(rows: list[dict[str, Any]], incline: InclineParams, edge: EdgePara
             "overshoot_go": sum(r["overshoot"] for r in edges),
             "unsafe_scenes": [r["name"] for r in edges if r["unsafe"] or r["overshoot"]],
         },
+        "hazards": hazard_summary(hazards, edge),
+    }
+
+
+def hazard_summary(rows: list[dict[str, Any]], edge: EdgeParams) -> dict[str, Any]:
+    """Unsafe GO (into an in-path hazard) and false STOP (clear path) of the hazard scenes."""
+    clear = [r for r in rows if r["truth_hazard"] is None]
+    in_path = [r for r in rows if r["truth_hazard"] is not None]
+    stops = sum(r["false_stop"] for r in clear)
+    per_kind: dict[str, dict[str, int]] = {}
+    for r in rows:
+        k = per_kind.setdefault(r["kind"], {"scenes": 0, "go": 0, "stop": 0, "unsafe": 0,
+                                             "false_stop": 0})
+        k["scenes"] += 1
+        k["go" if r["verdict"] == TRAVERSABLE else "stop"] += 1
+        k["unsafe"] += bool(r["unsafe"] or r["overshoot"])
+        k["false_stop"] += bool(r["false_stop"])
+    return {
+        "scenes": len(rows), "in_path_scenes": len(in_path), "clear_scenes": len(clear),
+        "margin_m": edge.margin_m,
+        "unsafe_go": sum(r["unsafe"] for r in in_path),
+        "overshoot_go": sum(r["overshoot"] for r in in_path),
+        "false_stops": stops,
+        "false_stop_rate": round(stops / len(clear), 4) if clear else None,
+        "per_kind": per_kind,
+        "unsafe_scenes": [r["name"] for r in in_path if r["unsafe"] or r["overshoot"]],
+        "false_stop_scenes": [r["name"] for r in clear if r["false_stop"]],
     }
 
 

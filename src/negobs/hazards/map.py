@@ -222,7 +222,8 @@ def _fit_ground(pts: np.ndarray, params: HazardParams) -> tuple[Plane | None, st
     z0 = (np.bincount(bins).argmax() + 0.5) * 0.01 - h - params.ground_height_tol_m
     sel = np.abs(cand[:, 2] - z0) <= params.ground_band_m
     if sel.sum() < params.min_ground_points:
-        return None, f"too few ground points ({int(sel.sum())} < {params.min_ground_points})"
+        return None, (f"no walkable ground: too few ground points ({int(sel.sum())} < "
+                      f"{params.min_ground_points})")
     plane, _ = fit_plane_trimmed(cand[sel])
     for _ in range(1):  # refit on everything close to the plane (a tilted ground included)
         sel = np.abs(plane.signed_distance(cand)) <= params.ground_band_m
@@ -230,11 +231,13 @@ def _fit_ground(pts: np.ndarray, params: HazardParams) -> tuple[Plane | None, st
             break
         plane, _ = fit_plane_trimmed(cand[sel])
     if plane.tilt_deg > params.max_ground_tilt_deg:
-        return None, (f"the ground nearest the chair tilts {plane.tilt_deg:.1f} deg after IMU "
-                      f"levelling (> {params.max_ground_tilt_deg:g} deg): IMU or ground wrong")
+        return None, (f"no walkable ground: the surface nearest the chair tilts "
+                      f"{plane.tilt_deg:.1f} deg after IMU levelling (> "
+                      f"{params.max_ground_tilt_deg:g} deg): a wall, or a wrong IMU reading")
     if abs(plane.distance_to_camera - h) > params.ground_height_tol_m:
-        return None, (f"the ground lies {plane.distance_to_camera:.2f} m below the camera, not "
-                      f"{h:g} +- {params.ground_height_tol_m:g} m (wrong depth scale?)")
+        return None, (f"no walkable ground: it lies {plane.distance_to_camera:.2f} m below the "
+                      f"camera, not {h:g} +- {params.ground_height_tol_m:g} m (a wrong depth "
+                      f"scale or camera height?)")
     return plane, ""
 
 

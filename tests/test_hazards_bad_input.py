@@ -1,0 +1,83 @@
+"""Every bad input of the hazard map: cannot_assess + STOP with the reason, never GO."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from negobs.camera.intrinsics import d435i_depth_intrinsics
+from negobs.errors import InputError
+from negobs.geometry.imu import ImuReading
+from negobs.hazards import HazardParams, build_hazard_map, decide_path, hazard_params
+from negobs.synth.depth_scenes import _quad, raycast_depth
+
+INTR = d435i_depth_intrinsics(212, 120)
+H = 0.53
+IMU = ImuReading(30.0)
+PARAMS = HazardParams(camera_height_m=H, pixel_stride=1, min_ground_points=200)
+
+
+def ground() -> np.ndarray:
+    return raycast_depth(INTR, IMU, [_quad(-2.0, -H, 14.0, -H, -8.0, 8.0)])
+
+
+def assert_stop(depth, imu, words: str, intr=INTR, params=PARAMS) -> None:
+    hmap = build_hazard_map(depth, intr, imu, params)
+    assert hmap.status == "cannot_assess" and not hmap.ok
+    assert hmap.hazards == []  # not "no hazard": nothing is known
+    assert words in hmap.reason, hmap.reason
+    d = decide_path(hmap)
+    assert not d.go and d.action == "STOP" and d.verdict == "cannot_assess"
+    assert d.distance_m is None and words in d.reason
+
+
+def test_sanity_good_frame_goes() -> None:
+    assert decide_path(build_hazard_map(ground(), INTR, IMU, PARAMS)).go
+
+
+def test_all_zero_and_all_nan_depth() -> None:
+    assert_stop(np.zeros((120, 212)), IMU, "no valid pixel")
+    assert_stop(np.full((120, 212), np.nan), IMU, "no valid pixel")
+
+
+def test_depth_without_a_ground_plane() -> None:
+    wall = np.full((120, 212), 1.2)  # a wall 1.2 m ahead of a level camera
+    assert_stop(wall, ImuReading(0.0), "no walkable ground")
+    sky = raycast_depth(INTR, ImuReading(-30.0), [_quad(-2.0, -H, 14.0, -H, -8.0, 8.0)])
+    assert_stop(sky, ImuReading(-30.0), "no valid pixel")  # looking at the sky
+
+
+@pytest.mark.parametrize("imu", [{"pitch_deg": math.nan}, (math.nan, 0.0, 0.0),
+                                 {"pitch_deg": 30.0, "roll_deg": math.inf}, None])
+def test_nan_or_missing_imu(imu) -> None:
+    assert_stop(ground(), imu, "no valid IMU reading")
+
+
+def test_depth_scale_that_makes_the_ground_implausible() -> None:
+    units = np.round(ground() / 0.001)  # the 16-bit frame
+    assert_stop(units * 1.0, IMU, "depth scale")  # scale 1 instead of 0.001: 500 m away
+    assert_stop(units * 0.0001, IMU, "depth scale")  # 0.1 mm: ground 5 cm below the camera
+
+
+def test_depth_that_disagrees_with_the_intrinsics() -> None:
+    assert_stop(np.ones((60, 100)), IMU, "intrinsics say", INTR)
+
+
+def test_wrong_camera_height_is_not_assessed() -> None:
+    assert_stop(ground(), IMU, "no walkable ground", params=HazardParams(
+        camera_height_m=1.2, pixel_stride=1, min_ground_points=200))
+
+
+def test_params_are_checked_by_name(tmp_path) -> None:
+    with pytest.raises(InputError, match="hazards.cell_m"):
+        HazardParams.from_dict({"cell_m": -1})
+    with pytest.raises(InputError, match="unknown key"):
+        HazardParams.from_dict({"cell_size": 0.1})
+    with pytest.raises(InputError, match="must be a number"):
+        HazardParams.from_dict({"range_m": "far"})
+    p = tmp_path / "params.yaml"
+    p.write_text("hazards:\n  cell_m: 0.05\n  min_hazard_cells: 3\n", encoding="utf-8")
+    hp = hazard_params(p)
+    assert hp.cell_m == 0.05 and hp.min_hazard_cells == 3 and hp.range_m == 3.0
