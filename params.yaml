@@ -288,7 +288,6 @@ hazards:
   chair_width_m: 0.70         # corridor = |X| <= chair_width / 2 + corridor_margin
   corridor_margin_m: 0.15
   margin_m: 1.0               # GO at most (nearest in-corridor hazard or view end) - this
-  warn_distance_m: 1.0        # localisation depth channel: a depression this close warns
 
 release:
   # `negobs add` (crowdsourced batches) and `negobs release` (docs/release.md)

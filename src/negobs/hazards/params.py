@@ -43,7 +43,6 @@ class HazardParams:
     chair_width_m: float = 0.70
     corridor_margin_m: float = 0.15  # corridor = |X| <= chair_width / 2 + this
     margin_m: float = 1.0  # stop this far before the nearest hazard / end of the known ground
-    warn_distance_m: float = 1.0  # localisation: a depression within this warns
 
     @property
     def corridor_half_width_m(self) -> float:

@@ -136,7 +136,12 @@ def evaluate_cmd(
     out: Path = typer.Option(Path("eval/localize"), "--out", "-o",
                              help="Output folder (replaced as a whole)."),
     fail_on_late: bool = typer.Option(
-        False, "--fail-on-late", help="Exit 1 when the given-boxes run has a late warning."
+        False, "--fail-on-late",
+        help="Exit 1 when the fused warning (detector or depth) is late in any run."
+    ),
+    depth_channel: bool = typer.Option(
+        True, "--depth-channel/--no-depth-channel",
+        help="Also run the depth channel (hazard map, params.yaml hazards:) and the fusion.",
     ),
 ) -> None:
     """Per-point errors, the error plot and the 1 m decision (early/late) over a scene folder.
@@ -146,6 +151,7 @@ def evaluate_cmd(
     """
     from negobs.io import atomic_dir, atomic_write_json
     from negobs.localize.evaluate import (
+        channels_text,
         decision_table_text,
         error_series,
         evaluate_scenes,
@@ -153,13 +159,19 @@ def evaluate_cmd(
     )
 
     cfg = _config()
-    runs: dict[str, Any] = {"given_boxes": evaluate_scenes(scenes, cfg)}
+    hp = None
+    if depth_channel:
+        from negobs.hazards import hazard_params
+
+        hp = hazard_params()
+    cache: dict[str, Any] = {}
+    runs: dict[str, Any] = {"given_boxes": evaluate_scenes(scenes, cfg, None, hp, cache)}
     skipped = None
     if model is not None:
         if model.exists():
             from negobs.runtime.detector import OnnxDetector
 
-            runs["end_to_end"] = evaluate_scenes(scenes, cfg, OnnxDetector(model))
+            runs["end_to_end"] = evaluate_scenes(scenes, cfg, OnnxDetector(model), hp, cache)
         else:
             skipped = f"model {model} not found: end-to-end evaluation skipped"
             typer.secho(skipped, fg=typer.colors.YELLOW, err=True)
@@ -192,9 +204,22 @@ def evaluate_cmd(
         typer.echo(f"  (warns at nearest B/C/D <= {cfg.threshold_m:.2f} m = "
                    f"{cfg.warn_distance_m} + margin {cfg.margin_m}; late with no detection: "
                    f"{m['decision']['late_missed']})")
+        if m.get("channels"):
+            typer.echo("  1 m warning per channel (detector = the thesis's rule alone; depth = "
+                       "hazard map alone; fused = either):")
+            typer.echo(channels_text(m["channels"]))
+            late = m["channels"]["fused"]["late_scenes"]
+            if late:
+                typer.echo(f"  fused LATE: {', '.join(late)}")
     typer.echo(f"-> {out}/metrics.json")
-    if fail_on_late and metrics["given_boxes"]["decision"]["late"]:
-        raise typer.Exit(1)
+    if fail_on_late:
+        late_runs = [name for name, m in metrics.items() if isinstance(m, dict) and (
+            (m["channels"] or {}).get("fused", m["decision"]) if m.get("channels")
+            else m["decision"])["late"]]
+        if late_runs:
+            typer.secho(f"late warnings ({'fused' if depth_channel else 'detector'}) in: "
+                        f"{', '.join(late_runs)}", fg=typer.colors.RED, err=True)
+            raise typer.Exit(1)
 
 
 @localize_app.command("reproduce")

@@ -9,7 +9,13 @@ Table 4.3 layout ``scene,tl_real,tr_real,bl_real,br_real,c_real``). Intrinsics:
 
 The 1 m decision is counted per true pothole: *timely* (both warn), *clear* (neither),
 *early* (system warns, truth is beyond the safety distance) and *late* (the truth is within
-it and the system does not warn; a missed detection is a late warning too).
+it and the system does not warn; a missed detection is a late warning too). It is counted
+for three systems side by side: the *detector* channel alone (the thesis's: a box's B, C or
+D within the distance), the *depth* channel alone (``negobs.localize.fusion``: a depression,
+drop or unknown region of the hazard map within it) and the *fused* warning (either).
+The depth channel needs the camera's attitude: ``imu`` of the truth file, else its
+``mount`` tilt (synthetic scenes), else ``<id>.imu.json`` / ``imu.json`` (``pitch_deg``,
+``roll_deg``, optional ``camera_height_m``); without one it cannot assess (and warns).
 """
 
 from __future__ import annotations
@@ -54,11 +60,19 @@ def find_scenes(folder: str | Path) -> list[dict[str, Any]]:
         if not intr.exists():
             intr = folder / "intrinsics.json"
         truth_json = folder / f"{sid}.truth.json"
+        imu, height = _read_imu(folder, sid)
         if truth_json.exists():
             try:
                 truth = json.loads(truth_json.read_text(encoding="utf-8"))
                 distances = {n: float(truth["points"][n]["distance"]) for n in POINT_NAMES}
                 box = [float(c) for c in truth["box"]]
+                mount = truth.get("mount") or {}
+                if imu is None and isinstance(truth.get("imu"), dict):
+                    imu = dict(truth["imu"])
+                elif imu is None and "tilt_deg" in mount:
+                    imu = {"pitch_deg": float(mount["tilt_deg"])}
+                if height is None and "height_m" in mount:
+                    height = float(mount["height_m"])
             except (OSError, ValueError, KeyError, TypeError) as exc:
                 raise InputError(f"bad truth file: {exc}", path=truth_json) from None
         elif sid in csv_truth:
@@ -67,11 +81,29 @@ def find_scenes(folder: str | Path) -> list[dict[str, Any]]:
             raise InputError(f"scene {sid} has no {sid}.truth.json and no row in truth.csv",
                              path=color)
         scenes.append({"id": sid, "color": color, "depth": depth, "labels": labels,
-                       "intrinsics": intr, "truth": distances, "truth_box": box})
+                       "intrinsics": intr, "truth": distances, "truth_box": box, "imu": imu,
+                       "camera_height_m": height})
     if not scenes:
         raise InputError("no scenes (colour image + <id>.depth.png/.npy) in the folder",
                          path=folder)
     return scenes
+
+
+def _read_imu(folder: Path, sid: str) -> tuple[dict[str, Any] | None, float | None]:
+    """``<id>.imu.json`` or ``imu.json``: the attitude (and camera height) of a scene."""
+    for path in (folder / f"{sid}.imu.json", folder / "imu.json"):
+        if path.exists():
+            try:
+                data = json.loads(path.read_text(encoding="utf-8"))
+                height = data.pop("camera_height_m", None)
+                imu = {k: float(data[k]) for k in ("pitch_deg", "roll_deg", "yaw_deg")
+                       if k in data}
+                if "pitch_deg" not in imu:
+                    raise KeyError("pitch_deg")
+                return imu, None if height is None else float(height)
+            except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+                raise InputError(f"bad IMU file: {exc!r}", path=path) from None
+    return None, None
 
 
 def _read_truth_csv(path: Path) -> dict[str, dict[str, float]]:
@@ -113,11 +145,18 @@ def _match(dets: list[dict[str, Any]], box: list[float] | None) -> dict[str, Any
 
 def evaluate_scenes(
     folder: str | Path, cfg: LocalizeConfig = LocalizeConfig(), detector: Any = None,
+    hazards: Any = None, depth_cache: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Localise every scene (boxes from ``detector`` or from the label files) and score it.
 
+    With ``hazards`` (``negobs.hazards.HazardParams``) the depth channel runs as well (its
+    result per scene is kept in ``depth_cache``: it does not depend on the boxes).
     Returns the metrics and the per-case rows.
     """
+    from dataclasses import replace
+
+    from negobs.localize.fusion import depth_channel, fuse
+
     rows = []
     for scene in find_scenes(folder):
         intr: Intrinsics = load_intrinsics(scene["intrinsics"])
@@ -149,6 +188,20 @@ def evaluate_scenes(
         }
         row["decision"] = decision_case(truth_warn, row["warning"])
         row["frame_decision"] = decision_case(truth_warn, row["frame_warning"])
+        if hazards is not None:
+            cache = depth_cache if depth_cache is not None else {}
+            if scene["id"] not in cache:
+                hp = hazards if scene["camera_height_m"] is None else replace(
+                    hazards, camera_height_m=scene["camera_height_m"])
+                cache[scene["id"]] = depth_channel(depth, intr, scene["imu"], hp, cfg)
+            depth_result = cache[scene["id"]]
+            fused = fuse(row["warning"], depth_result)
+            row.update(depth_warning=depth_result["warning"],
+                       depth_nearest_m=depth_result["nearest_m"],
+                       depth_reason=depth_result["reason"], fused_warning=fused["warning"],
+                       channels=fused["channels"],
+                       decision_depth=decision_case(truth_warn, depth_result["warning"]),
+                       decision_fused=decision_case(truth_warn, fused["warning"]))
         rows.append(row)
     return {"metrics": summarize(rows, cfg), "cases": rows}
 
@@ -193,10 +246,31 @@ def summarize(rows: list[dict[str, Any]], cfg: LocalizeConfig) -> dict[str, Any]
         "frame_decision": {k: sum(1 for r in rows if r["frame_decision"] == k)
                            for k in ("timely", "clear", "early", "late")},
         "extra_detections": sum(r["extra_detections"] for r in rows),
+        # detector-only, depth-only and fused side by side (with the depth channel run)
+        "channels": ({name: _table(rows, key) for name, key in (
+            ("detector", "decision"), ("depth", "decision_depth"), ("fused", "decision_fused"))}
+            if rows and "decision_fused" in rows[0] else None),
         "config": {"window_px": cfg.window_px, "min_valid_px": cfg.min_valid_px,
                    "warn_distance_m": cfg.warn_distance_m, "margin_m": cfg.margin_m,
                    "warn_on_invalid": cfg.warn_on_invalid, "conf_threshold": cfg.conf_threshold},
     }
+
+
+def _table(rows: list[dict[str, Any]], key: str) -> dict[str, Any]:
+    table: dict[str, Any] = {k: sum(1 for r in rows if r[key] == k)
+                             for k in ("timely", "clear", "early", "late")}
+    table["late_scenes"] = [r["scene"] for r in rows if r[key] == "late"]
+    table["early_scenes"] = [r["scene"] for r in rows if r[key] == "early"]
+    return table
+
+
+def channels_text(channels: dict[str, Any]) -> str:
+    """Late / early / timely / clear per channel, side by side."""
+    lines = [f"  {'channel':10} {'timely':>7} {'early':>7} {'LATE':>7} {'clear':>7}"]
+    for name, t in channels.items():
+        lines.append(f"  {name:10} {t['timely']:>7} {t['early']:>7} {t['late']:>7} "
+                     f"{t['clear']:>7}")
+    return "\n".join(lines)
 
 
 def decision_table_text(decision: dict[str, Any], warn_distance_m: float) -> str:

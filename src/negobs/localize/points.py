@@ -231,12 +231,26 @@ def localize_frame(
     intr: Intrinsics,
     detections: np.ndarray | list,
     cfg: LocalizeConfig = LocalizeConfig(),
+    *,
+    imu: Any = None,
+    hazards: Any = None,
 ) -> dict[str, Any]:
     """The per-frame output: ``{"warning": any, "detections": [...]}``.
 
     ``detections`` rows are ``x0 y0 x1 y1 score [cls]`` in colour-frame pixels; rows below
-    ``cfg.conf_threshold`` are dropped.
+    ``cfg.conf_threshold`` are dropped. With ``hazards`` (``negobs.hazards.HazardParams``)
+    the depth channel runs too (``imu``: the camera's attitude; None = cannot assess):
+    ``warning`` is then the fused warning, ``detector_warning`` / ``depth`` the channels
+    and ``channels`` the ones that fired.
     """
     dets = [d for d in detections if float(d[4]) >= cfg.conf_threshold]
     records = [localize_detection(depth_m, intr, tuple(d[:4]), float(d[4]), cfg) for d in dets]
-    return {"warning": any(r["warning"] for r in records), "detections": records}
+    out: dict[str, Any] = {"warning": any(r["warning"] for r in records), "detections": records}
+    if hazards is not None:
+        from negobs.localize.fusion import depth_channel, fuse
+
+        depth = depth_channel(depth_m, intr, imu, hazards, cfg)
+        fused = fuse(out["warning"], depth)
+        out = {"warning": fused["warning"], "channels": fused["channels"],
+               "detector_warning": out["warning"], "depth": depth, "detections": records}
+    return out
