@@ -241,12 +241,19 @@ stages:
     deps:
       - export/tinyyolo.onnx
       - src/negobs/localize
+      - src/negobs/hazards
+      - src/negobs/camera
+      - src/negobs/geometry/cloud.py
+      - src/negobs/geometry/imu.py
       - src/negobs/synth/render.py
+      - src/negobs/synth/rgbd.py
+      - src/negobs/synth/depth_noise.py
       - src/negobs/runtime
       - src/negobs/reference/table_4_3_pothole_localisation.csv
     params:
       - seed
       - localize
+      - hazards
     outs:
       - data/rgbd
       - eval/localize/cases_given_boxes.json:
@@ -271,14 +278,17 @@ stages:
       && negobs geometry reproduce --json eval/geometry/reproduce.json
     deps:
       - src/negobs/geometry
+      - src/negobs/hazards
       - src/negobs/camera
       - src/negobs/synth/depth_noise.py
+      - src/negobs/synth/depth_scenes.py
       - src/negobs/reference/table_5_1_incline_lab.csv
       - src/negobs/reference/table_5_2_incline_outdoor.csv
       - src/negobs/reference/table_6_1_curb_edge.csv
     params:
       - seed
       - geometry
+      - hazards
     outs:
       - data/geometry
       - eval/geometry/scenes.csv:
