@@ -142,7 +142,6 @@ def edge_cmd(
     (potholes, trenches, missing depth): distance to go, or STOP."""
     from negobs.geometry.config import edge_params
     from negobs.geometry.edge import assess_edge
-
     from negobs.hazards import hazard_params
 
     params = edge_params(preset, params_file)

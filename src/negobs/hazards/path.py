@@ -62,7 +62,8 @@ def describe(h: Hazard) -> str:
         what += f" ({-h.depth_m * 100:.0f} cm high)"
     elif h.kind == "unknown":
         what = f"unknown region (no depth, {h.area_m2:.2f} m2)"
-    return f"{what} at {h.along_path_m:.2f} m ahead (x {h.x_range_m[0]:+.2f}..{h.x_range_m[1]:+.2f} m)"
+    x0, x1 = h.x_range_m
+    return f"{what} at {h.along_path_m:.2f} m ahead (x {x0:+.2f}..{x1:+.2f} m)"
 
 
 def decide_path(hazard_map: HazardMap, params: HazardParams | None = None) -> PathDecision:

@@ -75,6 +75,14 @@ def localize_cmd(
         help="Warn when a point of interest has no valid depth (localize.warn_on_invalid).",
     ),
     max_frames: int = typer.Option(None, "--max-frames", min=1, help="Frames of a .bag to use."),
+    pitch: float = typer.Option(
+        None, "--pitch", help="IMU pitch in degrees (nose down positive): also run the depth "
+        "channel (hazard map) and fuse it with the detector's warning.",
+    ),
+    roll: float = typer.Option(0.0, "--roll", help="IMU roll in degrees (with --pitch)."),
+    camera_height: float = typer.Option(
+        None, "--camera-height", help="Camera height above the ground in metres "
+        "(hazards.camera_height_m)."),
 ) -> None:
     """Localise potholes in one RGB-D frame and decide whether to warn (exit 0 either way)."""
     if ctx.invoked_subcommand is not None:
@@ -110,7 +118,14 @@ def localize_cmd(
     from negobs.localize.annotate import annotate
     from negobs.localize.pipeline import localize_files
 
-    result, image = localize_files(color, depth, intrinsics, model=model, labels=labels, cfg=cfg)
+    hp = imu = None
+    if pitch is not None:
+        from negobs.hazards import hazard_params
+
+        hp = hazard_params(camera_height_m=camera_height)
+        imu = {"pitch_deg": pitch, "roll_deg": roll}
+    result, image = localize_files(color, depth, intrinsics, model=model, labels=labels,
+                                   cfg=cfg, imu=imu, hazards=hp)
     atomic_write_json(json_out, result)
     image_out = image_out or json_out.with_suffix(".png")
     with atomic_path(image_out) as tmp:
@@ -121,6 +136,9 @@ def localize_cmd(
         flag = "WARN" if det["warning"] else "ok  "
         typer.echo(f"{flag} box {det['box']} conf {det['confidence']:.2f} nearest B/C/D {near}"
                    f"{'' if det['valid'] else ' (invalid)'}: {det['reason']}")
+    if "depth" in result:
+        typer.echo(f"depth channel: {'WARN' if result['depth']['warning'] else 'ok'}: "
+                   f"{result['depth']['reason']}; fired: {', '.join(result['channels']) or '-'}")
     verdict = "WARNING" if result["warning"] else "no warning"
     typer.echo(f"{len(result['detections'])} detections, {verdict} -> {json_out}, {image_out}")
 

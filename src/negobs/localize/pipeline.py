@@ -21,11 +21,14 @@ def localize_files(
     model: str | Path | None = None,
     labels: str | Path | None = None,
     cfg: LocalizeConfig = LocalizeConfig(),
+    imu: Any = None,
+    hazards: Any = None,
 ) -> tuple[dict[str, Any], np.ndarray]:
     """The frame's localisation result and its colour image (for annotation).
 
     Boxes come from an ONNX ``model`` (detections >= ``cfg.conf_threshold``) or a YOLO/VOC
-    ``labels`` file (exactly one of the two).
+    ``labels`` file (exactly one of the two). With ``hazards`` (HazardParams) and ``imu``
+    the depth channel runs too and ``warning`` is the fused one.
     """
     if (model is None) == (labels is None):
         raise UsageError("give exactly one of --model or --labels")
@@ -39,7 +42,7 @@ def localize_files(
         dets = OnnxDetector(model).detect(image, conf_threshold=cfg.conf_threshold)
     else:
         dets = read_boxes(labels, intr.width, intr.height)
-    result = localize_frame(depth_m, intr, dets, cfg)
+    result = localize_frame(depth_m, intr, dets, cfg, imu=imu, hazards=hazards)
     result["source"] = "model" if model is not None else "labels"
     return result, image
 

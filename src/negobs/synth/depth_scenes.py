@@ -243,7 +243,8 @@ def _hazard_truth(kind: str, x0: float, x1: float, y0: float, y1: float, depth: 
                   h: float, corridor_half_m: float) -> dict[str, Any]:
     dx = 0.0 if x0 <= 0.0 <= x1 else min(abs(x0), abs(x1))
     return {"kind": kind, "footprint_m": [round(v, 4) for v in (x0, x1, y0, y1)],
-            "along_path_m": round(y0, 4), "distance_m": round(math.sqrt(y0 ** 2 + dx ** 2 + h ** 2), 4),
+            "along_path_m": round(y0, 4),
+            "distance_m": round(math.sqrt(y0 ** 2 + dx ** 2 + h ** 2), 4),
             "depth_m": None if depth is None else round(depth, 4),
             "in_corridor": bool(x0 < corridor_half_m and x1 > -corridor_half_m)}
 
