@@ -16,9 +16,9 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
     os.environ[_var] = "1"  # one core, before numpy / open3d / opencv load
 
 import argparse  # noqa: E402
-import time  # noqa: E402
 
 import numpy as np  # noqa: E402
+from bench_geometry import _fps  # noqa: E402 - same timing (wall and CPU FPS), same folder
 
 GOAL_FPS = 15.0
 
@@ -39,18 +39,6 @@ def _frames(n: int):
             s = hazard_scene(f"h{i}", 0.9 + 0.2 * i, kind, mount=mount, rng=rng)
         frames.append((render(s, intr, rng), s.imu))
     return intr, frames
-
-
-def _fps(fn, frames, intr, repeats: int) -> tuple[float, float]:
-    """(wall-clock FPS, CPU-time FPS) over ``repeats`` passes of the frames."""
-    fn(frames[0][0], intr, frames[0][1])  # warm-up (imports, ray caches)
-    t0, c0 = time.perf_counter(), time.process_time()
-    count = 0
-    for _ in range(repeats):
-        for depth, imu in frames:
-            fn(depth, intr, imu)
-            count += 1
-    return count / (time.perf_counter() - t0), count / (time.process_time() - c0)
 
 
 def main() -> int:
