@@ -263,7 +263,8 @@ def plot_errors(rows: list[dict[str, Any]], out: Path) -> list[Path]:
         ax.axhline(0, color="black", lw=0.5)
         ax.set_xlabel(xl)
         ax.set_ylabel(yl)
-        ax.legend(fontsize=8)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
         fig.tight_layout()
         with atomic_path(out / name) as tmp:
             fig.savefig(tmp, dpi=100)
