@@ -249,6 +249,18 @@ def render_color(
 # --- one scene ---------------------------------------------------------------------------
 
 
+def pothole_footprint(pothole: Pothole, height_m: float) -> dict[str, Any]:
+    """The pothole's footprint on the ground (x right, forward; metres from the camera's
+    foot), the forward distance of its near edge and the camera's distance to its nearest
+    outline point."""
+    rows, cols = np.nonzero(pothole.mask >= 0.5)
+    x = pothole.x0 + cols * _TEX_RES
+    z = pothole.z0 + rows * _TEX_RES
+    nearest = float(np.sqrt(x * x + z * z + height_m * height_m).min())
+    return {"footprint_m": [round(float(v), 4) for v in (x.min(), x.max(), z.min(), z.max())],
+            "along_path_m": round(float(z.min()), 4), "distance_m": round(nearest, 4)}
+
+
 def box_of_mask(mask: np.ndarray) -> tuple[float, float, float, float] | None:
     """Continuous-pixel bounding box of a pixel mask (None if empty)."""
     ys, xs = np.nonzero(mask)
@@ -306,7 +318,10 @@ def make_scene(index: int, cfg: SceneConfig, warn_distance_m: float = 1.0) -> di
         "nearest_bcd": nearest,
         "warning": bool(nearest <= warn_distance_m),
         "warn_distance_m": warn_distance_m,
-        "pothole": {"depth_m": round(pothole.max_depth, 4)},
+        "pothole": {"depth_m": round(pothole.max_depth, 4)} | pothole_footprint(
+            pothole, mount["height_m"]),
+        # the camera's attitude on this mount (level ground): what an IMU would read
+        "imu": {"pitch_deg": float(mount["tilt_deg"]), "roll_deg": 0.0},
     }
     return {"color": color, "depth": noisy, "depth_true": depth, "truth": truth,
             "color_intrinsics": color_intr, "depth_intrinsics": depth_intr}
