@@ -81,3 +81,14 @@ def test_params_are_checked_by_name(tmp_path) -> None:
     p.write_text("hazards:\n  cell_m: 0.05\n  min_hazard_cells: 3\n", encoding="utf-8")
     hp = hazard_params(p)
     assert hp.cell_m == 0.05 and hp.min_hazard_cells == 3 and hp.range_m == 3.0
+
+
+def test_deployable_imports_no_torch_and_no_synth() -> None:
+    import subprocess
+    import sys
+
+    code = ("import sys; import negobs.hazards, negobs.localize.fusion, negobs.geometry.edge; "
+            "bad = [m for m in sys.modules if m == 'torch' or m.startswith('negobs.synth') "
+            "or m.startswith('negobs.training')]; print(bad); sys.exit(1 if bad else 0)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
