@@ -31,6 +31,7 @@ from negobs.errors import (  # noqa: E402
     EXIT_INTERNAL,
     EXIT_INTERRUPTED,
     NegobsError,
+    missing_extra,
 )
 
 app = typer.Typer(
@@ -93,7 +94,8 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script: maps errors to documented exit codes.
 
     Click's own usage errors print their usage line and exit 2; a ``NegobsError`` prints one
-    line naming the file and exits with its code; anything else is a bug (exit 70).
+    line naming the file and exits with its code; an import of an optional dependency that is
+    not installed names the extra to install (exit 6); anything else is a bug (exit 70).
     """
     try:
         app(args=argv, prog_name="negobs", standalone_mode=True)
@@ -102,19 +104,29 @@ def main(argv: list[str] | None = None) -> int:
         return code if isinstance(code, int) else (0 if code is None else 1)
     except NegobsError as err:
         return fail(err)
+    except ImportError as exc:
+        err = missing_extra(exc)
+        if err is None:
+            return _internal(exc)
+        return fail(err)
     except KeyboardInterrupt:
         typer.secho("interrupted: no partial output was kept", err=True)
         return EXIT_INTERRUPTED
     except Exception as exc:
-        if os.environ.get("NEGOBS_DEBUG"):
-            raise
-        typer.secho(
-            f"internal error: {type(exc).__name__}: {exc} (set NEGOBS_DEBUG=1 for the traceback)",
-            fg=typer.colors.RED,
-            err=True,
-        )
-        return EXIT_INTERNAL
+        return _internal(exc)
     return 0
+
+
+def _internal(exc: Exception) -> int:
+    """A bug: one line (or the traceback with NEGOBS_DEBUG=1); exit 70."""
+    if os.environ.get("NEGOBS_DEBUG"):
+        raise exc
+    typer.secho(
+        f"internal error: {type(exc).__name__}: {exc} (set NEGOBS_DEBUG=1 for the traceback)",
+        fg=typer.colors.RED,
+        err=True,
+    )
+    return EXIT_INTERNAL
 
 
 def run() -> None:  # pragma: no cover - console script shim

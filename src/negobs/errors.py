@@ -8,6 +8,8 @@ Exit codes (documented in the README):
 * 3 - bad input data (unreadable/corrupt/hostile image, label, depth or config file)
 * 4 - bad model file (corrupt, mismatched or incompatible checkpoint / ONNX model)
 * 5 - refused: a precondition on the project state is not met (e.g. a release that exists)
+* 6 - missing extra: the command needs an optional dependency that is not installed (the
+  message names the extra: ``pip install 'negobs[train]'``)
 * 70 - internal error (a bug in negobs; set NEGOBS_DEBUG=1 for the traceback)
 * 130 - interrupted
 """
@@ -22,6 +24,7 @@ EXIT_USAGE = 2
 EXIT_INPUT = 3
 EXIT_MODEL = 4
 EXIT_REFUSED = 5
+EXIT_MISSING_EXTRA = 6
 EXIT_INTERNAL = 70
 EXIT_INTERRUPTED = 130
 
@@ -85,3 +88,38 @@ class RefusedError(NegobsError):
     """The project state does not allow the operation (nothing was changed)."""
 
     exit_code = EXIT_REFUSED
+
+
+class MissingExtraError(NegobsError):
+    """The command needs an optional dependency of an extra that is not installed."""
+
+    exit_code = EXIT_MISSING_EXTRA
+
+
+#: Top-level module of each optional dependency -> the extra (pyproject.toml) that installs it.
+OPTIONAL_MODULES: dict[str, str] = {
+    "torch": "train",
+    "torchvision": "train",
+    "albumentations": "train",
+    "onnx": "train",
+    "pycocotools": "train",
+    "dvclive": "train",
+    "matplotlib": "plots",
+    "imagehash": "data",
+    "scipy": "data",
+    "dvc": "data",
+    "pyrealsense2": "realsense",
+    "ultralytics": "peer",
+}
+
+
+def missing_extra(exc: ImportError) -> MissingExtraError | None:
+    """The ``MissingExtraError`` for an import of a known optional dependency, else None."""
+    name = (getattr(exc, "name", None) or "").split(".")[0]
+    extra = OPTIONAL_MODULES.get(name)
+    if extra is None:
+        return None
+    return MissingExtraError(
+        f"this command needs '{name}', which the base install leaves out: "
+        f"pip install 'negobs[{extra}]' (or 'negobs[all]')"
+    )

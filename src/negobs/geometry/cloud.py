@@ -307,6 +307,29 @@ def assign_to_planes(points: np.ndarray, planes: list[Plane], params: PlaneParam
     return PlaneRegions(labels, ij, params.cell_m)
 
 
+def _dilate_cross(mask: np.ndarray, iterations: int) -> np.ndarray:
+    """Binary dilation by the 3x3 cross, ``iterations`` times, zero outside the grid."""
+    import cv2
+
+    kernel = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+    return cv2.dilate(mask.astype(np.uint8), kernel, iterations=iterations,
+                      borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
+
+
+def _label8(mask: np.ndarray) -> tuple[np.ndarray, int]:
+    """8-connected components of a boolean grid, numbered 1.. in raster order of first pixel
+    (the numbering of ``scipy.ndimage.label``, so ties between components break the same way).
+    """
+    import cv2
+
+    n, comp = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8, ltype=cv2.CV_32S)
+    labels, first = np.unique(comp.ravel(), return_index=True)
+    ordered = [int(x) for x in labels[np.argsort(first)] if x != 0]
+    remap = np.zeros(n, dtype=np.int32)
+    remap[ordered] = np.arange(1, len(ordered) + 1, dtype=np.int32)
+    return remap[comp], n - 1
+
+
 def largest_component(regions: PlaneRegions, label: int, seed_mask: np.ndarray | None = None,
                       bridge_m: float = 0.3) -> np.ndarray:
     """Points of ``label`` in its largest 8-connected group of grid cells (cells up to
@@ -314,8 +337,6 @@ def largest_component(regions: PlaneRegions, label: int, seed_mask: np.ndarray |
 
     With ``seed_mask`` (a boolean per point), the component holding most seed points wins.
     """
-    from scipy import ndimage
-
     sel = regions.labels == label
     if not sel.any():
         return sel
@@ -327,8 +348,8 @@ def largest_component(regions: PlaneRegions, label: int, seed_mask: np.ndarray |
     grid[grid_ij[:, 0], grid_ij[:, 1]] = True
     # bridge the gaps between the sparse far rows of a depth frame before labelling
     gap = max(0, int(math.ceil(bridge_m / regions.cell_m)) // 2)
-    joined = ndimage.binary_dilation(grid, iterations=gap) if gap else grid
-    comp, count = ndimage.label(joined, structure=np.ones((3, 3), dtype=bool))
+    joined = _dilate_cross(grid, gap) if gap else grid
+    comp, count = _label8(joined)
     point_comp = comp[grid_ij[:, 0], grid_ij[:, 1]]
     if count <= 1:
         return sel
