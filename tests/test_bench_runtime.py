@@ -91,6 +91,7 @@ def test_quantize_reports_ap50_change_and_speedup(tmp_path: Path, monkeypatch,
                                                   mode: str) -> None:
     model = export_toy(tmp_path / "toy.onnx", size=64)[1]
     _tiny_dataset(tmp_path, model)
+    (tmp_path / "params.yaml").write_text("seed: 0\n")  # a project (defaults for `bench`)
     monkeypatch.chdir(tmp_path)
     rc = main(["quantize", "toy.onnx", "--out", "toy.int8.onnx", "--mode", mode,
                "--calib", "train.txt", "--val", "val.txt", "--report", "int8.json",

@@ -150,6 +150,7 @@ def test_export_cli_writes_model_and_parity_report(tmp_path: Path, monkeypatch) 
         cv2.imwrite(str(images / f"im{i}.png"), img)
         lines.append(f"data/images/im{i}.png")
     (tmp_path / "val.txt").write_text("\n".join(lines) + "\n")
+    (tmp_path / "params.yaml").write_text("seed: 0\n")  # a project (defaults for `export`)
     monkeypatch.chdir(tmp_path)
     rc = main(["export", "training/tinyyolo/best.pt", "--out", "export/tinyyolo.onnx",
                "--val", "val.txt"])

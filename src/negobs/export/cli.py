@@ -62,12 +62,12 @@ def quantize_cmd(
 ) -> None:
     """Quantise an exported model to int8; report its AP50 change and speed-up."""
     from negobs.export.quantize import quantize_and_compare
-    from negobs.params import section
+    from negobs.params import section_params
+    from negobs.runtime.bench import BenchParams
 
-    bench = section("bench")
-    mode = mode or str(bench.get("int8_mode", "static"))
-    calib_images = calib_images if calib_images is not None else int(
-        bench.get("int8_calib_images", 64))
+    bench = section_params(BenchParams, "bench", overrides={"int8_mode": mode,
+                                                            "int8_calib_images": calib_images})
+    mode, calib_images = bench.int8_mode, bench.int8_calib_images
     out = out or model.with_name(model.stem + ".int8.onnx")
     result = quantize_and_compare(
         model, out, mode=mode, calib_split=calib, calib_images=calib_images, val_split=val,

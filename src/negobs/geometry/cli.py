@@ -105,8 +105,9 @@ def incline_cmd(
     """Assess the dominant inclined plane (ramp): angle, pre-inclination, width, verdict."""
     from negobs.geometry.config import incline_params
     from negobs.geometry.incline import assess_incline
+    from negobs.params import wants_defaults
 
-    params = incline_params(preset, params_file)
+    params = incline_params(preset, params_file, defaults=wants_defaults(params_file))
     depth_m, intr, imu = _inputs(depth, intrinsics, pitch, roll, yaw, frame)
     result = assess_incline(depth_m, intr, imu, params)
     typer.echo(f"angle:           {_fmt(result.angle_deg, 'deg', 2)} "
@@ -141,8 +142,9 @@ def edge_cmd(
     """Find where the walkable ground ends (curb, downward stair): distance to go, or STOP."""
     from negobs.geometry.config import edge_params
     from negobs.geometry.edge import assess_edge
+    from negobs.params import wants_defaults
 
-    params = edge_params(preset, params_file)
+    params = edge_params(preset, params_file, defaults=wants_defaults(params_file))
     depth_m, intr, imu = _inputs(depth, intrinsics, pitch, roll, yaw, frame)
     r = assess_edge(depth_m, intr, imu, params)
     edge = "n/a" if r.edge_distance_m is None else (

@@ -2,18 +2,18 @@
 
 ``geometry.incline`` and ``geometry.edge`` hold the default (standards-based) configuration;
 ``geometry.presets.thesis`` holds the thesis's values (chapters 5 and 6), merged on top.
-Every key has a default here, so the assessors also work without a params file.
+Every key has a default here; the deployed ``incline`` / ``edge`` commands ask for them
+(``defaults=True``) when there is no params file. Values are checked by ``negobs.params.build``.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, is_dataclass, replace
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 from negobs.errors import InputError, UsageError
-from negobs.params import DEFAULT_PARAMS, section
+from negobs.params import DEFAULT_PARAMS, between, build, section
 
 PRESETS = ("default", "thesis")
 
@@ -26,23 +26,23 @@ class CloudParams:
     depth_max_m: float = 4.0
     crop_x_m: tuple[float, float] = (-3.0, 3.0)  # passthrough on the level frame's X
     crop_z_m: tuple[float, float] = (-2.0, 2.0)  # passthrough on the level frame's Z (height)
-    pixel_stride: int = 2  # use every n-th pixel of the frame in both directions
-    voxel_m: float = 0.06  # voxel grid leaf (downsample BEFORE the k-NN outlier filter)
-    sor_neighbors: int = 8  # statistical outlier removal: k nearest neighbours
+    pixel_stride: int = between(2, lo=1)  # every n-th pixel of the frame, both directions
+    voxel_m: float = between(0.06, lo=0.0)  # voxel leaf (downsample BEFORE the k-NN outlier filter)
+    sor_neighbors: int = between(8, lo=1)  # statistical outlier removal: k nearest neighbours
     sor_std_ratio: float = 2.0  # ... and the standard-deviation multiplier
-    normal_neighbors: int = 8  # normals from the k nearest neighbours
+    normal_neighbors: int = between(8, lo=3)  # normals from the k nearest neighbours
 
 
 @dataclass(frozen=True)
 class PlaneParams:
     """RANSAC plane segmentation (repeated: up to ``max_planes`` planes)."""
 
-    ransac_threshold_m: float = 0.02
-    ransac_iterations: int = 300
-    max_planes: int = 6
-    min_plane_points: int = 40  # on the downsampled cloud
-    normal_max_deg: float = 30.0  # inlier normal vs plane normal
-    cell_m: float = 0.04  # grid cell for assigning full-resolution points to planes
+    ransac_threshold_m: float = between(0.02, lo=0.0)
+    ransac_iterations: int = between(300, lo=1)
+    max_planes: int = between(6, lo=1)
+    min_plane_points: int = between(40, lo=3)  # on the downsampled cloud
+    normal_max_deg: float = between(30.0, lo=0.0, hi=180.0)  # inlier vs plane normal
+    cell_m: float = between(0.04, lo=0.001)  # grid cell assigning full-res points to planes
     assign_tol_m: float = 0.03  # a cell belongs to a plane if its centroid is this close
     cell_rms_max_m: float = 0.08  # ... and its points scatter less than this about it
     seed: int = 0
@@ -58,7 +58,7 @@ class InclineParams:
     mount_tilt_deg: float = 30.0
     max_gradient: str | float | None = "1:12"  # BS 8300-1 / ADA: 1:12 = 4.76 deg
     max_angle_deg: float | None = None  # if set, overrides max_gradient
-    min_width_m: float = 1.0  # 0.6 m wheelchair + 0.4 m margin (thesis)
+    min_width_m: float = between(1.0, lo=0.0)  # 0.6 m wheelchair + 0.4 m margin (thesis)
     angle_margin_deg: float = 0.5  # measurement uncertainty added before the comparison
     width_margin_m: float = 0.05  # ... and subtracted from the width
     check_pre_inclination: bool = True  # the slope the chair stands on must pass too
@@ -75,7 +75,7 @@ class InclineParams:
     width_bin_m: float = 0.02  # lateral bins of the near-end band
     min_area_m2: float = 0.2  # smaller inclined planes are too small to assess
     min_band_points: int = 30
-    min_contiguity: float = 0.6  # share of ramp pixels with a 4-neighbour on the ramp
+    min_contiguity: float = between(0.6, lo=0.0, hi=1.0)  # ramp pixels with a ramp 4-neighbour
 
     def angle_limit_deg(self) -> float:
         """The maximum slope in degrees (``max_angle_deg`` or the gradient's angle)."""
@@ -91,12 +91,12 @@ class EdgeParams:
     cloud: CloudParams = field(default_factory=CloudParams)
     planes: PlaneParams = field(default_factory=PlaneParams)
     camera_height_m: float = 0.5324
-    margin_m: float = 1.0  # keep this far from the edge
-    corridor_half_width_m: float = 0.5  # the chair's path ahead: |X| <= this
-    strip_m: float = 0.05  # lateral strips of the corridor
+    margin_m: float = between(1.0, lo=0.0)  # keep this far from the edge
+    corridor_half_width_m: float = between(0.5, lo=0.0)  # the chair's path ahead: |X| <= this
+    strip_m: float = between(0.05, lo=0.001)  # lateral strips of the corridor
     max_ground_tilt_deg: float = 10.0  # walkable ground: plane within this of level
     ground_distance_tol_m: float = 0.06  # ... and this close to camera height below
-    far_rank: int = 2  # a strip's ground ends at its far_rank-th farthest point
+    far_rank: int = between(2, lo=1)  # a strip's ground ends at its far_rank-th farthest point
     edge_gap_m: float = 0.10  # ground ending this short of the sensing limit is an edge
     drop_m: float = 0.05  # beyond the edge: deeper than ground by this = a drop
     min_ground_points: int = 200
@@ -123,35 +123,6 @@ def gradient_to_deg(gradient: str | float | None) -> float:
     return math.degrees(math.atan(float(gradient)))
 
 
-def _build(cls: type, data: Any, where: str) -> Any:
-    """A dataclass from a mapping, nested dataclasses included; unknown keys are refused."""
-    base = cls()
-    if data is None:
-        return base
-    if not isinstance(data, dict):
-        raise InputError(f"must be a mapping, got {data!r}", field=where)
-    known = {f.name: f for f in fields(cls)}
-    values = {}
-    for key, value in data.items():
-        if key not in known:
-            raise InputError(
-                f"unknown key '{key}' (known: {', '.join(known)})", field=f"{where}.{key}"
-            )
-        current = getattr(base, key)
-        if is_dataclass(current):
-            values[key] = _build(type(current), value, f"{where}.{key}")
-        elif isinstance(current, tuple):
-            if not isinstance(value, (list, tuple)) or len(value) != len(current):
-                raise InputError(
-                    f"must be a list of {len(current)} numbers, got {value!r}",
-                    field=f"{where}.{key}",
-                )
-            values[key] = tuple(float(v) for v in value)
-        else:
-            values[key] = value
-    return replace(base, **values)
-
-
 def _merge(base: dict, over: dict) -> dict:
     out = dict(base)
     for key, value in over.items():
@@ -162,11 +133,12 @@ def _merge(base: dict, over: dict) -> dict:
     return out
 
 
-def geometry_section(preset: str = "default", path: str | Path = DEFAULT_PARAMS) -> dict:
+def geometry_section(preset: str = "default", path: str | Path = DEFAULT_PARAMS, *,
+                     defaults: bool = False) -> dict:
     """The ``geometry`` section with ``preset`` merged in (``default``: none)."""
     if preset not in PRESETS:
         raise UsageError(f"unknown preset {preset!r} (expected one of {', '.join(PRESETS)})")
-    data = section("geometry", path)
+    data = section("geometry", path, defaults=defaults)
     presets = data.get("presets") or {}
     base = {k: v for k, v in data.items() if k != "presets"}
     if preset != "default":
@@ -185,15 +157,17 @@ def _with_shared(sec: dict, name: str) -> dict:
     return own
 
 
-def incline_params(preset: str = "default", path: str | Path = DEFAULT_PARAMS) -> InclineParams:
+def incline_params(preset: str = "default", path: str | Path = DEFAULT_PARAMS, *,
+                   defaults: bool = False) -> InclineParams:
     """Incline parameters from ``params.yaml`` (defaults where a key is absent)."""
-    params = _build(InclineParams, _with_shared(geometry_section(preset, path), "incline"),
-                    "geometry.incline")
+    sec = geometry_section(preset, path, defaults=defaults)
+    params = build(InclineParams, _with_shared(sec, "incline"), "geometry.incline", path=path)
     params.angle_limit_deg()  # validate the limit now, with the field named
     return params
 
 
-def edge_params(preset: str = "default", path: str | Path = DEFAULT_PARAMS) -> EdgeParams:
+def edge_params(preset: str = "default", path: str | Path = DEFAULT_PARAMS, *,
+                defaults: bool = False) -> EdgeParams:
     """Edge parameters from ``params.yaml`` (defaults where a key is absent)."""
-    return _build(EdgeParams, _with_shared(geometry_section(preset, path), "edge"),
-                  "geometry.edge")
+    sec = geometry_section(preset, path, defaults=defaults)
+    return build(EdgeParams, _with_shared(sec, "edge"), "geometry.edge", path=path)

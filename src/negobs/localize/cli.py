@@ -24,14 +24,14 @@ localize_app = typer.Typer(
 )
 
 
-def _config(**overrides: Any):
+def _config(*, defaults: bool = False, **overrides: Any):
     """LocalizeConfig from params.yaml's ``localize:`` section, then CLI overrides."""
     from negobs.localize.points import LocalizeConfig
-    from negobs.params import section
+    from negobs.params import DEFAULT_PARAMS, section
 
-    data = dict(section("localize"))
+    data = dict(section("localize", defaults=defaults))
     data.update({k: v for k, v in overrides.items() if v is not None})
-    return LocalizeConfig.from_dict(data)
+    return LocalizeConfig.from_dict(data, path=DEFAULT_PARAMS)
 
 
 @localize_app.callback()
@@ -85,7 +85,10 @@ def localize_cmd(
     if all(v is None for v in (color, depth, intrinsics, model, labels, bag, json_out)):
         typer.echo(ctx.get_help())
         raise typer.Exit(0)
-    cfg = _config(window_px=window, warn_distance_m=warn_distance, margin_m=margin,
+    from negobs.params import DEFAULT_PARAMS, wants_defaults
+
+    cfg = _config(defaults=wants_defaults(DEFAULT_PARAMS), window_px=window,
+                  warn_distance_m=warn_distance, margin_m=margin,
                   conf_threshold=conf, warn_on_invalid=warn_on_invalid)
     if json_out is None:
         raise UsageError("--json OUT.json is required")

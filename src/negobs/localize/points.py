@@ -14,13 +14,14 @@ The safety decision (thesis ch. 4): warn when the nearest of B, C, D is within
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from negobs.camera.intrinsics import Intrinsics, deproject_pixels
 from negobs.errors import InputError
+from negobs.params import between, build
 
 POINT_NAMES = ("A", "B", "C", "D", "E")
 DECISION_POINTS = ("B", "C", "D")
@@ -30,36 +31,23 @@ DECISION_POINTS = ("B", "C", "D")
 class LocalizeConfig:
     """Tunables of the localisation (``localize:`` in params.yaml)."""
 
-    window_px: int = 5
-    min_valid_px: int = 3
-    depth_min_m: float = 0.1
-    depth_max_m: float = 10.0
-    warn_distance_m: float = 1.0
-    margin_m: float = 0.05
+    window_px: int = between(5, lo=1)
+    min_valid_px: int = between(3, lo=1)
+    depth_min_m: float = between(0.1, lo=0.0)
+    depth_max_m: float = between(10.0, lo=0.0)
+    warn_distance_m: float = between(1.0, lo=0.0)
+    margin_m: float = between(0.05, lo=0.0)
     warn_on_invalid: bool = True
-    conf_threshold: float = 0.60
+    conf_threshold: float = between(0.60, lo=0.0, hi=1.0)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any] | None) -> LocalizeConfig:
-        """Take the known keys of a params mapping (unknown keys are left to other code)."""
-        data = data or {}
-        kwargs: dict[str, Any] = {}
-        for f in fields(cls):
-            if f.name in data:
-                value = data[f.name]
-                want = type(getattr(cls(), f.name))
-                if want is bool and not isinstance(value, bool):
-                    raise InputError(f"must be true or false, got {value!r}", field=f.name)
-                if want in (int, float) and (
-                    isinstance(value, bool) or not isinstance(value, (int, float))
-                ):
-                    raise InputError(f"must be a number, got {value!r}", field=f.name)
-                kwargs[f.name] = want(value)
-        cfg = cls(**kwargs)
-        if cfg.window_px < 1 or cfg.min_valid_px < 1 or cfg.min_valid_px > cfg.window_px ** 2:
-            raise InputError(
-                "need window_px >= 1 and 1 <= min_valid_px <= window_px**2", field="window_px"
-            )
+    def from_dict(cls, data: dict[str, Any] | None, *, path: Any = None) -> LocalizeConfig:
+        """The ``localize:`` section, every key checked (``synth`` belongs to `synth rgbd`)."""
+        data = {k: v for k, v in (data or {}).items() if k != "synth"}
+        cfg = build(cls, data, "localize", path=path)
+        if cfg.min_valid_px > cfg.window_px ** 2:
+            raise InputError("need min_valid_px <= window_px**2", path=path,
+                             field="localize.min_valid_px")
         return cfg
 
     @property

@@ -20,10 +20,13 @@ import os
 import platform
 import time
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
+
+from negobs.params import between
 
 MPH_TO_MS = 0.44704  # exactly: 1 mile = 1609.344 m, 1 h = 3600 s
 
@@ -40,14 +43,17 @@ THESIS_FPM = {  # Eq. 4.6-4.8 and 4.11-4.13, as printed
     "minimum (GPU)": (60.91, 245.07, 414.68),
 }
 
-#: ``params.yaml`` ``bench:`` keys and their defaults
-DEFAULTS: dict[str, Any] = {
-    "threads": 0,  # onnxruntime intra-op threads (0 = all cores)
-    "warmup": 10,
-    "min_iterations": 50,
-    "min_seconds": 3.0,
-    "max_iterations": 2000,
-}
+@dataclass(frozen=True)
+class BenchParams:
+    """``params.yaml`` ``bench:`` (``negobs bench`` and ``negobs quantize``)."""
+
+    threads: int = between(0, lo=0)  # onnxruntime intra-op threads (0 = all cores)
+    warmup: int = between(10, lo=0)
+    min_iterations: int = between(50, lo=1)
+    min_seconds: float = between(3.0, lo=0.0)
+    max_iterations: int = between(2000, lo=1)
+    int8_mode: Literal["static", "dynamic"] = "static"
+    int8_calib_images: int = between(64, lo=1)
 
 
 def sample_image(width: int = 549, height: int = 412, seed: int = 0) -> np.ndarray:

@@ -61,18 +61,14 @@ def bench_cmd(
     """Latency p50/p95 and FPS at batch 1 on CPU, and the frames-per-metre table (Eq. 4.6)."""
     from negobs.errors import InputError
     from negobs.io import atomic_write_json, atomic_write_text
-    from negobs.params import section
-    from negobs.runtime.bench import DEFAULTS, bench_models, markdown
+    from negobs.params import section_params, wants_defaults
+    from negobs.runtime.bench import BenchParams, bench_models, markdown
 
-    p = {**DEFAULTS, **{k: v for k, v in section("bench").items() if k in DEFAULTS}}
-    if threads is not None:
-        p["threads"] = threads
-    if min_seconds is not None:
-        p["min_seconds"] = min_seconds
+    p = section_params(BenchParams, "bench", defaults=wants_defaults("params.yaml"),
+                       overrides={"threads": threads, "min_seconds": min_seconds})
     report = bench_models(
-        models, threads=int(p["threads"]), warmup=int(p["warmup"]),
-        min_iterations=int(p["min_iterations"]), min_seconds=float(p["min_seconds"]),
-        max_iterations=int(p["max_iterations"]),
+        models, threads=p.threads, warmup=p.warmup, min_iterations=p.min_iterations,
+        min_seconds=p.min_seconds, max_iterations=p.max_iterations,
     )
     for key, path in (("int8", int8_report), ("peer", peer_report)):
         if path is None:

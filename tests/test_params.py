@@ -1,0 +1,90 @@
+"""One config pattern: typed sections, every bad value refused with its dotted path (exit 3)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import pytest
+
+from negobs.cli import main
+from negobs.errors import EXIT_INPUT, InputError
+from negobs.geometry.config import incline_params
+from negobs.localize.points import LocalizeConfig
+from negobs.params import between, build, load_params, section_params
+from negobs.runtime.bench import BenchParams
+
+
+@dataclass(frozen=True)
+class Inner:
+    size: tuple[float, float] = (1.0, 2.0)
+    n: int = between(3, lo=1)
+
+
+@dataclass(frozen=True)
+class Outer:
+    inner: Inner = field(default_factory=Inner)
+    fraction: float = between(0.5, lo=0.0, hi=1.0)
+    name: str | None = None
+    ok: bool = True
+
+
+@pytest.mark.parametrize(("data", "where", "what"), [
+    ({"extra": 1}, "s.extra", "unknown key"),
+    ({"fraction": "0.3"}, "s.fraction", "must be a number"),
+    ({"fraction": 1.5}, "s.fraction", "in [0.0, 1.0]"),
+    ({"ok": "yes"}, "s.ok", "true or false"),
+    ({"inner": {"n": 0}}, "s.inner.n", "in [1"),
+    ({"inner": {"n": 2.5}}, "s.inner.n", "an integer"),
+    ({"inner": {"size": [1.0]}}, "s.inner.size", "a list of 2"),
+    ({"inner": {"bogus": 1}}, "s.inner.bogus", "unknown key"),
+    ({"inner": 3}, "s.inner", "a mapping"),
+])
+def test_build_refuses_with_the_dotted_path(data, where, what) -> None:
+    with pytest.raises(InputError) as info:
+        build(Outer, data, "s", path="p.yaml")
+    assert info.value.field == where and what in info.value.message
+    assert info.value.exit_code == EXIT_INPUT and str(info.value).startswith("p.yaml")
+
+
+def test_build_converts_and_keeps_defaults() -> None:
+    got = build(Outer, {"fraction": 1, "inner": {"size": [3, 4]}, "name": None}, "s")
+    assert got == Outer(Inner((3.0, 4.0), 3), 1.0, None, True)
+    assert isinstance(got.fraction, float)
+
+
+def test_missing_params_file_is_an_error_unless_defaults_are_asked(tmp_path) -> None:
+    with pytest.raises(InputError, match="no params file"):
+        load_params(tmp_path / "params.yaml")
+    assert load_params(tmp_path / "params.yaml", defaults=True) == {}
+    assert section_params(BenchParams, "bench", tmp_path / "none.yaml",
+                          defaults=True) == BenchParams()
+
+
+def test_the_project_params_file_is_valid() -> None:
+    incline_params("default")
+    incline_params("thesis")
+    section_params(BenchParams, "bench")
+    LocalizeConfig.from_dict(load_params()["localize"])
+
+
+def test_geometry_string_value_is_exit_3_naming_the_key(tmp_path, capsys) -> None:
+    bad = tmp_path / "p.yaml"
+    bad.write_text("geometry:\n  cloud:\n    voxel_m: 'fine'\n")
+    depth = tmp_path / "d.npy"
+    depth.write_bytes(b"")
+    rc = main(["incline", str(depth), "--intrinsics", str(tmp_path / "k.json"), "--pitch", "30",
+               "--params", str(bad)])
+    err = capsys.readouterr().err
+    assert rc == EXIT_INPUT and "geometry.incline.cloud.voxel_m" in err and "number" in err
+
+
+def test_named_params_file_must_exist(tmp_path, capsys) -> None:
+    rc = main(["incline", str(tmp_path / "d.npy"), "--params", str(tmp_path / "nope.yaml")])
+    assert rc == EXIT_INPUT and "no params file" in capsys.readouterr().err
+
+
+def test_localize_refuses_unknown_keys() -> None:
+    with pytest.raises(InputError) as info:
+        LocalizeConfig.from_dict({"window_pix": 5})
+    assert info.value.field == "localize.window_pix"
+    assert LocalizeConfig.from_dict({"synth": {"count": 3}}) == LocalizeConfig()
