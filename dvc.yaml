@@ -7,6 +7,12 @@ stages:
       - src/negobs/synth/photos.py
       - src/negobs/synth/render.py
       - src/negobs/synth/cli.py
+      - src/negobs/cli.py
+      - src/negobs/errors.py
+      - src/negobs/imageio.py
+      - src/negobs/io.py
+      - src/negobs/labels/types.py
+      - src/negobs/params.py
     params:
       - seed
       - synth
@@ -27,6 +33,12 @@ stages:
       - src/negobs/labels/yolo.py
       - src/negobs/labels/voc.py
       - src/negobs/labels/classes.py
+      - src/negobs/cli.py
+      - src/negobs/errors.py
+      - src/negobs/io.py
+      - src/negobs/labels/problems.py
+      - src/negobs/labels/types.py
+      - src/negobs/params.py
     params:
       - ingest
     outs:
@@ -47,6 +59,10 @@ stages:
       - data/labels
       - data/images
       - src/negobs/labels
+      - src/negobs/cli.py
+      - src/negobs/errors.py
+      - src/negobs/imageio.py
+      - src/negobs/io.py
     params:
       - labels
     outs:
@@ -65,6 +81,17 @@ stages:
       - labels/yolo
       - labels/classes.txt
       - src/negobs/data/split.py
+      - src/negobs/cli.py
+      - src/negobs/data/split_cli.py
+      - src/negobs/errors.py
+      - src/negobs/imageio.py
+      - src/negobs/io.py
+      - src/negobs/labels/classes.py
+      - src/negobs/labels/coco.py
+      - src/negobs/labels/problems.py
+      - src/negobs/labels/types.py
+      - src/negobs/labels/yolo.py
+      - src/negobs/params.py
     params:
       - split
     outs:
@@ -82,6 +109,17 @@ stages:
       - data/synthetic/scenes.json
       - src/negobs/data/split.py
       - src/negobs/data/stats.py
+      - src/negobs/cli.py
+      - src/negobs/data/stats_cli.py
+      - src/negobs/errors.py
+      - src/negobs/imageio.py
+      - src/negobs/io.py
+      - src/negobs/labels/classes.py
+      - src/negobs/labels/coco.py
+      - src/negobs/labels/problems.py
+      - src/negobs/labels/types.py
+      - src/negobs/labels/yolo.py
+      - src/negobs/params.py
     params:
       - stats
     metrics:
@@ -128,6 +166,20 @@ stages:
         - labels/yolo
         - labels/classes.txt
         - src/negobs/training
+        - src/negobs/cli.py
+        - src/negobs/dataset.py
+        - src/negobs/errors.py
+        - src/negobs/imageio.py
+        - src/negobs/io.py
+        - src/negobs/labels/classes.py
+        - src/negobs/labels/coco.py
+        - src/negobs/labels/problems.py
+        - src/negobs/labels/types.py
+        - src/negobs/labels/yolo.py
+        - src/negobs/metrics.py
+        - src/negobs/params.py
+        - src/negobs/runtime/letterbox.py
+        - src/negobs/runtime/postprocess.py
       params:
         - seed
         - train
@@ -158,6 +210,29 @@ stages:
         - src/negobs/eval/evaluate.py
         - src/negobs/training/predict.py
         - src/negobs/metrics.py
+        - src/negobs/cli.py
+        - src/negobs/dataset.py
+        - src/negobs/errors.py
+        - src/negobs/eval/cli.py
+        - src/negobs/imageio.py
+        - src/negobs/io.py
+        - src/negobs/labels/classes.py
+        - src/negobs/labels/coco.py
+        - src/negobs/labels/problems.py
+        - src/negobs/labels/types.py
+        - src/negobs/labels/yolo.py
+        - src/negobs/params.py
+        - src/negobs/runtime/letterbox.py
+        - src/negobs/runtime/postprocess.py
+        - src/negobs/training/anchors.py
+        - src/negobs/training/augment.py
+        - src/negobs/training/backbones.py
+        - src/negobs/training/checkpoint.py
+        - src/negobs/training/dataset.py
+        - src/negobs/training/detector.py
+        - src/negobs/training/distributed.py
+        - src/negobs/training/loss.py
+        - src/negobs/training/train.py
       params:
         - evaluate
       outs:
@@ -176,6 +251,10 @@ stages:
       - eval/bench.json
       - src/negobs/eval/compare.py
       - src/negobs/reference/table_4_1_detectors.csv
+      - src/negobs/cli.py
+      - src/negobs/errors.py
+      - src/negobs/eval/cli.py
+      - src/negobs/io.py
     outs:
       - eval/compare.md:
           cache: false
@@ -198,6 +277,20 @@ stages:
         - data/images
         - src/negobs/export
         - src/negobs/runtime
+        - src/negobs/__init__.py
+        - src/negobs/cli.py
+        - src/negobs/dataset.py
+        - src/negobs/errors.py
+        - src/negobs/imageio.py
+        - src/negobs/io.py
+        - src/negobs/labels/classes.py
+        - src/negobs/labels/problems.py
+        - src/negobs/labels/types.py
+        - src/negobs/labels/yolo.py
+        - src/negobs/params.py
+        - src/negobs/training/backbones.py
+        - src/negobs/training/checkpoint.py
+        - src/negobs/training/detector.py
       params:
         - export
       outs:
@@ -221,6 +314,19 @@ stages:
       - src/negobs/runtime/bench.py
       - src/negobs/export/quantize.py
       - src/negobs/runtime
+      - src/negobs/cli.py
+      - src/negobs/dataset.py
+      - src/negobs/errors.py
+      - src/negobs/export/cli.py
+      - src/negobs/imageio.py
+      - src/negobs/io.py
+      - src/negobs/labels/classes.py
+      - src/negobs/labels/coco.py
+      - src/negobs/labels/problems.py
+      - src/negobs/labels/types.py
+      - src/negobs/labels/yolo.py
+      - src/negobs/metrics.py
+      - src/negobs/params.py
     params:
       - bench
     outs:
@@ -244,6 +350,21 @@ stages:
       - src/negobs/synth/render.py
       - src/negobs/runtime
       - src/negobs/reference/table_4_3_pothole_localisation.csv
+      - src/negobs/camera/frames.py
+      - src/negobs/camera/intrinsics.py
+      - src/negobs/cli.py
+      - src/negobs/errors.py
+      - src/negobs/imageio.py
+      - src/negobs/io.py
+      - src/negobs/labels/classes.py
+      - src/negobs/labels/problems.py
+      - src/negobs/labels/types.py
+      - src/negobs/labels/voc.py
+      - src/negobs/labels/yolo.py
+      - src/negobs/params.py
+      - src/negobs/synth/cli.py
+      - src/negobs/synth/depth_noise.py
+      - src/negobs/synth/rgbd.py
     params:
       - seed
       - localize
@@ -276,6 +397,17 @@ stages:
       - src/negobs/reference/table_5_1_incline_lab.csv
       - src/negobs/reference/table_5_2_incline_outdoor.csv
       - src/negobs/reference/table_6_1_curb_edge.csv
+      - src/negobs/cli.py
+      - src/negobs/errors.py
+      - src/negobs/imageio.py
+      - src/negobs/io.py
+      - src/negobs/labels/problems.py
+      - src/negobs/labels/types.py
+      - src/negobs/labels/voc.py
+      - src/negobs/labels/yolo.py
+      - src/negobs/params.py
+      - src/negobs/synth/cli.py
+      - src/negobs/synth/depth_scenes.py
     params:
       - seed
       - geometry
