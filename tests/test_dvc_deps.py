@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import ast
 import shlex
-from pathlib import Path
 
 import typer.main
 import yaml

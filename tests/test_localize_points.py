@@ -120,8 +120,10 @@ def test_boxes_outside_the_frame() -> None:
 
 
 def test_config_from_params() -> None:
-    cfg = LocalizeConfig.from_dict({"window_px": 7, "margin_m": 0, "other": 1})
+    cfg = LocalizeConfig.from_dict({"window_px": 7, "margin_m": 0, "synth": {"count": 1}})
     assert cfg.window_px == 7 and cfg.threshold_m == 1.0
+    with pytest.raises(InputError, match="unknown key 'other'"):  # issue 13: no silent typo
+        LocalizeConfig.from_dict({"other": 1})
     with pytest.raises(InputError):
         LocalizeConfig.from_dict({"warn_on_invalid": "yes"})
     with pytest.raises(InputError):
