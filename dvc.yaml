@@ -59,6 +59,7 @@ stages:
       - data/labels
       - data/images
       - src/negobs/labels
+      - src/negobs/params.py
       - src/negobs/cli.py
       - src/negobs/errors.py
       - src/negobs/imageio.py

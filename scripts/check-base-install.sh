@@ -70,7 +70,7 @@ test -s incline.json && test -s edge.json || fail "incline/edge wrote no JSON"
 
 # A command of an extra: one line naming the extra, exit 6 (never an ImportError traceback).
 set +e
-msg=$("$neg" evaluate --model tinyyolo 2>&1)
+msg=$("$neg" evaluate --model tinyyolo --params "$ROOT/params.yaml" 2>&1)
 rc=$?
 set -e
 [ "$rc" = 6 ] || fail "negobs evaluate in the base install exited $rc, not 6: $msg"

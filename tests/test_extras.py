@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 from negobs.errors import EXIT_MISSING_EXTRA, OPTIONAL_MODULES, missing_extra
 
@@ -16,22 +17,24 @@ sys.exit(main({argv!r}))
 """
 
 
-def _run(module: str, argv: list[str], cwd) -> subprocess.CompletedProcess:
+ROOT = Path(__file__).resolve().parents[1]  # the project: its params.yaml
+
+
+def _run(module: str, argv: list[str], cwd=ROOT) -> subprocess.CompletedProcess:
     code = SCRIPT.format(module=module, argv=argv)
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           cwd=cwd, timeout=120)
 
 
 def test_missing_torch_names_the_train_extra(tmp_path) -> None:
-    r = _run("torch", ["evaluate", "--model", "tinyyolo"], tmp_path)
+    r = _run("torch", ["evaluate", "--model", "tinyyolo", "--out", str(tmp_path / "e")])
     assert r.returncode == EXIT_MISSING_EXTRA, r.stderr
     assert "pip install 'negobs[train]'" in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
 
 
 def test_missing_matplotlib_names_the_plots_extra(tmp_path) -> None:
-    r = _run("matplotlib", ["localize", "reproduce", "--plot", str(tmp_path / "e.png")],
-             tmp_path)
+    r = _run("matplotlib", ["localize", "reproduce", "--plot", str(tmp_path / "e.png")])
     assert r.returncode == EXIT_MISSING_EXTRA, r.stderr
     assert "negobs[plots]" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "e.png").exists()

@@ -88,3 +88,42 @@ def test_localize_refuses_unknown_keys() -> None:
         LocalizeConfig.from_dict({"window_pix": 5})
     assert info.value.field == "localize.window_pix"
     assert LocalizeConfig.from_dict({"synth": {"count": 3}}) == LocalizeConfig()
+
+
+def _typed_sections():
+    from negobs.data.stats_cli import StatsParams
+    from negobs.eval.evaluate import EvaluateParams
+    from negobs.export.stage import ExportParams
+    from negobs.geometry.config import edge_params
+    from negobs.labels.cli import LabelsParams
+    from negobs.params import check
+    from negobs.synth.depth_scenes import SceneGrid
+    from negobs.synth.photos import SynthConfig
+    from negobs.synth.rgbd import SceneConfig
+
+    p = load_params()
+    return {
+        "seed": lambda: check(int, p["seed"], "seed"),
+        "synth": lambda: SynthConfig.from_params(p["synth"]),
+        "labels": lambda: section_params(LabelsParams, "labels"),
+        "stats": lambda: section_params(StatsParams, "stats"),
+        "evaluate": lambda: section_params(EvaluateParams, "evaluate"),
+        "export": lambda: section_params(ExportParams, "export"),
+        "bench": lambda: section_params(BenchParams, "bench"),
+        "localize": lambda: (LocalizeConfig.from_dict(p["localize"]),
+                             SceneConfig.from_dict(p["localize"]["synth"])),
+        "geometry": lambda: (incline_params("thesis"), edge_params("thesis"),
+                             build(SceneGrid, p["geometry"]["scenes"], "geometry.scenes")),
+    }
+
+
+#: Sections whose readers are being rewritten by issues 11 (split, train) and 12 (ingest,
+#: release: their own ``from_section`` today); to convert when those land.
+NOT_YET_TYPED = {"ingest", "split", "train", "release"}
+
+
+def test_every_params_section_is_typed() -> None:
+    typed = _typed_sections()
+    assert set(load_params()) == set(typed) | NOT_YET_TYPED
+    for build_section in typed.values():
+        build_section()

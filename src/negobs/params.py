@@ -25,8 +25,9 @@ DEFAULT_PARAMS = Path("params.yaml")
 T = TypeVar("T")
 
 
-def between(default: Any, lo: float | None = None, hi: float | None = None) -> Any:
-    """A dataclass field with a default and an inclusive range ``[lo, hi]``."""
+def between(default: Any = dataclasses.MISSING, lo: float | None = None,
+            hi: float | None = None) -> Any:
+    """A dataclass field with a default (none: a required key) and an inclusive range."""
     return dataclasses.field(default=default, metadata={"range": (lo, hi)})
 
 
@@ -93,6 +94,11 @@ def build(cls: type[T], data: Any, where: str, *, path: str | Path | None = None
         return cls(**values)
     except (TypeError, ValueError) as exc:
         raise InputError(str(exc), path=path, field=where) from None
+
+
+def check(hint: Any, value: Any, where: str, *, path: str | Path | None = None) -> Any:
+    """One top-level value (e.g. ``seed``) checked against a type like a dataclass field."""
+    return _check(hint, value, where, path, None)
 
 
 def _check(hint: Any, value: Any, where: str, path: Any, f: dataclasses.Field | None) -> Any:

@@ -2,9 +2,17 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import typer
+
+
+@dataclass(frozen=True)
+class StatsParams:
+    """``params.yaml`` ``stats:``: per-image truth files whose categorical fields are counted."""
+
+    truth: list[str] = field(default_factory=list)
 
 
 def stats_cmd(
@@ -28,15 +36,15 @@ def stats_cmd(
     """Dataset statistics: counts, potholes per image, box sizes, Eq. 3.1, per split/attribute."""
     from negobs.data.split import load_dataset, read_split_lists
     from negobs.data.stats import THESIS_BOX_AREA_RATIO_PCT, read_truth, write_stats
-    from negobs.params import section
+    from negobs.params import section_params
 
-    cfg = section("stats", params)
+    cfg = section_params(StatsParams, "stats", params)
     dataset = load_dataset(manifest, labels, images, classes)
     split_of = read_split_lists(splits)
     unsplit = [i.id for i in dataset.items if i.id not in split_of]
     for item in dataset.items:
         item.split = split_of.get(item.id, "none")
-    truth_paths = list(truth) if truth else [Path(p) for p in cfg.get("truth", []) or []]
+    truth_paths = list(truth) if truth else [Path(p) for p in cfg.truth]
     merged: dict[str, dict[str, str]] = {}
     found = []
     for path in truth_paths:

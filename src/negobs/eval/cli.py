@@ -20,15 +20,17 @@ def evaluate_cmd(
     device: str = typer.Option(None, "--device", help="cpu or cuda (default cuda if present)."),
 ) -> None:
     """Evaluate a detector: metrics.json, pr_curve.png, predictions.json (COCO results)."""
+    from dataclasses import asdict
+
     from negobs.errors import UsageError
-    from negobs.eval.evaluate import evaluate
-    from negobs.params import load_params
+    from negobs.eval.evaluate import EvaluateParams, evaluate
+    from negobs.params import section_params
 
     if checkpoint is None:
         if model is None:
             raise UsageError("give --model or --checkpoint")
         checkpoint = Path("training") / model / "best.pt"
-    section = load_params(params).get("evaluate") or {}
+    section = asdict(section_params(EvaluateParams, "evaluate", params))
     evaluate(checkpoint, data_root=data_root, split=split,
              out_dir=out or (Path("eval") / model if model else None), params=section,
              device=device, log=typer.echo)

@@ -12,20 +12,28 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from negobs.io import atomic_write_json
+from negobs.params import between
 
-DEFAULTS: dict[str, Any] = {
-    "conf_threshold": 0.001,  # keep low-score detections: AP needs the whole PR curve
-    "nms_iou": 0.45,
-    "iou_threshold": 0.70,  # TP/FP/FN matching (the thesis's IoU)
-    "count_conf_thresholds": [0.25, 0.60],
-    "latency_runs": 30,
-}
+
+@dataclass(frozen=True)
+class EvaluateParams:
+    """``params.yaml`` ``evaluate:`` (``negobs evaluate``)."""
+
+    conf_threshold: float = between(0.001, lo=0.0, hi=1.0)  # AP needs the whole PR curve
+    nms_iou: float = between(0.45, lo=0.0, hi=1.0)
+    iou_threshold: float = between(0.70, lo=0.0, hi=1.0)  # TP/FP/FN matching (thesis's IoU)
+    count_conf_thresholds: list[float] = field(default_factory=lambda: [0.25, 0.60])
+    latency_runs: int = between(30, lo=1)
+
+
+DEFAULTS: dict[str, Any] = asdict(EvaluateParams())
 
 
 def torch_cpu_latency_ms(model, input_size: int, runs: int = 30) -> float:  # noqa: ANN001

@@ -2,31 +2,34 @@
 
 from __future__ import annotations
 
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 from negobs.errors import InputError, ModelError
 from negobs.io import atomic_write_json, sha256_file
+from negobs.params import between, section_params
+
+
+@dataclass(frozen=True)
+class ExportParams:
+    """``params.yaml`` ``export:`` (``negobs export``)."""
+
+    nms: bool = False  # NMS inside the graph (a `detections` output)
+    conf_threshold: float = between(0.60, lo=0.0, hi=1.0)  # parity + graph-NMS default
+    iou_threshold: float = between(0.45, lo=0.0, hi=1.0)
+    max_detections: int = between(300, lo=1)
+    parity_images: int = between(0, lo=0)  # validation images in the parity check (0 = all)
+    parity_batch: int = between(4, lo=1)  # parity batch (exercises the dynamic batch axis)
+
 
 #: ``params.yaml`` ``export:`` keys and their defaults
-DEFAULTS: dict[str, Any] = {
-    "nms": False,  # NMS inside the graph (a `detections` output)
-    "conf_threshold": 0.60,  # parity + graph-NMS default (the thesis's 60 %)
-    "iou_threshold": 0.45,
-    "max_detections": 300,
-    "parity_images": 0,  # validation images in the parity check (0 = all)
-    "parity_batch": 4,  # batch size of the parity check (exercises the dynamic batch axis)
-}
+DEFAULTS: dict[str, Any] = asdict(ExportParams())
 
 
 def export_params(overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     """Defaults, then ``params.yaml``'s ``export:`` section, then non-None ``overrides``."""
-    from negobs.params import section
-
-    params = dict(DEFAULTS)
-    params.update({k: v for k, v in section("export").items() if v is not None})
-    params.update({k: v for k, v in (overrides or {}).items() if v is not None})
-    return params
+    return asdict(section_params(ExportParams, "export", overrides=overrides))
 
 
 def _load(checkpoint: Path):

@@ -16,6 +16,7 @@ from negobs.errors import InputError, UsageError
 from negobs.params import DEFAULT_PARAMS, between, build, section
 
 PRESETS = ("default", "thesis")
+SECTION_KEYS = ("cloud", "planes", "incline", "edge", "scenes", "presets")
 
 
 @dataclass(frozen=True)
@@ -139,6 +140,10 @@ def geometry_section(preset: str = "default", path: str | Path = DEFAULT_PARAMS,
     if preset not in PRESETS:
         raise UsageError(f"unknown preset {preset!r} (expected one of {', '.join(PRESETS)})")
     data = section("geometry", path, defaults=defaults)
+    for key in data:  # `scenes` is `negobs synth geometry`'s (synth.depth_scenes.SceneGrid)
+        if key not in SECTION_KEYS:
+            raise InputError(f"unknown key '{key}' (known: {', '.join(SECTION_KEYS)})",
+                             path=path, field=f"geometry.{key}")
     presets = data.get("presets") or {}
     base = {k: v for k, v in data.items() if k != "presets"}
     if preset != "default":

@@ -6,40 +6,45 @@ file that stops the command (e.g. a malformed ``--classes`` file or COCO JSON).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import typer
+
+from negobs.params import between
 
 labels_app = typer.Typer(
     help="Validate and convert YOLO / Pascal VOC / COCO labels.", no_args_is_help=True
 )
 
-#: params.yaml ``labels:`` keys -> validate_dir keyword arguments
-_CHECK_PARAMS = {
-    "agreement_iou": "agreement_iou",
-    "agreement_px": "agreement_px",
-    "yolo_tolerance": "yolo_tolerance",
-    "voc_tolerance_px": "voc_tolerance_px",
-}
+@dataclass(frozen=True)
+class LabelsParams:
+    """``params.yaml`` ``labels:`` (``negobs labels``)."""
+
+    classes: list[str] | None = None  # expected class names (class id = position)
+    agreement_iou: float = between(0.9, lo=0.0, hi=1.0)  # YOLO and VOC box of an image agree
+    agreement_px: float = between(1.0, lo=0.0)  # ... or every edge within this
+    yolo_tolerance: float = between(1e-4, lo=0.0)  # spill over the border (normalised)
+    voc_tolerance_px: float = between(1.0, lo=0.0)  # ... (pixels)
+    require_labels: bool = False  # an image without a label is an error
+    skip_invalid: bool = False  # drop images whose labels have errors instead of failing
+
+    def checks(self) -> dict[str, float]:
+        """validate_dir's tolerance keyword arguments."""
+        return {k: getattr(self, k) for k in
+                ("agreement_iou", "agreement_px", "yolo_tolerance", "voc_tolerance_px")}
 
 
-def _params(path: Path) -> dict[str, Any]:
+def _params(path: Path, *, optional: bool = True) -> LabelsParams:
+    """The ``labels:`` section; ``validate`` / ``convert`` use the defaults when the file is
+    absent (documented: "when it exists"), the pipeline's ``build`` needs it."""
     from negobs.errors import InputError
-    from negobs.params import section
+    from negobs.params import section_params
 
-    params = section("labels", path) if path.exists() else {}
-    params = params or {}
-    checks: dict[str, Any] = {}
-    for key, arg in _CHECK_PARAMS.items():
-        if params.get(key) is not None:
-            value = params[key]
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or value < 0:
-                raise InputError(f"must be a non-negative number, got {value!r}", path=path,
-                                 field=f"labels.{key}")
-            checks[arg] = float(value)
-    params["_checks"] = checks
-    return params
+    p = section_params(LabelsParams, "labels", path, defaults=optional and not path.exists())
+    if p.classes is not None and (not p.classes or not all(n.strip() for n in p.classes)):
+        raise InputError("must be a list of class names", path=path, field="labels.classes")
+    return p
 
 
 def _classes(path: Path | None) -> list[str] | None:
@@ -102,7 +107,7 @@ def validate_cmd(
     """Check every label against its image's real size; exit 1 when errors were found."""
     from negobs.labels.validate import validate_dir
 
-    checks = _params(params)["_checks"]
+    checks = _params(params).checks()
     report = validate_dir(labels_dir, images, fmt=fmt, class_names=_classes(classes),
                           require_labels=require_labels, **checks)
     _write_json(report, json_path)
@@ -153,7 +158,7 @@ def convert_cmd(
     from negobs.labels.convert import load_source, parse_outputs
 
     outputs = parse_outputs(to)
-    checks = _params(params)["_checks"]
+    checks = _params(params).checks()
     report = load_source(src_dir, images, src_fmt=src_fmt, class_names=_classes(classes),
                          **checks)
     _write_json(report, json_path)
@@ -168,18 +173,13 @@ def build_cmd(
     max_shown: int = typer.Option(30, "--max-shown", help="Problems printed."),
 ) -> None:
     """The `labels` pipeline stage: validate (OUT/report.json), then convert to OUT/."""
-    from negobs.errors import InputError
     from negobs.labels.validate import validate_dir
 
-    p = _params(params)
-    names = p.get("classes")
-    if names is not None and (not isinstance(names, list) or not names
-                              or not all(isinstance(n, str) and n.strip() for n in names)):
-        raise InputError("must be a list of class names", path=params, field="labels.classes")
-    report = validate_dir(labels_dir, images, class_names=names,
-                          require_labels=bool(p.get("require_labels", False)), **p["_checks"])
+    p = _params(params, optional=False)
+    report = validate_dir(labels_dir, images, class_names=p.classes,
+                          require_labels=p.require_labels, **p.checks())
     _write_json(report, out / "report.json")
-    _convert(report, out, ("yolo", "voc", "coco"), bool(p.get("skip_invalid", False)),
+    _convert(report, out, ("yolo", "voc", "coco"), p.skip_invalid,
              max_shown, f"labels build {labels_dir}")
 
 

@@ -59,17 +59,20 @@ def synth_rgbd_cmd(
     seed: int = typer.Option(None, "--seed", help="Random seed (params.yaml seed)."),
 ) -> None:
     """Synthetic RGB-D pothole scenes with exact truth (colour, aligned depth, labels, truth)."""
-    from negobs.params import load_params
+    from negobs.localize.points import LocalizeConfig
+    from negobs.params import DEFAULT_PARAMS, check, load_params, section
     from negobs.synth.rgbd import SceneConfig, write_scenes
 
     params = load_params()
-    synth = dict((params.get("localize") or {}).get("synth") or {})
+    localize = section("localize")
+    synth = dict(localize.get("synth") or {})
     if count is not None:
         synth["count"] = count
     if seed is not None:
         synth["seed"] = seed
-    cfg = SceneConfig.from_dict(synth, seed=int(params.get("seed", 0) or 0))
-    cfg_warn = float((params.get("localize") or {}).get("warn_distance_m", 1.0))
+    cfg = SceneConfig.from_dict(synth, seed=check(int, params.get("seed", 0), "seed"),
+                                path=DEFAULT_PARAMS)
+    cfg_warn = LocalizeConfig.from_dict(localize, path=DEFAULT_PARAMS).warn_distance_m
     index = write_scenes(out, cfg, warn_distance_m=cfg_warn)
     warn = sum(t["warning"] for t in index)
     typer.echo(f"{len(index)} scenes ({warn} within {cfg_warn} m) -> {out}")
@@ -85,17 +88,18 @@ def synth_geometry_cmd(
     """Synthetic depth scenes with exact truth: ramps, curbs and stair tops (D435i noise)."""
     from negobs.camera.intrinsics import d435i_depth_intrinsics
     from negobs.io import atomic_dir
-    from negobs.params import load_params
-    from negobs.synth.depth_scenes import evaluation_scenes, write_scenes
+    from negobs.params import build, check, load_params
+    from negobs.synth.depth_scenes import SceneGrid, evaluation_scenes, write_scenes
 
     all_params = load_params(params_file)
-    cfg = (all_params.get("geometry") or {}).get("scenes") or {}
-    if not isinstance(cfg, dict):
-        raise InputError("must be a mapping", path=params_file, field="geometry.scenes")
-    seed = int(all_params.get("seed", 0)) if seed is None else seed
+    geometry = all_params.get("geometry") or {}
+    cfg = build(SceneGrid, geometry.get("scenes") if isinstance(geometry, dict) else geometry,
+                "geometry.scenes", path=params_file)
+    seed = check(int, all_params.get("seed", 0), "seed", path=params_file) if seed is None \
+        else seed
     intr = d435i_depth_intrinsics(width, height)
-    scenes = evaluation_scenes(seed, n_widths=int(cfg.get("widths_per_angle", 3)),
-                               edge_step_m=float(cfg.get("edge_step_m", 0.1)), intr=intr)
+    scenes = evaluation_scenes(seed, n_widths=cfg.widths_per_angle,
+                               edge_step_m=cfg.edge_step_m, intr=intr)
     with atomic_dir(out) as tmp:
         summary = write_scenes(tmp, scenes, intr, seed)
     typer.echo(f"wrote {summary['count']} scenes to {out}")

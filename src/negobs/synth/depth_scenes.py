@@ -20,9 +20,18 @@ from negobs.camera.intrinsics import Intrinsics, d435i_depth_intrinsics
 from negobs.errors import InputError
 from negobs.geometry.cloud import cached_rays
 from negobs.geometry.imu import ImuReading, camera_to_level
+from negobs.params import between
 from negobs.synth.depth_noise import apply_d435i_noise
 
 FAR_M = 14.0  # extent of the synthetic world
+
+
+@dataclass(frozen=True)
+class SceneGrid:
+    """``geometry.scenes`` in params.yaml (``negobs synth geometry``)."""
+
+    widths_per_angle: int = between(3, lo=1)  # ramps: 16 angles x up/down x pre x this
+    edge_step_m: float = between(0.1, lo=0.01)  # curbs and stair tops every this from 0.5 m
 
 
 def _quad(y0: float, z0: float, y1: float, z1: float, x0: float, x1: float) -> np.ndarray:

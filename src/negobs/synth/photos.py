@@ -37,6 +37,7 @@ from PIL import Image
 from negobs.errors import InputError, RefusedError
 from negobs.io import atomic_dir
 from negobs.labels.types import DEFAULT_CLASSES, Box
+from negobs.params import build
 from negobs.synth import render
 
 # (make, model, focal length in mm, horizontal field of view in degrees)
@@ -92,26 +93,7 @@ class SynthConfig:
     @classmethod
     def from_params(cls, params: dict[str, Any], source: str = "params.yaml") -> SynthConfig:
         """Build from a ``synth:`` mapping, naming the bad field on a wrong key or value."""
-        fields = {f.name: f for f in dataclasses.fields(cls)}
-        values: dict[str, Any] = {}
-        for key, value in (params or {}).items():
-            if key not in fields:
-                raise InputError(f"unknown key (known: {', '.join(fields)})", path=source,
-                                 field=f"synth.{key}")
-            default = getattr(cls, key)
-            try:
-                if isinstance(default, tuple):
-                    if not isinstance(value, (list, tuple)) or len(value) != 2:
-                        raise ValueError("expected a list of two numbers")
-                    values[key] = tuple(type(default[0])(v) for v in value)
-                elif isinstance(default, bool) or isinstance(value, bool):
-                    raise ValueError("expected a number")
-                else:
-                    values[key] = type(default)(value)
-            except (TypeError, ValueError) as exc:
-                raise InputError(f"bad value {value!r}: {exc}", path=source,
-                                 field=f"synth.{key}") from None
-        cfg = cls(**values)
+        cfg = build(cls, params, "synth", path=source)
         cfg.check(source)
         return cfg
 

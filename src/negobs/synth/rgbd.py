@@ -12,7 +12,7 @@ would draw around the pothole's visible pixels).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +25,7 @@ from negobs.camera.intrinsics import (
     pixel_rays,
 )
 from negobs.localize.points import DECISION_POINTS, POINT_NAMES, point_pixels
+from negobs.params import between, build
 from negobs.synth.depth_noise import apply_d435i_noise
 
 THESIS_MOUNT = {"height_m": 0.35, "tilt_deg": 35.0}  # ch. 4
@@ -35,46 +36,36 @@ CH5_MOUNT = {"height_m": 0.53, "tilt_deg": 30.0}  # ch. 5-6
 class SceneConfig:
     """What `negobs synth rgbd` generates (``localize.synth`` in params.yaml)."""
 
-    count: int = 60
+    count: int = between(60, lo=1)
     seed: int = 0
     mounts: tuple[dict[str, float], ...] = (THESIS_MOUNT, CH5_MOUNT)
     near_m: tuple[float, float] = (0.35, 1.6)  # ground distance of the pothole's near edge
     width_m: tuple[float, float] = (0.2, 0.7)  # about the pothole's mean diameter
     depth_m: tuple[float, float] = (0.03, 0.10)
     lateral_m: tuple[float, float] = (-0.35, 0.35)
-    dropout_rate: float = 0.01
-    edge_hole_px: int = 1
+    dropout_rate: float = between(0.01, lo=0.0, hi=1.0)
+    edge_hole_px: int = between(1, lo=0)
     noise: bool = True
     color_size: tuple[int, int] = (640, 480)
     depth_size: tuple[int, int] = (848, 480)
     extra: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any] | None, seed: int = 0) -> SceneConfig:
-        data = dict(data or {})
-        kwargs: dict[str, Any] = {"seed": int(data.pop("seed", seed))}
-        for key in ("count", "edge_hole_px"):
-            if key in data:
-                kwargs[key] = int(data.pop(key))
-        for key in ("dropout_rate",):
-            if key in data:
-                kwargs[key] = float(data.pop(key))
-        if "noise" in data:
-            kwargs["noise"] = bool(data.pop("noise"))
-        for key in ("near_m", "width_m", "depth_m", "lateral_m"):
-            if key in data:
-                lo, hi = data.pop(key)
-                kwargs[key] = (float(lo), float(hi))
-        for key in ("color_size", "depth_size"):
-            if key in data:
-                w, h = data.pop(key)
-                kwargs[key] = (int(w), int(h))
-        if "mounts" in data:
-            kwargs["mounts"] = tuple(
-                {"height_m": float(m["height_m"]), "tilt_deg": float(m["tilt_deg"])}
-                for m in data.pop("mounts")
-            )
-        return cls(**kwargs, extra=data)
+    def from_dict(cls, data: dict[str, Any] | None, seed: int = 0, *,
+                  path: Any = None) -> SceneConfig:
+        """``localize.synth`` (its ``seed`` over the given one), every key checked."""
+        cfg = build(cls, {"seed": seed, **(data or {})}, "localize.synth", path=path)
+        mounts = tuple(asdict(build(Mount, m, f"localize.synth.mounts[{i}]", path=path))
+                       for i, m in enumerate(cfg.mounts))
+        return replace(cfg, mounts=mounts)
+
+
+@dataclass(frozen=True)
+class Mount:
+    """One camera mount of ``localize.synth.mounts``."""
+
+    height_m: float = between(lo=0.05)
+    tilt_deg: float = between(lo=0.0, hi=89.0)
 
 
 def camera_to_world(tilt_deg: float) -> np.ndarray:
