@@ -65,6 +65,33 @@ def _torch_outputs(detector: nn.Module, batch: np.ndarray) -> tuple[np.ndarray, 
     return decoded.numpy(), [r.numpy() for r in raw]
 
 
+def _onnx_outputs(ort_det: OnnxDetector, raw_session: Any, raw_names: list[str],
+                  batch: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+    """(decoded, raw outputs) of onnxruntime: the exported graph's, or a raw session's."""
+    if raw_session is not None:
+        return ort_det.run_decoded(batch), raw_session.run(None, {INPUT_NAME: batch})
+    outs = ort_det.session.run([ort_det.meta.outputs["decoded"], *raw_names],
+                               {INPUT_NAME: batch})
+    return outs[0], outs[1:]
+
+
+def _compare_at_evaluation_threshold(extra: dict[str, Any], t_dec: np.ndarray,
+                                     o_dec: np.ndarray, names: Sequence[str], conf: float,
+                                     iou: float, tols: tuple[float, float]) -> None:
+    """Add one batch's comparison at the evaluation's low threshold to ``extra``."""
+    for i, name in enumerate(names):
+        a = select_detections(t_dec[i], conf, iou)
+        b = select_detections(o_dec[i], conf, iou)
+        extra["torch_detections"] += len(a)
+        extra["torch_detections_matched"] += _matched(a, b, *tols)
+        if _same_detections(a, b, *tols):
+            extra["images_with_identical_detections"] += 1
+        else:
+            extra["mismatched_images"].append(name)
+            if _near_tie(t_dec[i], conf, tols[1]):
+                extra["mismatched_with_near_tied_scores"].append(name)
+
+
 def parity_report(
     detector: nn.Module,
     onnx_path: str | Path,
@@ -101,18 +128,13 @@ def parity_report(
                              "torch_detections_matched": 0,
                              "images_with_identical_detections": 0, "mismatched_images": [],
                              "mismatched_with_near_tied_scores": []}
+    tols = (box_tol, score_tol)
     for start in range(0, len(images), batch_size):
         chunk = images[start : start + batch_size]
+        chunk_names = names[start : start + len(chunk)]
         batch, _ = ort_det.preprocess(chunk)
         t_dec, t_raw = _torch_outputs(detector, batch)
-        if raw_session is not None:
-            o_raw = raw_session.run(None, {INPUT_NAME: batch})
-            o_dec = ort_det.run_decoded(batch)
-        else:
-            outs = ort_det.session.run(
-                [ort_det.meta.outputs["decoded"], *raw_names], {INPUT_NAME: batch}
-            )
-            o_dec, o_raw = outs[0], outs[1:]
+        o_dec, o_raw = _onnx_outputs(ort_det, raw_session, raw_names, batch)
         if len(o_raw) != len(t_raw):
             raise AssertionError(f"{len(o_raw)} raw ONNX outputs vs {len(t_raw)} torch outputs")
         for t, o in zip(t_raw, o_raw, strict=True):
@@ -124,31 +146,22 @@ def parity_report(
             else None
         )
         if extra_conf_threshold is not None:
-            for i in range(len(chunk)):
-                a = select_detections(t_dec[i], extra_conf_threshold, iou_threshold)
-                b = select_detections(o_dec[i], extra_conf_threshold, iou_threshold)
-                extra["torch_detections"] += len(a)
-                extra["torch_detections_matched"] += _matched(a, b, box_tol, score_tol)
-                if _same_detections(a, b, box_tol, score_tol):
-                    extra["images_with_identical_detections"] += 1
-                else:
-                    extra["mismatched_images"].append(names[start + i])
-                    if _near_tie(t_dec[i], extra_conf_threshold, score_tol):
-                        extra["mismatched_with_near_tied_scores"].append(names[start + i])
-        for i in range(len(chunk)):
+            _compare_at_evaluation_threshold(extra, t_dec, o_dec, chunk_names,
+                                             extra_conf_threshold, iou_threshold, tols)
+        for i, name in enumerate(chunk_names):
             t_sel = select_detections(t_dec[i], conf_threshold, iou_threshold)
             o_sel = select_detections(o_dec[i], conf_threshold, iou_threshold)
             n_dets += len(t_sel)
-            ok = _same_detections(t_sel, o_sel, box_tol, score_tol)
+            ok = _same_detections(t_sel, o_sel, *tols)
             n_same += ok
             if graph is not None:
-                ok_graph = _same_detections(t_sel, graph[i], box_tol, score_tol)
+                ok_graph = _same_detections(t_sel, graph[i], *tols)
                 n_same_graph += ok_graph
                 ok = ok and ok_graph
             if not ok:
-                mismatched.append(names[start + i])
+                mismatched.append(name)
                 if _near_tie(t_dec[i], conf_threshold, score_tol):
-                    near_ties.append(names[start + i])
+                    near_ties.append(name)
     n = len(images)
     report: dict[str, Any] = {
         "model": str(onnx_path),

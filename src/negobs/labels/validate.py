@@ -245,6 +245,65 @@ def _gc_paused(fn):
     return wrapper
 
 
+def _image_of(stem: str, files: dict[str, str], found: list[str], images_dir: Path,
+              image_sizes: Mapping[str, tuple[int, int]] | None,
+              problems: list[Problem]) -> tuple[str, tuple[int, int] | None]:
+    """(image file name, displayed size or None) of a label stem; problems when it has no
+    single readable image."""
+    size: tuple[int, int] | None = None
+    image_name = f"{stem}.jpg"
+    if not found:
+        for path in files.values():
+            problems.append(_problem(path, None, "label-without-image",
+                                     f"no image named {stem}.* in {images_dir}"))
+    elif len(found) > 1:
+        problems.append(_problem(next(iter(files.values())), None, "image-ambiguous",
+                                 "several images share this stem: "
+                                 + ", ".join(sorted(os.path.basename(p) for p in found))))
+    else:
+        image_name = os.path.basename(found[0])
+        if image_sizes is not None and stem in image_sizes:
+            size = tuple(image_sizes[stem])  # type: ignore[assignment]
+        else:
+            try:
+                size = image_size(found[0])
+            except InputError as exc:
+                problems.append(_problem(found[0], None, getattr(exc, "code", None)
+                                         or "image-unreadable",
+                                         f"image cannot be read: {exc.message}"))
+    return image_name, size
+
+
+def _read_labels(files: dict[str, str], size: tuple[int, int] | None, image_name: str,
+                 names: Sequence[str], yolo_tolerance: float, voc_tolerance_px: float,
+                 problems: list[Problem]) -> tuple[dict[str, Annotation], list[int],
+                                                   list[int | None]]:
+    """The YOLO and VOC annotations of one stem (those that parse), with each box's line."""
+    anns: dict[str, Annotation] = {}
+    yolo_lines: list[int] = []
+    voc_lines: list[int | None] = []
+    yolo_path = files.get("yolo")
+    if yolo_path is not None:
+        text, file_problems = read_yolo_text(yolo_path)
+        problems.extend(file_problems)
+        if text is not None:
+            w, h = size if size is not None else (1, 1)
+            boxes, file_problems = parse_yolo(text, w, h, file=yolo_path,
+                                              num_classes=len(names), tolerance=yolo_tolerance,
+                                              box_lines=yolo_lines)
+            problems.extend(file_problems)
+            anns["yolo"] = Annotation(image_name, int(w), int(h), boxes)
+    voc_path = files.get("voc")
+    if voc_path is not None:
+        ann, file_problems = read_voc(voc_path, class_names=names, image_size=size,
+                                      image=image_name, tolerance_px=voc_tolerance_px,
+                                      box_lines=voc_lines)
+        problems.extend(file_problems)
+        if ann is not None:
+            anns["voc"] = ann
+    return anns, yolo_lines, voc_lines
+
+
 @_gc_paused
 def validate_dir(
     labels_dir: str | Path,
@@ -275,57 +334,17 @@ def validate_dir(
     problems = report.problems
     names = resolve_classes(labels_dir, class_names, problems)
     report.class_names = names
-    nc = len(names)
     labels = _list_labels(labels_dir, formats, problems)
     images = list_images(images_dir)
 
     for stem, files in labels.items():
         report.files_checked += len(files)
         start = len(problems)
-        found = images.get(stem, [])
-        size: tuple[int, int] | None = None
-        image_name = f"{stem}.jpg"
-        if not found:
-            for path in files.values():
-                problems.append(_problem(path, None, "label-without-image",
-                                         f"no image named {stem}.* in {images_dir}"))
-        elif len(found) > 1:
-            problems.append(_problem(next(iter(files.values())), None, "image-ambiguous",
-                                     "several images share this stem: "
-                                     + ", ".join(sorted(os.path.basename(p) for p in found))))
-        else:
-            image_name = os.path.basename(found[0])
-            if image_sizes is not None and stem in image_sizes:
-                size = tuple(image_sizes[stem])  # type: ignore[assignment]
-            else:
-                try:
-                    size = image_size(found[0])
-                except InputError as exc:
-                    problems.append(_problem(found[0], None, getattr(exc, "code", None)
-                                             or "image-unreadable",
-                                             f"image cannot be read: {exc.message}"))
-        anns: dict[str, Annotation] = {}
-        yolo_lines: list[int] = []
-        voc_lines: list[int | None] = []
-        yolo_path = files.get("yolo")
-        if yolo_path is not None:
-            text, file_problems = read_yolo_text(yolo_path)
-            problems.extend(file_problems)
-            if text is not None:
-                w, h = size if size is not None else (1, 1)
-                boxes, file_problems = parse_yolo(text, w, h, file=yolo_path,
-                                                  num_classes=nc, tolerance=yolo_tolerance,
-                                                  box_lines=yolo_lines)
-                problems.extend(file_problems)
-                anns["yolo"] = Annotation(image_name, int(w), int(h), boxes)
-        voc_path = files.get("voc")
-        if voc_path is not None:
-            ann, file_problems = read_voc(voc_path, class_names=names, image_size=size,
-                                          image=image_name, tolerance_px=voc_tolerance_px,
-                                          box_lines=voc_lines)
-            problems.extend(file_problems)
-            if ann is not None:
-                anns["voc"] = ann
+        image_name, size = _image_of(stem, files, images.get(stem, []), images_dir,
+                                     image_sizes, problems)
+        anns, yolo_lines, voc_lines = _read_labels(files, size, image_name, names,
+                                                   yolo_tolerance, voc_tolerance_px, problems)
+        yolo_path, voc_path = files.get("yolo"), files.get("voc")
         clean = size is not None and not any(
             p.severity == "error" for p in problems[start:])
         if clean and len(anns) == 2:

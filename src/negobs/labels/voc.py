@@ -17,6 +17,7 @@ import math
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from negobs.io import atomic_write_text
 from negobs.labels.problems import Problem
@@ -152,25 +153,9 @@ def _flag(obj: ET.Element, tag: str, lines: dict, file: str, problems: list[Prob
     return value
 
 
-def parse_voc(
-    root: ET.Element,
-    lines: dict,
-    *,
-    file: str,
-    class_names: Sequence[str],
-    image_size: tuple[int, int] | None = None,
-    image: str | None = None,
-    tolerance_px: float = DEFAULT_TOLERANCE_PX,
-    box_lines: list[int | None] | None = None,
-) -> tuple[Annotation | None, list[Problem]]:
-    """Check and convert a parsed VOC tree (see :func:`read_voc`); ``box_lines``, when
-    given, receives the line of each box's ``<bndbox>``."""
-    problems: list[Problem] = []
-    image = image or f"{Path(file).stem}.jpg"
-    if root.tag != "annotation":
-        return None, [_problem(file, lines.get(root), "voc-wrong-root",
-                               f"root element is <{root.tag[:40]}>, expected <annotation>")]
-    _check_names(root, lines, file, image, problems)
+def _frame(root: ET.Element, lines: dict, file: str, image_size: tuple[int, int] | None,
+           problems: list[Problem]) -> tuple[int, int] | None:
+    """The frame boxes are checked in: ``<size>`` (checked against the image) or the image's."""
     declared = _size(root, lines, file, problems)
     if declared is not None and image_size is not None and tuple(declared) != tuple(image_size):
         (dw, dh), (iw, ih) = declared, image_size
@@ -180,10 +165,15 @@ def parse_voc(
         problems.append(_problem(file, lines.get(size_el), "voc-size-mismatch",
                                  f"<size> {dw}x{dh} disagrees with the image's displayed size "
                                  f"{iw}x{ih}{hint}"))
-    frame = declared or image_size
-    classes = {name: i for i, name in enumerate(class_names)}
+    return declared or image_size
 
-    raw: list[tuple[int, int, list[str], ET.Element]] = []  # (line, cls, texts, obj)
+
+def _objects(root: ET.Element, lines: dict, file: str, class_names: Sequence[str],
+             problems: list[Problem]) -> tuple[list[tuple[Any, int, list[str], ET.Element]], bool]:
+    """(line, class id, coordinate texts, element) of every complete ``<object>``, and whether
+    any coordinate is written as a real number (then boxes are continuous, not 1-based)."""
+    classes = {name: i for i, name in enumerate(class_names)}
+    raw: list[tuple[Any, int, list[str], ET.Element]] = []
     continuous = False
     for obj in root.iter("object"):
         line = lines.get(obj)
@@ -212,52 +202,85 @@ def parse_voc(
         else:
             raw.append((lines.get(bndbox, line), classes[name], texts, obj))
             continuous = continuous or any(c in t for t in texts for c in ".eE")
+    return raw, continuous
 
+
+def _box_xyxy(texts: list[str], continuous: bool, frame: tuple[int, int] | None,
+              tolerance_px: float, file: str, line: Any,
+              problems: list[Problem]) -> tuple[float, float, float, float] | None:
+    """Pixel xyxy of one ``<bndbox>`` (clipped to the frame), or None after a problem."""
+    values = [_number(t) for t in texts]
+    bad = [(c, t) for c, t, v in zip(COORDS, texts, values, strict=True) if v is None]
+    if bad:
+        problems.append(_problem(file, line, "voc-not-a-number",
+                                 f"<{bad[0][0]}> is not a number: {bad[0][1][:40]!r}"))
+        return None
+    nonfinite = [(c, t) for c, t, v in zip(COORDS, texts, values, strict=True)
+                 if not math.isfinite(v)]
+    if nonfinite:
+        problems.append(_problem(file, line, "voc-not-finite",
+                                 f"<{nonfinite[0][0]}> is {nonfinite[0][1]}"))
+        return None
+    xmin, ymin, xmax, ymax = values
+    if xmin >= xmax or ymin >= ymax:
+        axis = "x" if xmin >= xmax else "y"
+        lo, hi = (xmin, xmax) if axis == "x" else (ymin, ymax)
+        problems.append(_problem(file, line, "voc-empty-box",
+                                 f"{axis}min {lo:g} >= {axis}max {hi:g} (an empty or "
+                                 "1-pixel box)"))
+        return None
+    offset = 0.0 if continuous else 1.0
+    x0, y0, x1, y1 = xmin - offset, ymin - offset, xmax, ymax
+    if frame is not None:
+        w, h = frame
+        t = tolerance_px
+        inside = (min(x1, w) > max(x0, 0.0) and min(y1, h) > max(y0, 0.0))
+        if x0 < -t or y0 < -t or x1 > w + t or y1 > h + t or not inside:
+            problems.append(_problem(
+                file, line, "voc-outside-image",
+                f"box xmin={xmin:g} ymin={ymin:g} xmax={xmax:g} ymax={ymax:g} lies outside "
+                f"the {w}x{h} image"))
+            return None
+        x0, x1 = min(max(x0, 0.0), w), min(max(x1, 0.0), w)
+        y0, y1 = min(max(y0, 0.0), h), min(max(y1, 0.0), h)
+    return x0, y0, x1, y1
+
+
+def parse_voc(
+    root: ET.Element,
+    lines: dict,
+    *,
+    file: str,
+    class_names: Sequence[str],
+    image_size: tuple[int, int] | None = None,
+    image: str | None = None,
+    tolerance_px: float = DEFAULT_TOLERANCE_PX,
+    box_lines: list[int | None] | None = None,
+) -> tuple[Annotation | None, list[Problem]]:
+    """Check and convert a parsed VOC tree (see :func:`read_voc`); ``box_lines``, when
+    given, receives the line of each box's ``<bndbox>``."""
+    problems: list[Problem] = []
+    image = image or f"{Path(file).stem}.jpg"
+    if root.tag != "annotation":
+        return None, [_problem(file, lines.get(root), "voc-wrong-root",
+                               f"root element is <{root.tag[:40]}>, expected <annotation>")]
+    _check_names(root, lines, file, image, problems)
+    frame = _frame(root, lines, file, image_size, problems)
+    raw, continuous = _objects(root, lines, file, class_names, problems)
     boxes: list[Box] = []
     seen: dict[tuple, int | None] = {}
     for line, cls, texts, obj in raw:
-        values = [_number(t) for t in texts]
-        bad = [(c, t) for c, t, v in zip(COORDS, texts, values, strict=True) if v is None]
-        if bad:
-            problems.append(_problem(file, line, "voc-not-a-number",
-                                     f"<{bad[0][0]}> is not a number: {bad[0][1][:40]!r}"))
+        xyxy = _box_xyxy(texts, continuous, frame, tolerance_px, file, line, problems)
+        if xyxy is None:
             continue
-        nonfinite = [(c, t) for c, t, v in zip(COORDS, texts, values, strict=True)
-                     if not math.isfinite(v)]
-        if nonfinite:
-            problems.append(_problem(file, line, "voc-not-finite",
-                                     f"<{nonfinite[0][0]}> is {nonfinite[0][1]}"))
-            continue
-        xmin, ymin, xmax, ymax = values
-        if xmin >= xmax or ymin >= ymax:
-            axis = "x" if xmin >= xmax else "y"
-            lo, hi = (xmin, xmax) if axis == "x" else (ymin, ymax)
-            problems.append(_problem(file, line, "voc-empty-box",
-                                     f"{axis}min {lo:g} >= {axis}max {hi:g} (an empty or "
-                                     "1-pixel box)"))
-            continue
-        offset = 0.0 if continuous else 1.0
-        x0, y0, x1, y1 = xmin - offset, ymin - offset, xmax, ymax
-        if frame is not None:
-            w, h = frame
-            t = tolerance_px
-            inside = (min(x1, w) > max(x0, 0.0) and min(y1, h) > max(y0, 0.0))
-            if x0 < -t or y0 < -t or x1 > w + t or y1 > h + t or not inside:
-                problems.append(_problem(
-                    file, line, "voc-outside-image",
-                    f"box xmin={xmin:g} ymin={ymin:g} xmax={xmax:g} ymax={ymax:g} lies outside "
-                    f"the {w}x{h} image"))
-                continue
-            x0, x1 = min(max(x0, 0.0), w), min(max(x1, 0.0), w)
-            y0, y1 = min(max(y0, 0.0), h), min(max(y1, 0.0), h)
-        key = (cls, x0, y0, x1, y1)
+        key = (cls, *xyxy)
         if key in seen:
             problems.append(_problem(file, line, "voc-duplicate",
                                      f"exact duplicate of the object on line {seen[key]} "
                                      "(dropped)", "warning"))
             continue
         seen[key] = line
-        boxes.append(Box(x0, y0, x1, y1, cls,
+        boxes.append(Box(*xyxy, cls,
                          difficult=_flag(obj, "difficult", lines, file, problems),
                          truncated=_flag(obj, "truncated", lines, file, problems)))
         if box_lines is not None:

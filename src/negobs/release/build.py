@@ -389,26 +389,13 @@ def compute_diff(old: tuple[str, dict[str, bytes]], new: tuple[str, dict[str, by
     )
 
 
-def build_release(
-    version_text: str,
-    root: Path = Path("."),
-    *,
-    releases_dir: Path | None = None,
-    tag: bool = True,
-    push: bool = True,
-    check_dvc: bool = True,
-    remote: str | None = None,
-) -> dict[str, Any]:
-    """Build ``releases/<version>/`` and its archive, tag git and push the data to DVC."""
-    root = Path(root)
-    version = parse_version(version_text)
-    releases_dir = releases_dir or root / "releases"
-    target = releases_dir / str(version)
-    archive = releases_dir / archive_name(str(version))
+def _check_can_release(root: Path, version: Any, releases_dir: Path, target: Path,
+                       archive: Path, tag_name: str, *, tag: bool, check_dvc: bool,
+                       push: bool, remote: str | None) -> None:
+    """Refuse (nothing changed) unless the release is new and the project state allows it."""
     if target.exists() or archive.exists() or version in existing_versions(releases_dir):
         raise RefusedError(f"release {version} already exists: versions are never overwritten",
                            path=target)
-    tag_name = f"{TAG_PREFIX}{version}"
     if tag and _git(root, "rev-parse", "-q", "--verify", f"refs/tags/{tag_name}",
                     check=False).returncode == 0:
         raise RefusedError(f"git tag {tag_name} already exists", path=root)
@@ -421,14 +408,12 @@ def build_release(
     if push:
         check_remote(root, remote)
 
-    files, rows = collect_files(root)
-    if not rows:
-        raise RefusedError("the dataset has no images to release", path=root / "data/splits")
-    older = [v for v in existing_versions(releases_dir) if v < version]
-    previous = str(older[-1]) if older else None
+
+def _add_release_docs(files: dict[str, Any], rows: list[dict[str, str]], root: Path,
+                      releases_dir: Path, version: Any, previous: str | None) -> Any:
+    """Add CHANGELOG.md, README.md (datasheet) and release.json to ``files``; the diff."""
     commit = _git(root, "rev-parse", "HEAD", check=False).stdout.strip()
     date = source_date(root)
-
     diff = None
     old_changelog = ""
     if previous:
@@ -461,8 +446,11 @@ def build_release(
         "boxes": sum(int(r["boxes"]) for r in rows),
         "splits": {s: sum(1 for r in rows if r["split"] == s) for s in SPLITS},
     }, indent=2) + "\n").encode()
-    files[CHECKSUMS] = checksums_text(files).encode()
+    return diff
 
+
+def _write_release(target: Path, archive: Path, files: dict[str, Any], version: Any) -> str:
+    """Write the release folder and its archive (+ .sha256) atomically; the archive's sha256."""
     with atomic_dir(target) as tmp:
         for rel, content in files.items():
             dest = tmp / rel
@@ -480,6 +468,51 @@ def build_release(
             archive.unlink(missing_ok=True)
             sidecar.unlink(missing_ok=True)
             raise
+    return archive_sha
+
+
+def _push_or_undo(root: Path, target: Path, archive: Path, remote: str | None) -> bool:
+    """Push the release to DVC; on failure remove the folder, archive and .dvc files."""
+    try:
+        return push_release(root, target, archive, remote)
+    except BaseException:
+        # no partial release: the folder, archive and .dvc files go; the data stays
+        shutil.rmtree(target, ignore_errors=True)
+        for p in (archive, archive.with_name(archive.name + ".sha256"),
+                  target.with_name(target.name + ".dvc"),
+                  archive.with_name(archive.name + ".dvc")):
+            p.unlink(missing_ok=True)
+        raise
+
+
+def build_release(
+    version_text: str,
+    root: Path = Path("."),
+    *,
+    releases_dir: Path | None = None,
+    tag: bool = True,
+    push: bool = True,
+    check_dvc: bool = True,
+    remote: str | None = None,
+) -> dict[str, Any]:
+    """Build ``releases/<version>/`` and its archive, tag git and push the data to DVC."""
+    root = Path(root)
+    version = parse_version(version_text)
+    releases_dir = releases_dir or root / "releases"
+    target = releases_dir / str(version)
+    archive = releases_dir / archive_name(str(version))
+    tag_name = f"{TAG_PREFIX}{version}"
+    _check_can_release(root, version, releases_dir, target, archive, tag_name, tag=tag,
+                       check_dvc=check_dvc, push=push, remote=remote)
+
+    files, rows = collect_files(root)
+    if not rows:
+        raise RefusedError("the dataset has no images to release", path=root / "data/splits")
+    older = [v for v in existing_versions(releases_dir) if v < version]
+    previous = str(older[-1]) if older else None
+    diff = _add_release_docs(files, rows, root, releases_dir, version, previous)
+    files[CHECKSUMS] = checksums_text(files).encode()
+    archive_sha = _write_release(target, archive, files, version)
     result: dict[str, Any] = {
         "version": str(version),
         "folder": str(target),
@@ -491,16 +524,7 @@ def build_release(
         "pushed": False,
     }
     if push:
-        try:
-            result["pushed"] = push_release(root, target, archive, remote)
-        except BaseException:
-            # no partial release: the folder, archive and .dvc files go; the data stays
-            shutil.rmtree(target, ignore_errors=True)
-            for p in (archive, archive.with_name(archive.name + ".sha256"),
-                      target.with_name(target.name + ".dvc"),
-                      archive.with_name(archive.name + ".dvc")):
-                p.unlink(missing_ok=True)
-            raise
+        result["pushed"] = _push_or_undo(root, target, archive, remote)
     if tag:
         _git(root, "tag", "-a", tag_name, "-m", f"negobs dataset release {version}")
         result["tag"] = tag_name

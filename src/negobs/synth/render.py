@@ -317,14 +317,36 @@ def paint_pothole(texture: np.ndarray, outline_px: np.ndarray, rng: np.random.Ge
         light_dir = (math.cos(a), math.sin(a))
     lx, ly = light_dir
 
-    # crumbled rim just outside the hole: lighter broken asphalt with noise
+    roi += _rim(mask, m, rng, px_per_m)[..., None] * rng.uniform(10, 30)
+    roi, floor, inside_dist = _interior(roi, mask, m, road_mean, rng, px_per_m, lx, ly)
+    if fill == "water":
+        _water(roi, m, floor, inside_dist, rng, px_per_m)
+    elif fill == "rubble":
+        _scatter(rng, roi, m, px_per_m, kind="rubble")
+    elif fill == "leaves":
+        _scatter(rng, roi, m, px_per_m, kind="leaves")
+    _chips_and_cracks(roi, outline_px, x0, y0, road_mean, rng, px_per_m)
+    texture[y0:y1, x0:x1] = _to_uint8(roi)
+    return full_mask.astype(bool)
+
+
+def _rim(mask: np.ndarray, m: np.ndarray, rng: np.random.Generator,
+         px_per_m: float) -> np.ndarray:
+    """Weight of the crumbled rim just outside the hole (lighter broken asphalt)."""
+    h, w = mask.shape
     outside_dist = cv2.distanceTransform((1 - mask).astype(np.uint8), cv2.DIST_L2, 3)
     rim_w = rng.uniform(0.015, 0.05) * px_per_m
     rim = np.clip(1 - outside_dist / max(rim_w, 1.0), 0, 1) * (~m)
     rim *= np.clip(0.6 + _noise(rng, h, w, max(1.0, 0.02 * px_per_m)), 0, 1)
-    roi += rim[..., None] * rng.uniform(10, 30)
+    return rim
 
-    # interior: darker, rough gravel, walls shaded from the light, cast shadow
+
+def _interior(roi: np.ndarray, mask: np.ndarray, m: np.ndarray, road_mean: np.ndarray,
+              rng: np.random.Generator, px_per_m: float, lx: float,
+              ly: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The hole painted into ``roi``: darker rough floor, walls shaded from the light, cast
+    shadow. Returns (roi, floor colour, distance inside the hole)."""
+    h, w = mask.shape
     inside_dist = cv2.distanceTransform(mask, cv2.DIST_L2, 3)
     wall_w = rng.uniform(0.03, 0.08) * px_per_m
     depth = np.clip(inside_dist / max(wall_w, 1.0), 0, 1)
@@ -351,22 +373,27 @@ def paint_pothole(texture: np.ndarray, outline_px: np.ndarray, rng: np.random.Ge
     interior *= (1 - rng.uniform(0.35, 0.55) * shadow)[..., None]
     blend = cv2.GaussianBlur(mask.astype(np.float32), (0, 0), 0.6)[..., None]
     roi = roi * (1 - blend) + interior * blend
+    return roi, floor, inside_dist
 
-    if fill == "water":
-        level = inside_dist > rng.uniform(0.005, 0.03) * px_per_m
-        sky = _sky_reflection(rng, h, w, 0.25 * px_per_m)
-        murk = rng.uniform(0.45, 0.8)
-        water = sky * (1 - murk) + floor * murk * 0.8
-        ripple = _noise(rng, h, w, max(1.0, 0.01 * px_per_m))[..., None] * 6
-        edge = np.clip(inside_dist / max(1.0, 0.02 * px_per_m), 0, 1)[..., None]
-        wet = (water + ripple) * (0.7 + 0.3 * edge)
-        roi[level] = wet[level]
-    elif fill == "rubble":
-        _scatter(rng, roi, m, px_per_m, kind="rubble")
-    elif fill == "leaves":
-        _scatter(rng, roi, m, px_per_m, kind="leaves")
 
-    # chips broken off near the rim and cracks radiating from it
+def _water(roi: np.ndarray, m: np.ndarray, floor: np.ndarray, inside_dist: np.ndarray,
+           rng: np.random.Generator, px_per_m: float) -> None:
+    """Fill the hole with water (sky reflection, murk, ripples) in place."""
+    h, w = m.shape
+    level = inside_dist > rng.uniform(0.005, 0.03) * px_per_m
+    sky = _sky_reflection(rng, h, w, 0.25 * px_per_m)
+    murk = rng.uniform(0.45, 0.8)
+    water = sky * (1 - murk) + floor * murk * 0.8
+    ripple = _noise(rng, h, w, max(1.0, 0.01 * px_per_m))[..., None] * 6
+    edge = np.clip(inside_dist / max(1.0, 0.02 * px_per_m), 0, 1)[..., None]
+    wet = (water + ripple) * (0.7 + 0.3 * edge)
+    roi[level] = wet[level]
+
+
+def _chips_and_cracks(roi: np.ndarray, outline_px: np.ndarray, x0: int, y0: int,
+                      road_mean: np.ndarray, rng: np.random.Generator,
+                      px_per_m: float) -> None:
+    """Chips broken off near the rim and cracks radiating from it, in place."""
     edge_pts = outline_px[rng.choice(len(outline_px), size=min(len(outline_px), 12),
                                       replace=False)]
     for px, py in edge_pts:
@@ -388,8 +415,6 @@ def paint_pothole(texture: np.ndarray, outline_px: np.ndarray, rng: np.random.Ge
                 pts.append(p.copy())
             cv2.polylines(roi, [np.round(np.array(pts)).astype(np.int32)], False,
                           (road_mean * 0.45).tolist(), max(1, round(0.004 * px_per_m)))
-    texture[y0:y1, x0:x1] = _to_uint8(roi)
-    return full_mask.astype(bool)
 
 
 def _scatter(rng: np.random.Generator, roi: np.ndarray, mask: np.ndarray, px_per_m: float,
