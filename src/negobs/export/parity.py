@@ -92,6 +92,39 @@ def _compare_at_evaluation_threshold(extra: dict[str, Any], t_dec: np.ndarray,
                 extra["mismatched_with_near_tied_scores"].append(name)
 
 
+def _compare_at_threshold(t_dec: np.ndarray, o_dec: np.ndarray, graph: Any,
+                          names: Sequence[str], conf: float, iou: float,
+                          tols: tuple[float, float], mismatched: list[str],
+                          near_ties: list[str]) -> tuple[int, int, int]:
+    """One batch at the deployment threshold: (torch detections, images identical in
+    onnxruntime, images identical with graph NMS); mismatching images appended."""
+    n_dets = n_same = n_same_graph = 0
+    for i, name in enumerate(names):
+        t_sel = select_detections(t_dec[i], conf, iou)
+        o_sel = select_detections(o_dec[i], conf, iou)
+        n_dets += len(t_sel)
+        ok = _same_detections(t_sel, o_sel, *tols)
+        n_same += ok
+        if graph is not None:
+            ok_graph = _same_detections(t_sel, graph[i], *tols)
+            n_same_graph += ok_graph
+            ok = ok and ok_graph
+        if not ok:
+            mismatched.append(name)
+            if _near_tie(t_dec[i], conf, tols[1]):
+                near_ties.append(name)
+    return n_dets, n_same, n_same_graph
+
+
+def _finish(extra: dict[str, Any]) -> dict[str, Any]:
+    """The evaluation-threshold comparison as reported: lists capped, matched fraction."""
+    extra["mismatched_images"] = extra["mismatched_images"][:50]
+    extra["mismatched_with_near_tied_scores"] = extra["mismatched_with_near_tied_scores"][:50]
+    extra["matched_fraction"] = (extra["torch_detections_matched"]
+                                 / max(extra["torch_detections"], 1))
+    return extra
+
+
 def parity_report(
     detector: nn.Module,
     onnx_path: str | Path,
@@ -124,10 +157,10 @@ def parity_report(
     n_same, n_same_graph, n_dets = 0, 0, 0
     mismatched: list[str] = []
     near_ties: list[str] = []
-    extra: dict[str, Any] = {"conf_threshold": extra_conf_threshold, "torch_detections": 0,
-                             "torch_detections_matched": 0,
-                             "images_with_identical_detections": 0, "mismatched_images": [],
-                             "mismatched_with_near_tied_scores": []}
+    extra: dict[str, Any] = {
+        "conf_threshold": extra_conf_threshold, "torch_detections": 0,
+        "torch_detections_matched": 0, "images_with_identical_detections": 0,
+        "mismatched_images": [], "mismatched_with_near_tied_scores": []}
     tols = (box_tol, score_tol)
     for start in range(0, len(images), batch_size):
         chunk = images[start : start + batch_size]
@@ -148,20 +181,10 @@ def parity_report(
         if extra_conf_threshold is not None:
             _compare_at_evaluation_threshold(extra, t_dec, o_dec, chunk_names,
                                              extra_conf_threshold, iou_threshold, tols)
-        for i, name in enumerate(chunk_names):
-            t_sel = select_detections(t_dec[i], conf_threshold, iou_threshold)
-            o_sel = select_detections(o_dec[i], conf_threshold, iou_threshold)
-            n_dets += len(t_sel)
-            ok = _same_detections(t_sel, o_sel, *tols)
-            n_same += ok
-            if graph is not None:
-                ok_graph = _same_detections(t_sel, graph[i], *tols)
-                n_same_graph += ok_graph
-                ok = ok and ok_graph
-            if not ok:
-                mismatched.append(name)
-                if _near_tie(t_dec[i], conf_threshold, score_tol):
-                    near_ties.append(name)
+        dets, same, same_graph = _compare_at_threshold(
+            t_dec, o_dec, graph, chunk_names, conf_threshold, iou_threshold, tols,
+            mismatched, near_ties)
+        n_dets, n_same, n_same_graph = n_dets + dets, n_same + same, n_same_graph + same_graph
     n = len(images)
     report: dict[str, Any] = {
         "model": str(onnx_path),
@@ -184,11 +207,7 @@ def parity_report(
     if ort_det.meta.nms_in_graph:
         report["images_with_identical_graph_nms"] = n_same_graph
     if extra_conf_threshold is not None:
-        extra["mismatched_images"] = extra["mismatched_images"][:50]
-        extra["mismatched_with_near_tied_scores"] = extra["mismatched_with_near_tied_scores"][:50]
-        extra["matched_fraction"] = (extra["torch_detections_matched"]
-                                     / max(extra["torch_detections"], 1))
-        report["at_evaluation_threshold"] = extra
+        report["at_evaluation_threshold"] = _finish(extra)
     report["passed"] = bool(n > 0 and max_raw <= raw_tolerance and not mismatched)
     return report
 

@@ -34,6 +34,32 @@ def _config(*, defaults: bool = False, **overrides: Any):
     return LocalizeConfig.from_dict(data, path=DEFAULT_PARAMS)
 
 
+def _localize_bag(bag: Path, model: Path | None, cfg: Any, max_frames: int | None,
+                  json_out: Path) -> None:
+    """``negobs localize --bag``: every frame of a RealSense recording, one JSON report."""
+    from negobs.errors import UsageError
+    from negobs.io import atomic_write_json
+    from negobs.localize.pipeline import localize_bag
+
+    if model is None:
+        raise UsageError("--bag needs --model")
+    report = localize_bag(bag, model, cfg, max_frames)
+    atomic_write_json(json_out, report)
+    typer.echo(f"{len(report['frames'])} frames, {report['warning_frames']} with a warning"
+               f" -> {json_out}")
+
+
+def _echo_result(result: dict[str, Any], written: str) -> None:
+    """One line per detection (WARN / ok, nearest B/C/D, why), then the frame's verdict."""
+    for det in result["detections"]:
+        near = "unknown" if det["nearest_bcd"] is None else f"{det['nearest_bcd']:.3f} m"
+        flag = "WARN" if det["warning"] else "ok  "
+        typer.echo(f"{flag} box {det['box']} conf {det['confidence']:.2f} nearest B/C/D {near}"
+                   f"{'' if det['valid'] else ' (invalid)'}: {det['reason']}")
+    verdict = "WARNING" if result["warning"] else "no warning"
+    typer.echo(f"{len(result['detections'])} detections, {verdict} -> {written}")
+
+
 @localize_app.callback()
 def localize_cmd(
     ctx: typer.Context,
@@ -95,14 +121,7 @@ def localize_cmd(
     if bag is not None:
         if color or depth or intrinsics or labels:
             raise UsageError("--bag replaces --color/--depth/--intrinsics and needs --model")
-        if model is None:
-            raise UsageError("--bag needs --model")
-        from negobs.localize.pipeline import localize_bag
-
-        report = localize_bag(bag, model, cfg, max_frames)
-        atomic_write_json(json_out, report)
-        typer.echo(f"{len(report['frames'])} frames, {report['warning_frames']} with a warning"
-                   f" -> {json_out}")
+        _localize_bag(bag, model, cfg, max_frames, json_out)
         return
     missing = [n for n, v in (("--color", color), ("--depth", depth),
                               ("--intrinsics", intrinsics)) if v is None]
@@ -119,13 +138,7 @@ def localize_cmd(
     with atomic_path(image_out) as tmp:
         if not cv2.imwrite(str(tmp), annotate(image, result)[..., ::-1]):
             raise UsageError(f"cannot write an image with suffix {image_out.suffix!r}")
-    for det in result["detections"]:
-        near = "unknown" if det["nearest_bcd"] is None else f"{det['nearest_bcd']:.3f} m"
-        flag = "WARN" if det["warning"] else "ok  "
-        typer.echo(f"{flag} box {det['box']} conf {det['confidence']:.2f} nearest B/C/D {near}"
-                   f"{'' if det['valid'] else ' (invalid)'}: {det['reason']}")
-    verdict = "WARNING" if result["warning"] else "no warning"
-    typer.echo(f"{len(result['detections'])} detections, {verdict} -> {json_out}, {image_out}")
+    _echo_result(result, f"{json_out}, {image_out}")
 
 
 @localize_app.command("evaluate")
