@@ -36,7 +36,8 @@ def split_cmd(
     from negobs.errors import UsageError
     from negobs.params import section
 
-    cfg = section("split", params)
+    # not yet a typed section (issue 11 reworks split): the defaults when the file is absent
+    cfg = section("split", params, defaults=True)
     val_fraction = float(cfg.get("val_fraction", 0.2) if val_fraction is None else val_fraction)
     seed = int(cfg.get("seed", 0) if seed is None else seed)
     check_fraction(val_fraction)
