@@ -41,6 +41,7 @@ ingest:
   near_duplicate_dhash: 10   # ... AND of the difference hashes for a near-duplicate
   label_errors: refuse       # a photo whose labels have errors: refuse | keep (boxes read)
   max_pixels: 200000000      # decompression-bomb limit (header checked before decoding)
+  max_decode_mb: 1024        # memory one decoded photo may take (checked before decoding)
   contributor: unknown       # recorded for newly ingested photos (--contributor overrides)
   licence: unknown           # recorded for newly ingested photos (--licence overrides)
 
@@ -262,6 +263,8 @@ release:
   # `negobs add` (crowdsourced batches) and `negobs release` (docs/release.md)
   max_file_mb: 50           # a photo/label/archive entry larger than this is refused
   max_batch_files: 5000     # files in one `negobs add` batch
-  max_batch_mb: 4096        # bytes in one batch (it is read into memory once)
+  max_batch_mb: 4096        # bytes in one batch (streamed to a staging folder, checked as read)
+  max_compression_ratio: 100  # an archive entry (> 1 MiB) that unpacks to more is refused
+  keep_icc: true            # our copy of a photo keeps its ICC colour profile (docs/release.md)
   repro_target: stats       # `negobs add` runs `dvc repro <this>` (ingest..stats) afterwards;
                             # `negobs release` needs `dvc status <this> --with-deps` clean

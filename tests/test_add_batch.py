@@ -38,6 +38,12 @@ def smooth_photo(seed: int, size: tuple[int, int] = (640, 480), gps: bool = Fals
     return buf.getvalue()
 
 
+def close_pixels(a: Image.Image, b: Image.Image, tol: float = 2.0) -> bool:
+    """Same size and mean absolute difference below ``tol`` grey levels (a re-encode)."""
+    x, y = np.asarray(a.convert("RGB"), float), np.asarray(b.convert("RGB"), float)
+    return x.shape == y.shape and float(np.abs(x - y).mean()) < tol
+
+
 def reencoded(data: bytes, scale: float = 0.8) -> bytes:
     """A messenger-style re-encode: smaller, lower quality, no EXIF (a near-duplicate)."""
     img = Image.open(io.BytesIO(data))
@@ -91,7 +97,10 @@ def test_add_copies_queues_and_refuses_exact_duplicates(tmp_path: Path, contrib:
     assert [sorted(g) for g in r.near_duplicates] == [["new:p1.jpg", "new:p3.jpg"]]
     raw = root / "data/raw/b1"
     assert sorted(p.name for p in raw.iterdir()) == ["batch.json", "p1.jpg", "p1.txt"]
-    assert (raw / "p1.jpg").read_bytes() == (contrib / "p1.jpg").read_bytes()
+    copy = Image.open(raw / "p1.jpg")  # rebuilt from the pixels: no metadata at all
+    assert not copy.getexif() and copy.size == (640, 480)
+    assert close_pixels(copy, Image.open(contrib / "p1.jpg"))
+    assert (raw / "p1.txt").read_text() == "0 0.500000 0.500000 0.250000 0.250000\n"
     record = json.loads((raw / "batch.json").read_text())
     assert (record["contributor"], record["licence"]) == ("Alice Example", "CC-BY-4.0")
     assert {f["name"]: f["status"] for f in record["files"]} == {
@@ -127,20 +136,20 @@ def test_keep_location_records_gps(tmp_path: Path, contrib: Path) -> None:
     record = json.loads((root / "data/raw/geo/batch.json").read_text())
     assert record["keep_location"] is True
     assert record["files"][0]["location"] == {"lat": 51.291667, "lon": -1.083333}
-    queued = root / "data/labelling/geo/originals/p2.jpg"
-    assert queued.read_bytes() == (contrib / "p2.jpg").read_bytes()  # kept as it was
+    queued = Image.open(root / "data/labelling/geo/originals/p2.jpg")
+    assert not queued.getexif()  # recorded in batch.json only, never in our copy
 
 
-def test_gps_in_a_format_that_cannot_be_stripped_is_refused(tmp_path: Path) -> None:
+def test_gps_of_a_png_is_removed(tmp_path: Path) -> None:
     root = project(tmp_path / "proj")
     img = Image.open(io.BytesIO(smooth_photo(11, gps=True)))
     png = tmp_path / "geo.png"
     img.save(png, exif=img.getexif())
-    with pytest.raises(InputError, match="GPS position"):
-        add_batch([png], contributor="A", licence="CC0-1.0", root=root, batch="png")
-    r = add_batch([png], contributor="A", licence="CC0-1.0", root=root, batch="png",
-                  keep_location=True)
+    r = add_batch([png], contributor="A", licence="CC0-1.0", root=root, batch="png")
     assert r.queued == ["geo.jpg"]
+    copy = Image.open(root / "data/labelling/png/originals/geo.png")
+    assert copy.format == "PNG" and not copy.getexif() and not copy.info.get("exif")
+    assert np.array_equal(np.asarray(copy), np.asarray(img))  # PNG: lossless
 
 
 def test_labels_back_validated_then_merged_whole(tmp_path: Path, contrib: Path) -> None:
@@ -181,11 +190,10 @@ def test_labels_back_validated_then_merged_whole(tmp_path: Path, contrib: Path) 
     assert sorted(p.name for p in raw.iterdir()) == [
         "batch.json", "classes.txt", "p1.jpg", "p1.txt", "p2.jpg", "p2.txt", "p3.jpg",
         "p3.txt"]
-    # our copy lost its GPS block, losslessly: same pixels, other EXIF kept
+    # our copy was rebuilt from the pixels: no EXIF (GPS included), the same picture
     copy, original = Image.open(raw / "p2.jpg"), Image.open(contrib / "p2.jpg")
-    assert original.getexif().get_ifd(0x8825) and not copy.getexif().get_ifd(0x8825)
-    assert copy.getexif()[0x0112] == 1
-    assert np.array_equal(np.asarray(copy), np.asarray(original))
+    assert original.getexif().get_ifd(0x8825) and not copy.getexif()
+    assert close_pixels(copy, original)
     assert (raw / "p2.txt").read_text() == "0 0.500000 0.500000 0.200000 0.200000\n"
     cls, cx, cy, w, h = (float(v) for v in (raw / "p3.txt").read_text().split())
     assert (cls, round(w, 2), round(h, 2)) == (0, 0.25, 0.25)
@@ -276,7 +284,7 @@ def test_bad_input_refused_and_nothing_written(tmp_path: Path, contrib: Path) ->
     # labels sent with the photos are validated first (a box outside the photo: an error)
     (other / "P1.JPG").rename(other / "fresh.jpg")
     (other / "fresh.txt").write_text("0 0.5 0.5 0.2 0.2\n0 1.5 0.5 0.2 0.2\n")
-    with pytest.raises(InputError, match=r"fresh.txt.*line 2.*label error"):
+    with pytest.raises(InputError, match=r"fresh.txt:2: "):
         add_batch([other], contributor="A", licence="CC0-1.0", root=root, batch="b2")
     assert not (root / "data/raw/b2").exists()
     with pytest.raises(RefusedError, match="exists already"):

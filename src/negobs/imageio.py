@@ -222,6 +222,58 @@ def _to_rgb8(img: Image.Image, alpha: str) -> Image.Image:
     return img.convert("RGB")
 
 
+#: Modes decoded into one byte per pixel, two (16-bit), or four (everything else in PIL).
+_ONE_BYTE = frozenset({"1", "L", "P"})
+_SIXTEEN = frozenset({"I;16", "I;16B", "I;16L", "I;16N"})
+#: Modes that must be converted at full size (``reduce`` cannot average them).
+_CONVERT_FIRST = frozenset({"1", "P", "PA"})
+#: Default decode memory budget (``ingest.max_decode_mb``).
+MAX_DECODE_BYTES = 1024 * 1024 * 1024
+
+
+def _bytes_per_pixel(mode: str) -> int:
+    return 1 if mode in _ONE_BYTE else 2 if mode in _SIXTEEN else 4
+
+
+def decode_bytes(img: Image.Image, copies: int = 1) -> int:
+    """Bytes that decoding ``img`` (at its current, possibly drafted, size) needs at most:
+    the decoded pixels (``copies`` of them) plus a full-size mode conversion if one is
+    unavoidable (palette and bilevel images; 16-bit ones go through a same-size array)."""
+    w, h = img.size
+    extra = 4 if img.mode in _CONVERT_FIRST else 2 if img.mode in _SIXTEEN else 0
+    return w * h * (_bytes_per_pixel(img.mode) * copies + extra)
+
+
+def check_memory(img: Image.Image, budget: int, path: str | Path, copies: int = 1) -> None:
+    """Refuse (``over-memory-budget``) an image whose decoding would need more than ``budget``."""
+    need = decode_bytes(img, copies)
+    if need > budget:
+        raise ImageError(
+            f"refused: decoding this {img.size[0]}x{img.size[1]} {img.mode} image needs about "
+            f"{need / 2**20:.0f} MiB, more than params ingest.max_decode_mb "
+            f"({budget / 2**20:.0f} MiB)", code="over-memory-budget", path=path)
+
+
+def _reduce_first(img: Image.Image, target: tuple[int, int]) -> Image.Image:
+    """Shrink by the largest integer factor that keeps ``target`` (before any conversion).
+
+    16-bit images are averaged in blocks with numpy and scaled to 8 bits on the small
+    array, never widened at full size.
+    """
+    factor = min(img.size[0] // max(1, target[0]), img.size[1] // max(1, target[1]))
+    if img.mode in _SIXTEEN:
+        arr = np.asarray(img)
+        if factor >= 2:
+            h, w = (arr.shape[0] // factor) * factor, (arr.shape[1] // factor) * factor
+            arr = arr[:h, :w].reshape(h // factor, factor, w // factor, factor).mean(
+                axis=(1, 3), dtype=np.float32)
+        arr8 = np.clip(np.rint(arr.astype(np.float32) * (255.0 / 65535.0)), 0, 255)
+        return Image.fromarray(arr8.astype(np.uint8), mode="L")
+    if factor >= 2 and img.mode not in _CONVERT_FIRST:
+        return img.reduce(factor)
+    return img
+
+
 def _icc_to_srgb(img: Image.Image, icc: bytes | None) -> Image.Image:
     """Convert an RGB or CMYK image with an embedded ICC profile to sRGB (best effort)."""
     if not icc or img.mode not in ("RGB", "CMYK"):
@@ -259,11 +311,14 @@ def load_rgb(
     alpha: str = "white",
     data: bytes | None = None,
     max_pixels: int = MAX_PIXELS,
+    max_bytes: int = MAX_DECODE_BYTES,
 ) -> LoadedImage:
     """Decode an untrusted photo to upright 8-bit RGB, resized (see :func:`output_size`).
 
     JPEGs are decoded with libjpeg's DCT scaling (``draft``) at the smallest 1/2, 1/4 or 1/8
     scale that is still at least the target size, then resized with ``interpolation``.
+    Other images are shrunk by an integer factor before any mode conversion, and an image
+    whose decoding would need more than ``max_bytes`` is refused (``over-memory-budget``).
     Truncated or corrupt files raise :class:`ImageError`, never give a grey-padded image.
     """
     path = Path(path)
@@ -288,6 +343,7 @@ def load_rgb(
             if drafted is not None:
                 box = drafted[1]
                 scale = max(1, round(stored_w / box[2])) if box[2] else 1
+        check_memory(img, max_bytes, path)
         try:
             img.load()
         except Image.DecompressionBombError:
@@ -301,8 +357,10 @@ def load_rgb(
             rgb = _icc_to_srgb(img, icc)
             rgb = rgb if rgb.mode == "RGB" else rgb.convert("RGB")
             icc = None
-        else:
+        elif img.mode == "RGB" or box is not None:
             rgb = _to_rgb8(img, alpha)
+        else:
+            rgb = _to_rgb8(_reduce_first(img, (tgt_w, tgt_h)), alpha)
         if (tgt_w, tgt_h) != rgb.size or box is not None:
             rgb = rgb.resize((tgt_w, tgt_h), RESAMPLING[interpolation], box=box,
                              reducing_gap=3.0)
@@ -352,6 +410,8 @@ __all__ = [
     "IMAGE_SUFFIXES",
     "MAX_PIXELS",
     "ImageError",
+    "MAX_DECODE_BYTES",
+    "check_memory",
     "LoadedImage",
     "capture_time",
     "displayed_size",

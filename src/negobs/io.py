@@ -71,10 +71,11 @@ def atomic_write_json(path: str | Path, obj: Any, *, indent: int = 2) -> Path:
 
 
 @contextlib.contextmanager
-def atomic_dir(path: str | Path) -> Iterator[Path]:
+def atomic_dir(path: str | Path, *, replace: bool = True) -> Iterator[Path]:
     """Yield a fresh temp directory beside ``path``; on success it replaces ``path`` whole.
 
     The old directory (if any) is moved aside and removed only after the new one is in place.
+    ``replace=False``: an existing ``path`` is never replaced (``FileExistsError``).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -82,6 +83,8 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
     try:
         yield tmp
         old = None
+        if path.exists() and not replace:
+            raise FileExistsError(path)
         if path.exists():
             old = path.parent / f".{path.name}.old-{os.getpid()}"
             os.replace(path, old)
@@ -106,3 +109,46 @@ def sha256_file(path: str | Path, chunk: int = 1 << 20) -> str:
 def sha256_bytes(data: bytes) -> str:
     """Hex sha256 of ``data``."""
     return hashlib.sha256(data).hexdigest()
+
+
+#: A file in every output folder negobs writes whole: only such folders are ever replaced.
+OUTPUT_MARKER = ".negobs-output"
+
+
+def mark_output(directory: str | Path, what: str) -> None:
+    """Put :data:`OUTPUT_MARKER` (naming the command) into ``directory``."""
+    (Path(directory) / OUTPUT_MARKER).write_text(f"written by {what}\n", encoding="utf-8")
+
+
+def is_negobs_output(directory: str | Path) -> bool:
+    """Whether ``directory`` carries :data:`OUTPUT_MARKER` (negobs wrote it)."""
+    return (Path(directory) / OUTPUT_MARKER).is_file()
+
+
+#: The lock file that ``negobs add`` and ``negobs ingest`` hold while they write.
+LOCK_FILE = ".negobs.lock"
+
+
+@contextlib.contextmanager
+def exclusive_lock(directory: str | Path, what: str) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on ``directory/.negobs.lock`` (refused when held).
+
+    The lock file is never removed: unlinking it would let a second process lock a new
+    file of the same name while the first still holds the old one.
+    """
+    import fcntl
+
+    from negobs.errors import RefusedError
+
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    fd = os.open(directory / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise RefusedError(f"another negobs command ({what}) is writing here: wait for it "
+                               "to finish", path=directory / LOCK_FILE) from None
+        yield
+    finally:
+        os.close(fd)  # closing releases the lock

@@ -59,6 +59,7 @@ class IngestParams:
     near_duplicate_dhash: int = 10
     label_errors: str = "refuse"
     max_pixels: int = MAX_PIXELS
+    max_decode_mb: float = 1024.0
     contributor: str = "unknown"
     licence: str = "unknown"
 
@@ -87,6 +88,9 @@ class IngestParams:
             ("label_errors", p.label_errors in ("refuse", "keep"), "'refuse' or 'keep'"),
             ("max_pixels", isinstance(p.max_pixels, int) and p.max_pixels > 0,
              "a positive integer"),
+            ("max_decode_mb", isinstance(p.max_decode_mb, (int, float))
+             and not isinstance(p.max_decode_mb, bool) and p.max_decode_mb > 0,
+             "a positive number"),
             ("contributor", isinstance(p.contributor, str), "a string"),
             ("licence", isinstance(p.licence, str), "a string"),
         ]
@@ -95,6 +99,10 @@ class IngestParams:
                 raise InputError(f"must be {expected}, got {getattr(p, name)!r}", path=where,
                                  field=f"ingest.{name}")
         return p
+
+    @property
+    def max_decode_bytes(self) -> int:
+        return int(self.max_decode_mb * 1024 * 1024)
 
     def key(self) -> str:
         """Fingerprint of the params that change the output files."""
@@ -433,7 +441,8 @@ def _process_one(item: dict[str, Any], problems: list[Problem]) -> dict[str, Any
     except OSError as exc:
         raise ImageError(f"cannot read: {exc.strerror}", code="unreadable", path=shown) from None
     loaded = load_rgb(shown, data=data, size=p.size, side=p.side, upscale=p.upscale,
-                      interpolation=p.interpolation, alpha=p.alpha, max_pixels=p.max_pixels)
+                      interpolation=p.interpolation, alpha=p.alpha, max_pixels=p.max_pixels,
+                      max_bytes=p.max_decode_bytes)
     disp_w, disp_h = loaded.displayed_size
     out_w, out_h = loaded.image.size
     sx, sy = out_w / disp_w, out_h / disp_h

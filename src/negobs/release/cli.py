@@ -23,7 +23,10 @@ class _ReleaseGroup(TyperGroup):
 release_app = typer.Typer(
     cls=_ReleaseGroup,
     no_args_is_help=True,
-    help="Versioned dataset releases: `negobs release VERSION`, `release verify`, `release diff`.",
+    help="Versioned dataset releases.\n\n"
+         "negobs release VERSION [--root .] [--remote NAME] [--no-tag] [--no-push]:"
+         " build and publish a release (same as `negobs release create VERSION`).\n\n"
+         "negobs release verify VERSION|ARCHIVE, negobs release diff OLD NEW: inspect.",
 )
 
 
@@ -136,6 +139,22 @@ def _print_near(groups: list[list[str]]) -> None:
                     "together): " + ", ".join(g), fg="yellow", err=True)
 
 
+def _refuse_batch(err: Exception, json_out: Path | None) -> None:
+    """Every bad file of a refused batch, in text and ``--json``; exit 3."""
+    from negobs.errors import EXIT_INPUT
+    from negobs.io import atomic_write_json
+
+    problems = err.problems  # type: ignore[attr-defined]
+    if json_out:
+        atomic_write_json(json_out, {"batch": None, "added": [], "problems": problems,
+                                     "exit_code": EXIT_INPUT})
+    for p in problems:
+        typer.secho(f"{p['file']}: {p['problem']}", fg="red", err=True)
+    typer.echo(f"nothing added: {len(problems)} problem(s) in the batch (listed above)",
+               err=True)
+    raise typer.Exit(EXIT_INPUT)
+
+
 def add_cmd(
     photos: list[Path] = typer.Argument(
         None, help="Photos, folders of photos (+ labels beside them) or .zip/.tar archives."),
@@ -165,7 +184,7 @@ def add_cmd(
     """
     from negobs.errors import UsageError
     from negobs.io import atomic_write_json
-    from negobs.release.add import AddParams, add_batch, add_labels, load_params
+    from negobs.release.add import AddParams, BatchRefused, add_batch, add_labels, load_params
 
     if labels is not None:
         if photos:
@@ -191,8 +210,11 @@ def add_cmd(
         raise UsageError("give PHOTOS (or --labels DIR --batch ID)", field="PHOTOS")
     if not contributor or not licence:
         raise UsageError("--contributor and --licence are required")
-    result = add_batch(photos, contributor=contributor, licence=licence, root=root,
-                       batch=batch, keep_location=keep_location)
+    try:
+        result = add_batch(photos, contributor=contributor, licence=licence, root=root,
+                           batch=batch, keep_location=keep_location)
+    except BatchRefused as err:
+        _refuse_batch(err, json_out)
     if json_out:
         atomic_write_json(json_out, result.to_dict())
     for note in result.notes:

@@ -1,0 +1,80 @@
+"""Names in a crowdsourced batch: licences (SPDX), contributor slugs, batch ids."""
+
+from __future__ import annotations
+
+import datetime as dt
+import re
+import unicodedata
+from pathlib import Path
+
+from negobs.errors import UsageError
+
+RAW_DIR = Path("data/raw")
+LABELLING_DIR = Path("data/labelling")
+_BATCH_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")
+_LICENSE_REF = re.compile(r"^LicenseRef-[A-Za-z0-9.-]+$")
+#: Common SPDX licence ids for photos and data (https://spdx.org/licenses/);
+#: anything else must be written ``LicenseRef-<name>``.
+SPDX_IDS = frozenset({
+    "CC0-1.0", "CC-BY-4.0", "CC-BY-SA-4.0", "CC-BY-NC-4.0", "CC-BY-NC-SA-4.0",
+    "CC-BY-ND-4.0", "CC-BY-NC-ND-4.0", "CC-BY-3.0", "CC-BY-SA-3.0", "CC-BY-2.0",
+    "CC-BY-SA-2.0", "CC-PDDC", "PDDL-1.0", "ODbL-1.0", "ODC-By-1.0", "CDLA-Permissive-2.0",
+    "CDLA-Permissive-1.0", "CDLA-Sharing-1.0", "MIT", "Apache-2.0", "BSD-3-Clause",
+    "BSD-2-Clause", "GPL-3.0-only", "GPL-3.0-or-later", "Unlicense",
+})
+
+
+def check_licence(licence: str) -> str:
+    """An SPDX licence id from :data:`SPDX_IDS`, or ``LicenseRef-<name>``."""
+    licence = (licence or "").strip()
+    if licence in SPDX_IDS or _LICENSE_REF.match(licence):
+        return licence
+    known = {i.lower(): i for i in SPDX_IDS}
+    hint = f" (did you mean {known[licence.lower()]}?)" if licence.lower() in known else ""
+    raise UsageError(
+        f"'{licence}' is not a known SPDX licence id{hint}: use e.g. CC-BY-4.0, CC0-1.0, "
+        "CC-BY-SA-4.0, or LicenseRef-<name> for a custom licence", field="--licence")
+
+
+def contributor_slug(contributor: str) -> str:
+    """The file-name-safe form of a contributor's name (for batch ids)."""
+    name = (contributor or "").strip()
+    if not name or len(name) > 100 or any(ord(c) < 32 for c in name):
+        raise UsageError("give the contributor's name (1-100 printable characters)",
+                         field="--contributor")
+    ascii_name = unicodedata.normalize("NFKD", name).encode("ascii", "ignore").decode()
+    slug = re.sub(r"[^a-z0-9]+", "-", ascii_name.lower()).strip("-")
+    return slug[:32] or "contributor"
+
+
+def check_batch_id(batch: str) -> str:
+    """A batch id: letters, digits, ``.``, ``_``, ``-``; at most 64 characters."""
+    if not _BATCH_ID.match(batch or "") or batch in {".", ".."}:
+        raise UsageError(f"invalid batch id '{batch}' (letters, digits, '.', '_', '-'; "
+                         "at most 64 characters, not starting with '.' or '-')", field="--batch")
+    return batch
+
+
+def batch_taken(root: Path, batch: str) -> bool:
+    """Whether a batch id is used (a batch folder or a labelling queue exists)."""
+    return (root / RAW_DIR / batch).exists() or (root / LABELLING_DIR / batch).exists()
+
+
+def default_batch_id(root: Path, contributor: str, today: dt.date) -> str:
+    """``YYYYMMDD-<contributor-slug>-N`` with the first N not used yet."""
+    base = f"{today:%Y%m%d}-{contributor_slug(contributor)}"
+    n = 1
+    while batch_taken(root, f"{base}-{n}"):
+        n += 1
+    return f"{base}-{n}"
+
+
+#: File names that archivers and file managers add (macOS Finder, Windows Explorer):
+#: skipped and listed, never refused.
+JUNK_NAMES = frozenset({".DS_Store", "Thumbs.db", "desktop.ini", ".localized"})
+
+
+def is_os_junk(rel: str) -> bool:
+    """``__MACOSX/...``, AppleDouble ``._name``, ``.DS_Store``, ``Thumbs.db`` and similar."""
+    parts = rel.replace("\\", "/").split("/")
+    return "__MACOSX" in parts or parts[-1] in JUNK_NAMES or parts[-1].startswith("._")
