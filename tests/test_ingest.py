@@ -253,7 +253,7 @@ def test_crash_halfway_is_not_taken_as_complete(tmp_path: Path, monkeypatch) -> 
     for r in rows.values():
         assert sha256_file(out / r["output_path"]) == r["output_sha256"]
     leftovers = [p.name for p in out.rglob(".*")]
-    assert leftovers == []
+    assert sorted(leftovers) == [".negobs-output", ".negobs.lock"]  # marker and lock only
 
 
 def test_multiple_roots_ids_and_collisions(tmp_path: Path) -> None:
@@ -370,7 +370,7 @@ def test_second_run_on_the_same_folder_is_refused(tmp_path: Path) -> None:
     src, out = tmp_path / "src", tmp_path / "out"
     photo(src / "a.jpg")
     out.mkdir()
-    with open(out / ".ingest.lock", "a+") as fh:
+    with open(out / ".negobs.lock", "a+") as fh:
         fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         with pytest.raises(RefusedError):
             ingest([src], out, workers=1)
