@@ -112,7 +112,7 @@ def validate_cmd(
 
 
 def _convert(report, out: Path, to: tuple[str, ...], skip_invalid: bool,  # noqa: ANN001
-             max_shown: int, title: str) -> None:
+             max_shown: int, title: str, sources: tuple[Path, ...] = ()) -> None:
     from rich.console import Console
     from rich.text import Text
 
@@ -124,7 +124,7 @@ def _convert(report, out: Path, to: tuple[str, ...], skip_invalid: bool,  # noqa
         console.print(Text("refused to convert: fix the errors above or pass --skip-invalid "
                            "(nothing was written)", style="red"))
         raise typer.Exit(1)
-    result = write_outputs(report, out, to=to)
+    result = write_outputs(report, out, to=to, sources=sources)
     for stem, files in sorted(result.skipped.items()):
         console.print(Text(f"skipped {stem}: {', '.join(files)}", style="yellow"))
     console.print(Text(f"wrote {result.images} images, {result.boxes} boxes: "
@@ -157,7 +157,8 @@ def convert_cmd(
     report = load_source(src_dir, images, src_fmt=src_fmt, class_names=_classes(classes),
                          **checks)
     _write_json(report, json_path)
-    _convert(report, out, outputs, skip_invalid, max_shown, f"labels convert {src_dir}")
+    _convert(report, out, outputs, skip_invalid, max_shown, f"labels convert {src_dir}",
+             sources=(src_dir, images))
 
 
 def build_cmd(
@@ -180,7 +181,7 @@ def build_cmd(
                           require_labels=bool(p.get("require_labels", False)), **p["_checks"])
     _write_json(report, out / "report.json")
     _convert(report, out, ("yolo", "voc", "coco"), bool(p.get("skip_invalid", False)),
-             max_shown, f"labels build {labels_dir}")
+             max_shown, f"labels build {labels_dir}", sources=(labels_dir, images))
 
 
 def register(app: typer.Typer, synth: typer.Typer) -> None:

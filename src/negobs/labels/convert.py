@@ -13,8 +13,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from negobs.errors import InputError, UsageError
-from negobs.io import atomic_dir, atomic_write_json
+from negobs.errors import InputError, RefusedError, UsageError
+from negobs.io import OUTPUT_MARKER, atomic_dir, atomic_write_json, is_negobs_output, mark_output
 from negobs.labels.classes import write_classes
 from negobs.labels.coco import from_coco, to_coco
 from negobs.labels.problems import Problem
@@ -129,10 +129,40 @@ def load_source(src_dir: str | Path, images_dir: str | Path, *, src_fmt: str | N
     return validate_dir(src, images_dir, fmt=src_fmt, class_names=class_names, **checks)
 
 
-def write_outputs(report: Report, out_dir: str | Path, *,
-                  to: Sequence[str] = OUTPUTS) -> ConvertResult:
-    """Write the report's valid annotations (sorted by stem) to ``out_dir``."""
+def _overlaps(a: Path, b: Path) -> bool:
+    ra, rb = Path(os.path.realpath(a)), Path(os.path.realpath(b))
+    return ra == rb or ra in rb.parents or rb in ra.parents
+
+
+def check_targets(out: Path, to: Sequence[str], sources: Sequence[str | Path]) -> None:
+    """Refuse to write into a source, or to replace a folder negobs did not write."""
+    for fmt in ("yolo", "voc"):
+        if fmt not in to:
+            continue
+        target = out / fmt
+        for src in sources:
+            if _overlaps(target, Path(src)):
+                raise UsageError(f"the output folder {target} overlaps the source {src}: "
+                                 "choose another --out (a source is never replaced)",
+                                 path=target)
+        if target.is_dir() and any(target.iterdir()) and not is_negobs_output(out):
+            raise RefusedError(f"{target} exists and was not written by negobs (no "
+                               f"{out / OUTPUT_MARKER}): it is never replaced; remove it or "
+                               "choose another --out", path=target)
+
+
+def write_outputs(report: Report, out_dir: str | Path, *, to: Sequence[str] = OUTPUTS,
+                  sources: Sequence[str | Path] = ()) -> ConvertResult:
+    """Write the report's valid annotations (sorted by stem) to ``out_dir``.
+
+    ``OUT`` carries negobs's output marker; an existing ``OUT/yolo`` or ``OUT/voc`` is
+    replaced only under that marker (or when empty); an output overlapping one of
+    ``sources`` is refused.
+    """
     out = Path(out_dir)
+    check_targets(out, to, sources)
+    out.mkdir(parents=True, exist_ok=True)
+    mark_output(out, "negobs labels convert/build: yolo/ and voc/ are replaced by the next run")
     names = report.class_names
     stems = sorted(report.annotations)
     anns = [report.annotations[s] for s in stems]

@@ -43,6 +43,8 @@ def load_depth(path: str | Path, depth_scale: float = 0.001) -> np.ndarray:
             arr = np.load(path, allow_pickle=False)
         except (OSError, ValueError) as exc:
             raise InputError(f"not a readable .npy array: {exc}", path=path) from None
+        if not isinstance(arr, np.ndarray):  # an .npz archive named .npy
+            raise InputError("not a .npy array (an .npz archive?)", path=path)
         if arr.ndim != 2:
             raise InputError(f"depth must be a 2-D array, got shape {arr.shape}", path=path)
         if not np.issubdtype(arr.dtype, np.floating):
