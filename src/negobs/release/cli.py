@@ -78,6 +78,10 @@ def release_verify(
         atomic_write_json(json_out, report)
     for p in report["problems"]:
         typer.secho(f"{report['release']}/{p['file']}: {p['problem']}", fg="red", err=True)
+    if report["ignored"]:
+        typer.secho(f"ignored {len(report['ignored'])} file(s) that dataset readers write "
+                    f"(e.g. {report['ignored'][0]}; see READER_CACHES in "
+                    "negobs/release/verify.py)", fg="yellow", err=True)
     ok = not report["problems"]
     typer.echo(f"{report['release']}: {report['files_checked']} files checked, "
                f"{'all checksums match' if ok else str(len(report['problems'])) + ' problem(s)'}")

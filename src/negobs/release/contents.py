@@ -45,6 +45,7 @@ MANIFEST_COLUMNS = (
     "batch",
     "added",
     "location",
+    "origin",
 )
 
 
@@ -82,9 +83,15 @@ def manifest_text(rows: list[dict[str, str]]) -> str:
     return buf.getvalue()
 
 
-def parse_manifest(text: str) -> dict[str, dict[str, str]]:
-    """Release manifest rows by image id."""
-    return {row["id"]: row for row in csv.DictReader(io.StringIO(text))}
+def parse_manifest(text: str, *, path: str = MANIFEST) -> dict[str, dict[str, str]]:
+    """Release manifest rows by image id (exit 3 when it is not a CSV with an ``id`` column)."""
+    try:
+        rows = list(csv.DictReader(io.StringIO(text)))
+    except csv.Error as exc:
+        raise InputError(f"not a CSV manifest: {exc}", path=path) from None
+    if rows and "id" not in rows[0]:
+        raise InputError("not a release manifest (no 'id' column)", path=path)
+    return {row["id"]: row for row in rows if row.get("id")}
 
 
 def yolo_box_lines(text: str) -> Counter[str]:
