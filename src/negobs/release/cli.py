@@ -159,6 +159,31 @@ def _refuse_batch(err: Exception, json_out: Path | None) -> None:
     raise typer.Exit(EXIT_INPUT)
 
 
+def _labels_back(labels: Path, batch: str | None, root: Path, repro: bool,
+                 json_out: Path | None) -> None:
+    """``negobs add --labels DIR --batch ID``."""
+    from negobs.errors import UsageError
+    from negobs.io import atomic_write_json
+    from negobs.release.add import add_labels, load_params
+
+    if not batch:
+        raise UsageError("--labels needs --batch (the batch the labels belong to)")
+    result = add_labels(labels, batch=batch, root=root)
+    if json_out:
+        atomic_write_json(json_out, {"batch": batch, "problems": result.problems,
+                                     "merged": result.merged})
+    if result.problems:
+        for p in result.problems:
+            typer.secho(p, fg="red", err=True)
+        typer.echo(f"batch {batch}: {len(result.problems)} problem(s); nothing merged")
+        raise typer.Exit(EXIT_PROBLEMS)
+    typer.echo(f"batch {batch}: labels of {len(result.merged)} photos merged into "
+               f"data/raw/{batch}")
+    if repro:
+        target = load_params(root)[0].repro_target
+        _track_and_repro(root, root / "data" / "raw" / batch, target)
+
+
 def add_cmd(
     photos: list[Path] = typer.Argument(
         None, help="Photos, folders of photos (+ labels beside them) or .zip/.tar archives."),
@@ -188,27 +213,12 @@ def add_cmd(
     """
     from negobs.errors import UsageError
     from negobs.io import atomic_write_json
-    from negobs.release.add import AddParams, BatchRefused, add_batch, add_labels, load_params
+    from negobs.release.add import AddParams, BatchRefused, add_batch, load_params
 
     if labels is not None:
         if photos:
             raise UsageError("give either PHOTOS or --labels, not both")
-        if not batch:
-            raise UsageError("--labels needs --batch (the batch the labels belong to)")
-        result = add_labels(labels, batch=batch, root=root)
-        if json_out:
-            atomic_write_json(json_out, {"batch": batch, "problems": result.problems,
-                                         "merged": result.merged})
-        if result.problems:
-            for p in result.problems:
-                typer.secho(p, fg="red", err=True)
-            typer.echo(f"batch {batch}: {len(result.problems)} problem(s); nothing merged")
-            raise typer.Exit(EXIT_PROBLEMS)
-        typer.echo(f"batch {batch}: labels of {len(result.merged)} photos merged into "
-                   f"data/raw/{batch}")
-        if repro:
-            target = load_params(root)[0].repro_target
-            _track_and_repro(root, root / "data" / "raw" / batch, target)
+        _labels_back(labels, batch, root, repro, json_out)
         return
     if not photos:
         raise UsageError("give PHOTOS (or --labels DIR --batch ID)", field="PHOTOS")
