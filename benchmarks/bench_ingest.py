@@ -8,7 +8,7 @@ with EXIF Orientation 6) in /tmp, then measures images/second of
 * negobs ingest with 1 worker and with one worker per CPU core (the whole stage: scan,
   sha256, reduced-size decode, resize, hashes, labels, manifest, report);
 
-and the PSNR of each negobs output against the baseline output. Goals: >= 3x the baseline
+and the PSNR of each negobs output against the baseline output. Goals: >= 5x the baseline
 (all cores), PSNR >= 35 dB. Run: ``.venv/bin/python benchmarks/bench_ingest.py [--n 16]``.
 """
 
@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageOps
 
-GOAL_RATIO = 3.0
+GOAL_RATIO = 5.0
 GOAL_PSNR = 35.0
 
 

@@ -1,12 +1,18 @@
-"""Benchmark: YOLO label validation speed (goal: >= 20,000 files per second).
+"""Benchmark: YOLO label validation speed (goal: >= 20,000 files per second end to end).
 
-Generates N small YOLO files and their images in a temp folder, then times
+Generates N small YOLO files and their images in a temp folder, then times, in one process:
 
-* ``validate_dir(fmt="yolo", image_sizes=...)``: list, read, parse and check every label
-  against known image sizes (the goal is about this: parsing and checking labels);
-* a naive baseline doing the same with one ``np.loadtxt`` per file plus numpy checks;
-* ``validate_dir(fmt="yolo")`` end to end, reading every image header (EXIF orientation
-  included) cold, then again with the in-process size cache warm.
+* ``validate_dir(fmt="yolo")`` end to end with every image header read cold (EXIF
+  orientation included; the in-process size cache emptied): **the goal**;
+* the baseline a competent user has: Ultralytics' ``verify_image_label`` (PIL open +
+  ``verify`` + ``exif_size`` + JPEG end check, then the label parsed with ``str.split`` and
+  ``np.array(float32)``, 5 columns, normalised, non-negative, class < nc, duplicate rows by
+  ``np.unique``), re-implemented faithfully below because ultralytics is not a dependency;
+  Ultralytics runs it in a ``ThreadPool`` of ``min(8, cpu_count - 1)`` threads, so it does
+  here too;
+* a naive baseline with one ``np.loadtxt`` per file plus numpy checks (known sizes);
+* ``validate_dir(fmt="yolo", image_sizes=...)``: parsing and checking only (known sizes),
+  and end to end with the size cache warm.
 
 Run: ``.venv/bin/python benchmarks/bench_labels.py [N]``. Prints a table and the ratio vs goal;
 exits 0.
@@ -77,6 +83,72 @@ def naive(labels: Path, sizes: dict[str, tuple[int, int]]) -> int:
     return bad
 
 
+def _exif_size(img: Image.Image) -> tuple[int, int]:
+    """ultralytics.data.utils.exif_size."""
+    s = img.size
+    if img.format == "JPEG":
+        try:
+            if (exif := img.getexif()) and exif.get(274, None) in {6, 8}:
+                s = s[1], s[0]
+        except Exception:
+            pass
+    return s
+
+
+def verify_image_label(args: tuple[str, str, int]) -> tuple:
+    """ultralytics.data.utils.verify_image_label for detection labels (no keypoints,
+    segments or the corrupt-JPEG re-save, which writes into the dataset)."""
+    im_file, lb_file, num_cls = args
+    nm = nf = ne = nc = 0
+    try:
+        im = Image.open(im_file)
+        im.verify()
+        shape = _exif_size(im)
+        shape = (shape[1], shape[0])
+        assert (shape[0] > 9) & (shape[1] > 9), f"image size {shape} <10 pixels"
+        assert im.format.lower() in {"jpg", "jpeg", "png", "webp", "tif", "tiff", "mpo"}
+        if im.format.lower() in {"jpg", "jpeg"}:
+            with open(im_file, "rb") as f:
+                f.seek(-2, 2)
+                assert f.read() == b"\xff\xd9", "corrupt JPEG"
+        if os.path.isfile(lb_file):
+            nf = 1
+            with open(lb_file) as f:
+                lb = [x.split() for x in f.read().strip().splitlines() if len(x)]
+                lb = np.array(lb, dtype=np.float32)
+            if nl := len(lb):
+                assert lb.shape[1] == 5, f"labels require 5 columns, {lb.shape[1]} detected"
+                points = lb[:, 1:]
+                assert points.max() <= 1, "non-normalized or out of bounds coordinates"
+                assert lb.min() >= 0, "negative label values"
+                assert lb[:, 0].max() < num_cls, "label class exceeds the dataset classes"
+                _, i = np.unique(lb, axis=0, return_index=True)
+                if len(i) < nl:
+                    lb = lb[i]
+            else:
+                ne = 1
+                lb = np.zeros((0, 5), dtype=np.float32)
+        else:
+            nm = 1
+            lb = np.zeros((0, 5), dtype=np.float32)
+        return im_file, lb[:, :5], shape, nm, nf, ne, nc, ""
+    except Exception as e:
+        return None, None, None, nm, nf, ne, 1, f"{im_file}: ignoring corrupt image/label: {e}"
+
+
+def ultralytics_baseline(labels: Path, images: Path) -> int:
+    """What ``YOLODataset.cache_labels`` does: verify every pair in a thread pool."""
+    from multiprocessing.pool import ThreadPool
+
+    pairs = [(str(p), str(labels / f"{p.stem}.txt"), 1) for p in sorted(images.glob("*.jpg"))]
+    threads = min(8, max(1, (os.cpu_count() or 1) - 1))
+    bad = 0
+    with ThreadPool(threads) as pool:
+        for r in pool.imap(verify_image_label, pairs):
+            bad += r[6]
+    return bad
+
+
 def timed(fn, *args, **kw):
     """``((wall s, cpu s), result)``: CPU time is what this process used (the machine may be
     shared: wall time then includes waiting for a core)."""
@@ -99,15 +171,18 @@ def main(argv: list[str]) -> int:
         t_known = best(validate_dir, labels, images, fmt="yolo", image_sizes=sizes)
         t_naive, bad = timed(naive, labels, sizes)
         assert bad == 0
+        t_ultra, bad = timed(ultralytics_baseline, labels, images)
+        assert bad == 0
         _SIZE_CACHE.clear()
         t_cold, report = timed(validate_dir, labels, images, fmt="yolo")
         assert report.files_checked == n and report.ok, report.problems[:3]
         del report
         t_warm = best(validate_dir, labels, images, fmt="yolo")
     runs = [
-        ("parse+check, known image sizes (goal)", t_known),
-        ("naive baseline: np.loadtxt per file", t_naive),
-        ("end to end, image headers read (cold)", t_cold),
+        ("end to end, image headers cold (goal)", t_cold),
+        ("baseline: Ultralytics verify_image_label", t_ultra),
+        ("naive baseline: np.loadtxt, known sizes", t_naive),
+        ("parse+check only, known image sizes", t_known),
         ("end to end, size cache warm", t_warm),
     ]
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
@@ -118,12 +193,13 @@ def main(argv: list[str]) -> int:
     for name, (wall, cpu) in runs:
         print(f"{name:<40} {wall:7.3f} {n / wall:8.0f} {cpu:7.3f} {n / cpu:11.0f} "
               f"{n / wall / GOAL_FILES_PER_S:7.2f}x")
-    print(f"speed-up over the naive baseline (wall): {t_naive[0] / t_known[0]:.1f}x")
-    rate, cpu_rate = n / t_known[0], n / t_known[1]
+    print(f"end to end (cold) vs the Ultralytics baseline, same process: wall "
+          f"{t_ultra[0] / t_cold[0]:.2f}x, CPU {t_ultra[1] / t_cold[1]:.2f}x faster")
+    rate, cpu_rate = n / t_cold[0], n / t_cold[1]
     verdict = "meets" if rate >= GOAL_FILES_PER_S else "MISSES"
-    print(f"goal {GOAL_FILES_PER_S} files/s (parse+check, known sizes): {rate:.0f} files/s "
-          f"wall ({cpu_rate:.0f} per CPU-second), ratio {rate / GOAL_FILES_PER_S:.2f} -> "
-          f"{verdict} the goal")
+    print(f"goal {GOAL_FILES_PER_S} files/s end to end with cold image headers: {rate:.0f} "
+          f"files/s wall ({cpu_rate:.0f} per CPU-second), ratio {rate / GOAL_FILES_PER_S:.2f}"
+          f" -> {verdict} the goal (on a shared machine the wall figure depends on the load)")
     return 0
 
 

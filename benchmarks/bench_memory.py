@@ -16,7 +16,6 @@ Run: ``PYTHONPATH=src .venv/bin/python benchmarks/bench_memory.py``. Prints one 
 
 from __future__ import annotations
 
-import io
 import os
 import subprocess
 import sys
@@ -43,7 +42,8 @@ from negobs.release.problems import Problems
 p, notes = Problems(), []
 import tempfile
 with tempfile.TemporaryDirectory() as t:
-    read_inputs([Path(sys.argv[1]) / "bomb.zip"], Path(t), Limits(50 << 20, 5000, 4 << 30, 100),
+    # a per-file limit above the bomb: the compression-ratio cap is what refuses it
+    read_inputs([Path(sys.argv[1]) / "bomb.zip"], Path(t), Limits(2 << 30, 5000, 4 << 30, 100),
                 p, notes)
 assert p and "compression ratio" in p[0][1], p
 """,
@@ -73,11 +73,11 @@ import hashlib; [hashlib.sha256(v).hexdigest() for v in files.values()]
 
 
 def make_inputs(work: Path) -> None:
-    with zipfile.ZipFile(work / "bomb.zip", "w", zipfile.ZIP_DEFLATED, compresslevel=9) as zf:
-        with zf.open("bomb.jpg", "w", force_zip64=True) as fh:
-            block = b"\0" * (1 << 20)
-            for _ in range(1024):
-                fh.write(block)
+    with zipfile.ZipFile(work / "bomb.zip", "w", zipfile.ZIP_DEFLATED, compresslevel=9) as zf, \
+            zf.open("bomb.jpg", "w", force_zip64=True) as fh:
+        block = b"\0" * (1 << 20)
+        for _ in range(1024):
+            fh.write(block)
     ramp = np.tile(np.linspace(0, 65535, 6000).astype(np.uint16), (4000, 1))
     Image.fromarray(ramp).save(work / "deep.png")
     rgba = np.zeros((3000, 4000, 4), np.uint8)

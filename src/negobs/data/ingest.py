@@ -248,7 +248,7 @@ def _process_one(item: dict[str, Any], problems: list[Problem]) -> dict[str, Any
         "capture_time": loaded.capture_time or "", "phash": phash, "dhash": dhash,
         "labels": ";".join(sorted(anns)),
         "boxes": max((len(a.boxes) for a in anns.values()), default=0) if anns else "",
-        "source_sha256": sha256_bytes(data),
+        "source_sha256": item.get("sha256") or sha256_bytes(data),  # hashed by the planner
     }
     return {"row": row, "problems": problems}
 
@@ -503,6 +503,7 @@ class _Run:
             root = self.roots[src.root_index][1]
             items.append({
                 "index": i, "id": src.id, "path": str(src.path), "display": src.display,
+                "sha256": src.sha256,
                 "labels": {f: str(p) for f, p in src.labels.items()},
                 "label_display": {f: str(PurePosixPath(src.root) / p.relative_to(root)
                                          .as_posix()) for f, p in src.labels.items()},

@@ -166,6 +166,10 @@ def read_zip(path: Path, stager: Stager) -> None:
                 why = ""
             if why is None and info.flag_bits & 0x1:
                 why = "refused: encrypted entry (send the files unencrypted)"
+            if why is None and info.file_size > RATIO_MIN_BYTES and (
+                    info.file_size > stager.limits.ratio * max(info.compress_size, 1)):
+                why = (f"refused: compression ratio over {stager.limits.ratio:g} (a zip bomb?), "
+                       "params release.max_compression_ratio")
             if why is None and info.file_size > stager.limits.file_bytes:
                 why = (f"refused: file too large ({info.file_size} bytes; the limit is "
                        f"{stager.limits.file_bytes} bytes, params release.max_file_mb)")
