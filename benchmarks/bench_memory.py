@@ -1,10 +1,11 @@
 """Benchmark: peak memory of `negobs add` / ingest / `release verify` on worst-case inputs.
 
-Each case runs in a fresh subprocess that reports its peak RSS (``ru_maxrss``) after its
-imports and after the work; the difference is what the work added. Worst cases:
+Each case runs in a fresh subprocess: after its imports the kernel's peak-RSS counter is
+reset (``/proc/self/clear_refs``), and the peak (``VmHWM``) after the work minus the RSS
+before it is what the work added (Linux only). Worst cases:
 
 * a zip bomb (a few KB holding 1 GiB of zeros as ``bomb.jpg``) read by `negobs add`;
-* a 16-bit grey PNG of 6000x4000 (48 MP, under the pixel limit; a few hundred KB) decoded
+* a 16-bit grey PNG of 6000x4000 (24 MP, under the pixel limit; 55 KB) decoded
   for ingest, against the same decode without the reduce-first path (full-size conversion,
   as before issue 12) in the same run;
 * a 4000x3000 RGBA PNG, the same comparison;
@@ -27,12 +28,16 @@ import numpy as np
 from PIL import Image
 
 PRELUDE = """
-import resource, sys
-def rss(): return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+import sys
+def status(key):
+    for line in open("/proc/self/status"):
+        if line.startswith(key):
+            return int(line.split()[1]) / 1024
 import numpy as np
 from PIL import Image
 import negobs.imageio, negobs.release.add, negobs.release.verify, negobs.release.archive
-before = rss()
+open("/proc/self/clear_refs", "w").write("5")  # reset the peak (VmHWM) to the current RSS
+before = status("VmRSS:")
 """
 CASES = {
     "add: zip bomb (1 GiB of zeros in a few KB)": """
@@ -47,10 +52,10 @@ with tempfile.TemporaryDirectory() as t:
                 p, notes)
 assert p and "compression ratio" in p[0][1], p
 """,
-    "ingest decode: 16-bit PNG 48 MP, reduce first": """
+    "ingest decode: 16-bit PNG 24 MP, reduce first": """
 negobs.imageio.load_rgb(sys.argv[1] + "/deep.png")
 """,
-    "ingest decode: 16-bit PNG 48 MP, full-size conversion (before)": """
+    "ingest decode: 16-bit PNG 24 MP, full-size conversion (before)": """
 img = Image.open(sys.argv[1] + "/deep.png"); img.load()
 small = negobs.imageio._to_rgb8(img, "white").resize((618, 412), Image.Resampling.LANCZOS)
 """,
@@ -105,7 +110,7 @@ def make_release(work: Path) -> None:
 
 
 def run_case(code: str, work: Path) -> tuple[float, float]:
-    script = PRELUDE + code + "\nprint(before, rss())\n"
+    script = PRELUDE + code + "\nprint(before, status('VmHWM:'))\n"
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1] / "src")}
     proc = subprocess.run([sys.executable, "-c", script, str(work)], capture_output=True,
                           text=True, env=env)
@@ -120,10 +125,10 @@ def main() -> int:
         work = Path(tmp)
         make_inputs(work)
         sizes = {p.name: p.stat().st_size for p in work.iterdir() if p.is_file()}
-        print("peak memory (MiB, ru_maxrss of a fresh process; machine shared, memory does "
-              "not depend on load)")
+        print("peak memory (MiB: RSS before the work, peak RSS during it, added; a fresh process "
+              "per case; the machine is shared, memory does not depend on its load)")
         print("inputs: " + ", ".join(f"{k} {v / 1024:.0f} KiB" for k, v in sorted(sizes.items())))
-        print(f"{'case':<64} {'startup':>8} {'peak':>8} {'added':>8}")
+        print(f"{'case':<64} {'before':>8} {'peak':>8} {'added':>8}")
         for name, code in CASES.items():
             before, after = run_case(code, work)
             print(f"{name:<64} {before:8.0f} {after:8.0f} {after - before:8.0f}")

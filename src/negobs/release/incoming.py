@@ -135,18 +135,38 @@ def entry_escapes(name: str) -> bool:
             or re.match(r"^[A-Za-z]:", name) is not None)
 
 
-def _skip_entry(stager: Stager, archive: Path, name: str) -> str | None:
-    """Why an archive entry is not read (a problem), '' when it is skipped quietly."""
+def _entry_problem(stager: Stager, archive: Path, name: str, kind: str, size: int,
+                   packed: int | None) -> str | None:
+    """Why an archive entry is not read: a problem, '' when it is skipped quietly (folders,
+    OS junk, hidden files), None when it is read. ``kind``: file, dir, link, special,
+    encrypted; ``packed``: the compressed size when the archive records one."""
     shown = f"{archive}:{name}"
+    limits = stager.limits
     if entry_escapes(name):
         return f"refused: entry '{name}' escapes the destination (absolute path or '..')"
-    if is_os_junk(name):
-        stager.notes.append(f"{shown}: operating-system file (macOS/Windows), skipped")
+    if is_os_junk(name) or PurePosixPath(name).name.startswith("."):
+        stager.notes.append(f"{shown}: hidden or operating-system file (macOS/Windows), "
+                            "skipped")
         return ""
-    if PurePosixPath(name).name.startswith("."):
-        stager.notes.append(f"{shown}: hidden file not read")
-        return ""
+    why = {"link": f"refused: entry '{name}' is a link (symbolic link or hard link)",
+           "dir": "", "special": f"refused: entry '{name}' is not a regular file",
+           "encrypted": "refused: encrypted entry (send the files unencrypted)"}.get(kind)
+    if why is not None:
+        return why
+    if packed is not None and size > RATIO_MIN_BYTES and size > limits.ratio * max(packed, 1):
+        return (f"refused: compression ratio over {limits.ratio:g} (a zip bomb?), params "
+                "release.max_compression_ratio")
+    if size > limits.file_bytes:
+        return (f"refused: file too large ({size} bytes; the limit is {limits.file_bytes} "
+                "bytes, params release.max_file_mb)")
     return None
+
+
+def _skipped(stager: Stager, archive: Path, name: str, why: str | None) -> bool:
+    """Record ``why`` (when it is a problem); True when the entry is not to be read."""
+    if why:
+        stager.problems.add(archive if "escapes" in why else f"{archive}:{name}", why)
+    return why is not None
 
 
 def read_zip(path: Path, stager: Stager) -> None:
@@ -158,25 +178,13 @@ def read_zip(path: Path, stager: Stager) -> None:
         return
     with zf:
         for info in zf.infolist():
-            shown = f"{path}:{info.filename}"
-            why = _skip_entry(stager, path, info.filename)
-            if why is None and stat.S_ISLNK(info.external_attr >> 16):
-                why = f"refused: entry '{info.filename}' is a symbolic link"
-            if why is None and info.is_dir():
-                why = ""
-            if why is None and info.flag_bits & 0x1:
-                why = "refused: encrypted entry (send the files unencrypted)"
-            if why is None and info.file_size > RATIO_MIN_BYTES and (
-                    info.file_size > stager.limits.ratio * max(info.compress_size, 1)):
-                why = (f"refused: compression ratio over {stager.limits.ratio:g} (a zip bomb?), "
-                       "params release.max_compression_ratio")
-            if why is None and info.file_size > stager.limits.file_bytes:
-                why = (f"refused: file too large ({info.file_size} bytes; the limit is "
-                       f"{stager.limits.file_bytes} bytes, params release.max_file_mb)")
-            if why:
-                stager.problems.add(path if "escapes" in why else shown, why)
-            if why is not None:
+            kind = ("link" if stat.S_ISLNK(info.external_attr >> 16) else "dir"
+                    if info.is_dir() else "encrypted" if info.flag_bits & 0x1 else "file")
+            why = _entry_problem(stager, path, info.filename, kind, info.file_size,
+                                 info.compress_size)
+            if _skipped(stager, path, info.filename, why):
                 continue
+            shown = f"{path}:{info.filename}"
             try:
                 with zf.open(info) as fh:
                     stager.take(PurePosixPath(info.filename).name, shown, fh,
@@ -187,35 +195,26 @@ def read_zip(path: Path, stager: Stager) -> None:
 
 
 def read_tar(path: Path, stager: Stager) -> None:
-    """Regular files of a tar (members read one by one); links and special files refused."""
+    """Regular files of a tar (members read one by one); links and special files refused;
+    the members' total size against the archive's is the compression-ratio check."""
     packed = max(path.stat().st_size, 1)
     declared = 0
     try:
         with tarfile.open(path, mode="r:*") as tar:
             while (m := tar.next()) is not None:
-                shown = f"{path}:{m.name}"
-                why = _skip_entry(stager, path, m.name)
-                if why is None and (m.issym() or m.islnk()):
-                    why = f"refused: entry '{m.name}' is a link"
-                if why is None and m.isdir():
-                    why = ""
-                if why is None and not m.isfile():
-                    why = f"refused: entry '{m.name}' is not a regular file"
                 declared += m.size
                 if declared > stager.limits.ratio * packed and declared > RATIO_MIN_BYTES:
                     stager._fatal(str(path), f"refused: compression ratio over "
                                   f"{stager.limits.ratio:g} (a tar bomb?), params "
                                   "release.max_compression_ratio")
-                if why is None and m.size > stager.limits.file_bytes:
-                    why = (f"refused: file too large ({m.size} bytes; the limit is "
-                           f"{stager.limits.file_bytes} bytes, params release.max_file_mb)")
-                if why:
-                    stager.problems.add(path if "escapes" in why else shown, why)
-                if why is not None:
+                kind = ("link" if m.issym() or m.islnk() else "dir" if m.isdir()
+                        else "file" if m.isfile() else "special")
+                if _skipped(stager, path, m.name,
+                            _entry_problem(stager, path, m.name, kind, m.size, None)):
                     continue
                 fh = tar.extractfile(m)
                 if fh is not None:
-                    stager.take(PurePosixPath(m.name).name, shown, fh)
+                    stager.take(PurePosixPath(m.name).name, f"{path}:{m.name}", fh)
     except (tarfile.TarError, OSError, EOFError, zlib.error) as exc:
         stager.problems.add(path, f"not a readable tar archive: {exc}")
 
@@ -227,11 +226,11 @@ def read_file(path: Path, stager: Stager) -> None:
         stager.problems.add(path, "refused: symbolic link (give the file itself)")
     elif not stat.S_ISREG(st.st_mode):
         stager.problems.add(path, "refused: not a regular file")
+    elif is_archive(path):  # its entries are checked one by one (and in all)
+        (read_zip if path.name.lower().endswith(".zip") else read_tar)(path, stager)
     elif st.st_size > stager.limits.file_bytes:
         stager.problems.add(path, f"refused: file too large ({st.st_size} bytes; the limit is "
                             f"{stager.limits.file_bytes} bytes, params release.max_file_mb)")
-    elif is_archive(path):
-        (read_zip if path.name.lower().endswith(".zip") else read_tar)(path, stager)
     else:
         try:
             with open(path, "rb") as fh:
