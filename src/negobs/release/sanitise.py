@@ -69,7 +69,7 @@ def _upright(img: Image.Image, orientation: int) -> Image.Image:
     keep = {"transparency": img.info["transparency"]} if (
         "transparency" in img.info and img.mode in ("P", "L", "RGB")) else {}
     pixels.info = keep
-    if img.format in ("PNG", "TIFF") and pixels.mode not in _PNG_MODES and img.format == "PNG":
+    if img.format == "PNG" and pixels.mode not in _PNG_MODES:
         pixels = pixels.convert("RGBA" if "A" in pixels.getbands() else "RGB")
     return pixels
 
