@@ -237,11 +237,12 @@ def _bytes_per_pixel(mode: str) -> int:
 
 def decode_bytes(img: Image.Image, copies: int = 1) -> int:
     """Bytes that decoding ``img`` (at its current, possibly drafted, size) needs at most:
-    the decoded pixels (``copies`` of them) plus a full-size mode conversion if one is
-    unavoidable (palette and bilevel images; 16-bit ones go through a same-size array)."""
+    twice the decoded pixels (``copies`` of them) plus a full-size mode conversion where one
+    is unavoidable (palette and bilevel images; 16-bit ones go through same-size arrays)."""
     w, h = img.size
-    extra = 4 if img.mode in _CONVERT_FIRST else 2 if img.mode in _SIXTEEN else 0
-    return w * h * (_bytes_per_pixel(img.mode) * copies + extra)
+    extra = 4 if img.mode in _CONVERT_FIRST or img.mode in _SIXTEEN else 0
+    # x2: the decoders' own working memory (measured: benchmarks/bench_memory.py)
+    return w * h * (2 * _bytes_per_pixel(img.mode) * copies + extra)
 
 
 def check_memory(img: Image.Image, budget: int, path: str | Path, copies: int = 1) -> None:
