@@ -241,8 +241,10 @@ def decode_bytes(img: Image.Image, copies: int = 1) -> int:
     is unavoidable (palette and bilevel images; 16-bit ones go through same-size arrays)."""
     w, h = img.size
     extra = 4 if img.mode in _CONVERT_FIRST or img.mode in _SIXTEEN else 0
-    # x2: the decoders' own working memory (measured: benchmarks/bench_memory.py)
-    return w * h * (2 * _bytes_per_pixel(img.mode) * copies + extra)
+    # x2 except for libjpeg (it decodes in strips): the PNG/TIFF/WebP/HEIF decoders' own
+    # buffers (measured: benchmarks/bench_memory.py)
+    margin = 1 if img.format in ("JPEG", "MPO") else 2
+    return w * h * (margin * _bytes_per_pixel(img.mode) * copies + extra)
 
 
 def check_memory(img: Image.Image, budget: int, path: str | Path, copies: int = 1) -> None:
