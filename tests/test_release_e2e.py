@@ -10,6 +10,7 @@ import csv
 import hashlib
 import io
 import json
+import os
 import shlex
 import shutil
 import subprocess
@@ -34,7 +35,9 @@ pytestmark = pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
 def sh(root: Path, *cmd: str) -> str:
     env = {"PATH": f"{Path(sys.executable).parent}:/usr/bin:/bin", "HOME": str(root.parent),
            "DVC_NO_ANALYTICS": "1", "GIT_AUTHOR_DATE": "2026-01-01T00:00:00Z",
-           "GIT_COMMITTER_DATE": "2026-01-01T00:00:00Z"}
+           "GIT_COMMITTER_DATE": "2026-01-01T00:00:00Z",
+           # the stages run the negobs under test (a source tree given on PYTHONPATH)
+           **{k: os.environ[k] for k in ("PYTHONPATH",) if k in os.environ}}
     proc = subprocess.run(list(cmd), cwd=root, capture_output=True, text=True, env=env)
     assert proc.returncode == 0, f"{cmd}: {proc.stderr[-2000:]}"
     return proc.stdout
