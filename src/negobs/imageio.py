@@ -76,10 +76,9 @@ def open_untrusted(
     ``data``: the file's bytes when the caller has read them already (messages still name
     ``path``). Only the header is read here; pixels are decoded on ``load()``.
     """
-    path = Path(path)
     if data is None:
         try:
-            size = path.stat().st_size
+            size = os.stat(path).st_size  # (no Path object: this runs per label checked)
         except OSError as exc:
             raise ImageError(f"cannot read: {exc.strerror}", code="unreadable", path=path) from None
     else:
