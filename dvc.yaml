@@ -27,6 +27,9 @@ stages:
       - data/raw
       - src/negobs/imageio.py
       - src/negobs/data/ingest.py
+      - src/negobs/data/ingest_outputs.py
+      - src/negobs/data/ingest_rows.py
+      - src/negobs/data/ingest_scan.py
       - src/negobs/data/manifest.py
       - src/negobs/data/dedupe.py
       - src/negobs/data/ingest_cli.py

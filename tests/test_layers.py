@@ -32,6 +32,7 @@ FLOORS: list[tuple[str, list[str]]] = [
 #: Imports allowed between components of the same floor (importer -> imported).
 SIDEWAYS: dict[str, set[str]] = {
     "negobs.params": {"negobs.errors"},
+    "negobs.io": {"negobs.errors"},
     "negobs.labels": {"negobs.imageio"},
     "negobs.camera": {"negobs.labels", "negobs.imageio"},
     "negobs.metrics": {"negobs.labels", "negobs.runtime.postprocess"},
