@@ -154,34 +154,40 @@ def test_split_writes_everything(tmp_path: Path, capsys: pytest.CaptureFixture[s
     rows[0]["boxes"] = []  # a background image
     rows.append({"id": "dupe", "dup_of": "im000", "group": "g0"})
     make_dataset(tmp_path, rows)
-    (tmp_path / "params.yaml").write_text("split:\n  val_fraction: 0.25\n  seed: 3\n")
+    (tmp_path / "params.yaml").write_text(
+        "split:\n  val_fraction: 0.25\n  test_fraction: 0.2\n  seed: 3\n")
     assert run_split(tmp_path) == 0
     out = capsys.readouterr().out
-    assert "seed 3, val fraction 0.25" in out and "not listed" in out
+    assert "seed 3, val fraction 0.25, test fraction 0.2" in out and "not listed" in out
     splits = tmp_path / "data/splits"
     train = (splits / "train.txt").read_text().splitlines()
     val = (splits / "val.txt").read_text().splitlines()
-    assert len(train) + len(val) == 60 and train == sorted(train) and val == sorted(val)
-    assert not any("dupe" in p for p in train + val)
-    assert all(p.endswith(".jpg") and "/data/images/im" in p for p in train + val)
+    test = (splits / "test.txt").read_text().splitlines()
+    assert len(train) + len(val) + len(test) == 60
+    assert train == sorted(train) and val == sorted(val) and test == sorted(test)
+    assert not any("dupe" in p for p in train + val + test)
+    assert all(p.endswith(".jpg") and "/data/images/im" in p for p in train + val + test)
     group_of = {f"im{i:03d}": i // 3 for i in range(60)}
     val_groups = {group_of[Path(p).stem] for p in val}
+    test_groups = {group_of[Path(p).stem] for p in test}
     train_groups = {group_of[Path(p).stem] for p in train}
-    assert val_groups and train_groups and not (val_groups & train_groups)
-    for name, lines in (("train", train), ("val", val)):
+    assert val_groups and train_groups and test_groups
+    assert not (val_groups & train_groups) and not (test_groups & (train_groups | val_groups))
+    for name, lines in (("train", train), ("val", val), ("test", test)):
         coco = json.loads((splits / f"{name}.coco.json").read_text())
         assert sorted(im["file_name"] for im in coco["images"]) == sorted(
             Path(p).name for p in lines)
         assert coco["categories"][0]["name"] == "pothole"
         assert coco["annotations"] and coco["annotations"][0]["bbox"][2] > 0
-    ids = [im["id"] for n in ("train", "val")
+    ids = [im["id"] for n in ("train", "val", "test")
            for im in json.loads((splits / f"{n}.coco.json").read_text())["images"]]
     assert len(set(ids)) == 60  # one id space across both files
     summary = json.loads((splits / "summary.json").read_text())
     assert summary["train"]["images"] == len(train) and summary["val"]["images"] == len(val)
     ds = yaml.safe_load((tmp_path / "data/dataset.yaml").read_text())
     assert ds["names"] == {0: "pothole"} and ds["train"].endswith("splits/train.txt")
-    assert ds["val"].endswith("splits/val.txt") and ds["nc"] == 1
+    assert ds["val"].endswith("splits/val.txt") and ds["test"].endswith("splits/test.txt")
+    assert ds["nc"] == 1
     # the options win over params; a rerun with the same inputs gives the same files
     before = (splits / "val.txt").read_text()
     assert run_split(tmp_path, "--seed", "3", "--val-fraction", "0.25") == 0
@@ -199,15 +205,16 @@ def test_split_is_stable_when_the_dataset_grows(tmp_path: Path) -> None:
     for v in ("v1", "v2"):
         assert run_split(tmp_path / v) == 0
     lists = {v: {s: set((tmp_path / v / f"data/splits/{s}.txt").read_text().replace(
-        str(tmp_path / v), "").splitlines()) for s in ("train", "val")} for v in ("v1", "v2")}
+        str(tmp_path / v), "").splitlines()) for s in ("train", "val", "test")}
+        for v in ("v1", "v2")}
     old_ids = {f"/data/images/im{i:03d}.jpg" for i in range(40)}
-    for side in ("train", "val"):
+    for side in ("train", "val", "test"):
         assert lists["v1"][side] == lists["v2"][side] & old_ids
     assert lists["v1"]["val"] and lists["v1"]["train"]
     # new images in groups of three never straddle either
     for g in range(14):
         members = {f"/data/images/new{i:03d}.jpg" for i in range(40) if i // 3 == g}
-        assert members <= lists["v2"]["train"] or members <= lists["v2"]["val"]
+        assert any(members <= lists["v2"][side] for side in ("train", "val", "test"))
 
 
 def test_bad_inputs_give_clear_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -238,8 +245,8 @@ def test_missing_labels_and_orphans_are_reported(tmp_path: Path,
     assert run_split(tmp_path) == 0
     err = capsys.readouterr().err
     assert "no label file" in err and "zzz" in err
-    assert (tmp_path / "data/splits/train.txt").read_text().count(".jpg") + (
-        tmp_path / "data/splits/val.txt").read_text().count(".jpg") == 1
+    assert sum((tmp_path / f"data/splits/{s}.txt").read_text().count(".jpg")
+               for s in ("train", "val", "test")) == 1
 
 
 def test_list_paths_are_relative_to_the_working_directory(
@@ -247,8 +254,8 @@ def test_list_paths_are_relative_to_the_working_directory(
     make_dataset(tmp_path, [{"id": f"i{k}", "boxes": []} for k in range(12)])
     monkeypatch.chdir(tmp_path)
     assert main(["split", "--params", "params.yaml"]) == 0  # every default path
-    lines = (Path("data/splits/train.txt").read_text().splitlines()
-             + Path("data/splits/val.txt").read_text().splitlines())
+    lines = [line for s in ("train", "val", "test")
+             for line in Path(f"data/splits/{s}.txt").read_text().splitlines()]
     assert sorted(lines) == [f"data/images/i{k}.jpg" for k in sorted(range(12), key=str)]
     ds = yaml.safe_load(Path("data/dataset.yaml").read_text())
     assert (ds["path"], ds["train"], ds["val"]) == (".", "data/splits/train.txt",

@@ -59,8 +59,8 @@ def test_stats_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> No
     assert stats["box_aspect_w_over_h"]["median"] == pytest.approx(32 / 24, abs=1e-3)
     assert stats["image_size_most_common"] == "64x48"
     s = stats["splits"]
-    assert s["train"]["images"] + s["val"]["images"] == 30
-    assert s["train"]["potholes"] + s["val"]["potholes"] == 30
+    assert s["train"]["images"] + s["val"]["images"] + s["test"]["images"] == 30
+    assert s["train"]["potholes"] + s["val"]["potholes"] + s["test"]["potholes"] == 30
     val_txt = (tmp_path / "data/splits/val.txt").read_text().splitlines()
     assert s["val"]["images"] == len(val_txt)
     attrs = stats["attributes"]
@@ -77,7 +77,7 @@ def test_stats_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> No
     assert [(r["boxes"], r["images"]) for r in hist] == [("0", "10"), ("1", "10"), ("2", "10")]
     with open(ev / "boxes.csv") as fh:
         boxes = list(csv.DictReader(fh))
-    assert len(boxes) == 30 and {b["split"] for b in boxes} <= {"train", "val"}
+    assert len(boxes) == 30 and {b["split"] for b in boxes} <= {"train", "val", "test"}
     with open(ev / "area_ratio.csv") as fh:
         area = {r["area_ratio_pct"]: int(r["boxes"]) for r in csv.DictReader(fh)}
     assert area["25.0"] == 30 and sum(area.values()) == 30

@@ -5,11 +5,19 @@ Near-duplicates are found with two 64-bit perceptual hashes of the ingested imag
 near-duplicates when BOTH Hamming distances are within their thresholds. Requiring both keeps
 photos of similar scenes apart (each hash alone confuses some). Groups are the connected
 components of the "is a duplicate of" relation (union-find), so a chain a~b~c is one group.
+
+On look-alike road scenes two close 64-bit hashes are not enough (frames of one drive chain
+into one group). :func:`scene_groups` therefore verifies each hash link with local features
+(ORB keypoints, Lowe's ratio test, a RANSAC homography: :func:`homography_inliers`) and joins
+two groups only when *every* pair across them verifies (complete linkage), so a group never
+chains through links that do not hold against its members (docs/split.md).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -97,3 +105,98 @@ def duplicate_groups(n: int, pairs: Sequence[tuple[int, int]]) -> list[int]:
     for a, b in pairs:
         uf.union(a, b)
     return [uf.find(i) for i in range(n)]
+
+
+# --------------------------------------------------------------------------- scene check
+
+
+@dataclass(frozen=True)
+class SceneCheck:
+    """How a hash link between two images is verified (params ``split.scene_check``)."""
+
+    method: str = "orb"          # orb: local features + homography | none: trust the hashes
+    features: int = 1000         # ORB keypoints per image
+    ratio: float = 0.75          # Lowe's ratio test on the two nearest descriptors
+    ransac_px: float = 5.0       # RANSAC reprojection threshold of the homography
+    min_inliers: int = 25        # homography inliers for "the same scene"
+
+    def __post_init__(self) -> None:
+        from negobs.errors import UsageError
+
+        if self.method not in ("orb", "none"):
+            raise UsageError(f"split.scene_check.method must be orb or none, got {self.method!r}")
+        if self.features < 8 or self.min_inliers < 4 or not 0 < self.ratio < 1:
+            raise UsageError("split.scene_check: features >= 8, min_inliers >= 4, 0 < ratio < 1")
+
+
+Features = tuple[np.ndarray, np.ndarray | None]  # keypoint xy (k, 2), ORB descriptors (k, 32)
+
+
+def orb_features(path: str | Path, features: int) -> Features:
+    """ORB keypoints and descriptors of an image file (grey); none when it has no texture."""
+    import cv2
+
+    grey = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    if grey is None:
+        return np.zeros((0, 2), np.float32), None
+    keypoints, descriptors = cv2.ORB_create(features).detectAndCompute(grey, None)
+    return np.float32([k.pt for k in keypoints]).reshape(-1, 2), descriptors
+
+
+def homography_inliers(a: Features, b: Features, ratio: float, ransac_px: float) -> int:
+    """Matches of ``a`` and ``b`` consistent with one homography (0 when too few matches)."""
+    import cv2
+
+    (pa, da), (pb, db) = a, b
+    if da is None or db is None or len(pa) < 8 or len(pb) < 8:
+        return 0
+    knn = cv2.BFMatcher(cv2.NORM_HAMMING).knnMatch(da, db, k=2)
+    good = [m[0] for m in knn if len(m) == 2 and m[0].distance < ratio * m[1].distance]
+    if len(good) < 8:
+        return 0
+    src = pa[[m.queryIdx for m in good]]
+    dst = pb[[m.trainIdx for m in good]]
+    _, mask = cv2.findHomography(src, dst, cv2.RANSAC, ransac_px)
+    return int(mask.sum()) if mask is not None else 0
+
+
+def complete_linkage(n: int, links: Sequence[tuple[int, int]],
+                     same: Callable[[int, int], bool]) -> list[int]:
+    """Groups of ``n`` items from candidate ``links`` (strongest first), joining two groups
+    only when ``same`` holds for every pair across them. Returns each item's smallest member.
+    """
+    members = {i: [i] for i in range(n)}
+    rep = list(range(n))
+    for a, b in links:
+        ra, rb = rep[a], rep[b]
+        if ra == rb or not all(same(x, y) for x in members[ra] for y in members[rb]):
+            continue
+        lo, hi = min(ra, rb), max(ra, rb)
+        for m in members[hi]:
+            rep[m] = lo
+        members[lo] += members.pop(hi)
+    return rep
+
+
+def scene_groups(paths: Sequence[str | Path], links: Sequence[tuple[int, int]],
+                 check: SceneCheck) -> tuple[list[int], int]:
+    """Group the images ``paths`` along hash ``links`` (strongest first), each join verified
+    by ``check`` against every member (:func:`complete_linkage`). Returns each image's group
+    representative and the number of pair checks run."""
+    if check.method == "none":
+        return duplicate_groups(len(paths), links), 0
+    features: dict[int, Features] = {}
+    verdicts: dict[tuple[int, int], bool] = {}
+
+    def same(x: int, y: int) -> bool:
+        key = (min(x, y), max(x, y))
+        if key not in verdicts:
+            for k in key:
+                if k not in features:
+                    features[k] = orb_features(paths[k], check.features)
+            inliers = homography_inliers(features[key[0]], features[key[1]], check.ratio,
+                                         check.ransac_px)
+            verdicts[key] = inliers >= check.min_inliers
+        return verdicts[key]
+
+    return complete_linkage(len(paths), links, same), len(verdicts)

@@ -1,11 +1,13 @@
-"""The train/validation split: group-aware, seeded, and stable as the dataset grows.
+"""The train/validation/test split: group-aware, seeded, and stable as the dataset grows.
 
 Every photo of one duplicate group (the same pothole shot from several angles, or near
-duplicates found by the ingest stage) lands in the same split, so no pothole is both trained
-on and validated on. A group goes to validation when a hash of ``(seed, group key)`` mapped to
-``[0, 1)`` is below ``val_fraction``: adding photos never moves an existing one, and raising
-``val_fraction`` only moves groups from train to val. The ratio achieved is therefore close
-to, not exactly, ``val_fraction`` (binomial noise on the number of groups).
+duplicates found by the ingest stage and verified here: :func:`verify_groups`) lands in the
+same split, so no pothole is both trained on and scored on. A group's score, a hash of
+``(seed, group key)`` mapped to ``[0, 1)``, puts it in val below ``val_fraction``, in test
+below ``val_fraction + test_fraction`` and in train otherwise: adding photos never moves an
+existing one, and raising a held-out fraction only moves groups out of train. The ratios
+achieved are close to, not exactly, the fractions (binomial noise on the number of groups).
+Val picks the checkpoint and stops training; test is what every report scores.
 
 The group key is content-derived: the smallest ``source_sha256`` among the group's manifest
 rows (the image id when the manifest has no such column). Image ids and group names depend on
@@ -24,11 +26,14 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from negobs.data.dedupe import SceneCheck
 from negobs.errors import InputError, UsageError
 from negobs.io import atomic_dir, atomic_write_text
 from negobs.labels.types import Annotation
 
-SPLITS = ("train", "val")
+SPLITS = ("train", "val", "test")
+#: Splits whose list must exist (``test.txt`` is absent in splits written before it existed).
+REQUIRED_SPLITS = ("train", "val")
 MAX_MANIFEST_BYTES = 256 << 20
 
 #: Manifest column names accepted for each field (first present wins).
@@ -50,6 +55,8 @@ class ManifestRow:
     listed: bool = True  # False: an exact duplicate that has no output image
     line: int = 0
     source_sha256: str = ""
+    phash: str = ""
+    dhash: str = ""
 
 
 @dataclass
@@ -73,6 +80,7 @@ class Dataset:
     class_names: list[str]
     warnings: list[str] = field(default_factory=list)
     unlisted: int = 0  # exact-duplicate manifest rows without an image
+    rows: list[ManifestRow] = field(default_factory=list)
 
 
 # --------------------------------------------------------------------------- assignment
@@ -84,26 +92,33 @@ def val_score(group: str, seed: int) -> float:
     return int.from_bytes(digest[:8], "big") / 2.0**64
 
 
-def assign_split(group: str, val_fraction: float, seed: int) -> str:
-    """``"val"`` when the group's score is below ``val_fraction``, else ``"train"``."""
-    return "val" if val_score(group, seed) < val_fraction else "train"
+def assign_split(group: str, val_fraction: float, seed: int, test_fraction: float = 0.0) -> str:
+    """``"val"`` below ``val_fraction``, ``"test"`` below ``val_fraction + test_fraction``,
+    else ``"train"`` (by the group's score)."""
+    score = val_score(group, seed)
+    if score < val_fraction:
+        return "val"
+    return "test" if score < val_fraction + test_fraction else "train"
 
 
-def assign_splits(groups: Mapping[str, str], val_fraction: float, seed: int) -> dict[str, str]:
+def assign_splits(groups: Mapping[str, str], val_fraction: float, seed: int,
+                  test_fraction: float = 0.0) -> dict[str, str]:
     """Split of each image id, given each image's group id."""
-    check_fraction(val_fraction)
+    check_fraction(val_fraction, test_fraction)
     cache: dict[str, str] = {}
     out = {}
     for image_id, group in groups.items():
         if group not in cache:
-            cache[group] = assign_split(group, val_fraction, seed)
+            cache[group] = assign_split(group, val_fraction, seed, test_fraction)
         out[image_id] = cache[group]
     return out
 
 
-def check_fraction(val_fraction: float) -> None:
+def check_fraction(val_fraction: float, test_fraction: float = 0.0) -> None:
     if not 0.0 <= float(val_fraction) <= 1.0:
         raise UsageError(f"val fraction must be in [0, 1], got {val_fraction}")
+    if not 0.0 <= float(test_fraction) <= 1.0 - float(val_fraction):
+        raise UsageError(f"test fraction must be in [0, 1 - val fraction], got {test_fraction}")
 
 
 # --------------------------------------------------------------------------- manifest
@@ -152,6 +167,8 @@ def read_manifest(path: str | Path) -> list[ManifestRow]:
         "source_sha": _column(header, SOURCE_SHA_COLUMNS),
         "output_sha": _column(header, OUTPUT_SHA_COLUMNS),
         "output_path": _column(header, OUTPUT_PATH_COLUMNS),
+        "phash": _column(header, ("phash",)),
+        "dhash": _column(header, ("dhash",)),
     }
     index = {name: header.index(name) for name in [id_col, *cols.values()] if name}
     rows: list[ManifestRow] = []
@@ -185,7 +202,8 @@ def read_manifest(path: str | Path) -> list[ManifestRow]:
             seen[image_id] = line
         rows.append(ManifestRow(image_id, get(cols["group"]) or image_id,
                                 get(cols["source"]) or None, listed, line,
-                                get(cols["source_sha"]).lower()))
+                                get(cols["source_sha"]).lower(), get(cols["phash"]),
+                                get(cols["dhash"])))
     return rows
 
 
@@ -277,12 +295,57 @@ def load_dataset(
                         f"and are not in any split: {', '.join(orphans[:5])}"
                         + (" ..." if len(orphans) > 5 else ""))
     unlisted = sum(1 for r in rows if not r.listed)
-    return Dataset(items, class_names, warnings, unlisted)
+    return Dataset(items, class_names, warnings, unlisted, rows)
 
 
-def apply_split(dataset: Dataset, val_fraction: float, seed: int) -> Dataset:
+def verify_groups(dataset: Dataset, check: SceneCheck, phash_max: int = 10,
+                  dhash_max: int = 10) -> dict:
+    """Re-group, in place, each manifest group whose images all carry perceptual hashes:
+    inside it, photos are joined along their hash links (phash AND dhash within the maxima,
+    closest first) only when ``check`` verifies the pair against every member of both sides
+    (:func:`negobs.data.dedupe.scene_groups`). A group never grows: links the ingest stage
+    did not make are not made here. Groups without hashes (another tool's groups) are kept.
+    Returns counts: groups re-checked, groups they became, pair checks run."""
+    from negobs.data.dedupe import hamming, scene_groups
+
+    row_of = {r.id: r for r in dataset.rows if r.listed}
+    by_group: dict[str, list[Item]] = {}
+    for item in dataset.items:
+        by_group.setdefault(item.group, []).append(item)
+    stats = {"groups_checked": 0, "groups_after": 0, "pair_checks": 0}
+    for group, members in by_group.items():
+        rows = [row_of.get(m.id) for m in members]
+        if len(members) < 2 or not all(r and r.phash and r.dhash for r in rows):
+            continue
+        links = sorted(
+            (dp + dd, a, b) for a in range(len(rows)) for b in range(a + 1, len(rows))
+            if (dp := hamming(rows[a].phash, rows[b].phash)) <= phash_max
+            and (dd := hamming(rows[a].dhash, rows[b].dhash)) <= dhash_max)
+        reps, checks = scene_groups([m.image_path for m in members],
+                                    [(a, b) for _, a, b in links], check)
+        stats["groups_checked"] += 1
+        stats["groups_after"] += len(set(reps))
+        stats["pair_checks"] += checks
+        if len(set(reps)) == 1:
+            continue
+        for k, member in enumerate(members):
+            lead = members[reps[k]]
+            member.group = group if reps[k] == 0 else f"{group}~{lead.id}"
+        for sub in {m.group for m in members}:
+            rows_in = [row_of[m.id] for m in members if m.group == sub]
+            key = min(f"sha256:{r.source_sha256}" if r.source_sha256 else f"id:{r.id}"
+                      for r in rows_in)
+            for m in members:
+                if m.group == sub:
+                    m.key = key
+    return stats
+
+
+def apply_split(dataset: Dataset, val_fraction: float, seed: int,
+                test_fraction: float = 0.0) -> Dataset:
     """Set each item's ``split`` from its group (in place); returns the dataset."""
-    splits = assign_splits({i.id: i.key or i.group for i in dataset.items}, val_fraction, seed)
+    splits = assign_splits({i.id: i.key or i.group for i in dataset.items}, val_fraction, seed,
+                           test_fraction)
     for item in dataset.items:
         item.split = splits[item.id]
     return dataset
@@ -307,27 +370,29 @@ def split_summary(dataset: Dataset) -> dict:
     return out
 
 
-def dataset_yaml(train: str, val: str, class_names: Sequence[str]) -> str:
+def dataset_yaml(train: str, val: str, class_names: Sequence[str], test: str | None = None
+                 ) -> str:
     """An Ultralytics-style dataset description (paths relative to the repo root)."""
     names = "".join(f"  {i}: {json.dumps(n)}\n" for i, n in enumerate(class_names))
     return (
         "# Written by `negobs split`. Paths are relative to the repository root (run from it).\n"
         "# Lists hold image paths; Ultralytics finds each label by replacing /images/ with\n"
         "# /labels/ in the path (data/labels/<id>.txt, the ingest stage's copy).\n"
-        f"path: .\ntrain: {train}\nval: {val}\nnc: {len(class_names)}\nnames:\n{names}"
+        f"path: .\ntrain: {train}\nval: {val}\n" + (f"test: {test}\n" if test else "")
+        + f"nc: {len(class_names)}\nnames:\n{names}"
     )
 
 
 def write_split(
     dataset: Dataset, out_dir: str | Path, dataset_yaml_path: str | Path | None
 ) -> dict:
-    """Write ``train.txt``, ``val.txt``, ``{train,val}.coco.json`` and ``summary.json`` to
+    """Write ``{train,val,test}.txt``, ``{train,val,test}.coco.json`` and ``summary.json`` to
     ``out_dir`` (replaced whole, atomically) and ``dataset.yaml``. Returns the summary."""
     from negobs.labels.coco import to_coco
 
     out_dir = Path(out_dir)
     summary = split_summary(dataset)
-    # one integer id per image across both files (1-based, in id order)
+    # one integer id per image across all files (1-based, in id order)
     coco_ids = {item.annotation.image: n for n, item in enumerate(dataset.items, start=1)}
     with atomic_dir(out_dir) as tmp:
         for split in SPLITS:
@@ -345,17 +410,20 @@ def write_split(
     if dataset_yaml_path is not None:
         atomic_write_text(dataset_yaml_path, dataset_yaml(
             (out_dir / "train.txt").as_posix(), (out_dir / "val.txt").as_posix(),
-            dataset.class_names))
+            dataset.class_names, (out_dir / "test.txt").as_posix()))
     return summary
 
 
 def read_split_lists(splits_dir: str | Path) -> dict[str, str]:
-    """Image id -> split from ``train.txt`` / ``val.txt`` (ids are the files' stems)."""
+    """Image id -> split from ``train.txt`` / ``val.txt`` / ``test.txt`` (ids are the files'
+    stems; ``test.txt`` may be absent: a split written before it existed)."""
     splits_dir = Path(splits_dir)
     out: dict[str, str] = {}
     for split in SPLITS:
         path = splits_dir / f"{split}.txt"
         if not path.exists():
+            if split not in REQUIRED_SPLITS:
+                continue
             raise InputError("split list not found (run `negobs split`)", path=path)
         for line in path.read_text(encoding="utf-8").splitlines():
             if line.strip():

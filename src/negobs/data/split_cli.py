@@ -26,40 +26,85 @@ def split_cmd(
     val_fraction: float | None = typer.Option(
         None, "--val-fraction", help="Share of groups in val (default: params split.val_fraction)."
     ),
+    test_fraction: float | None = typer.Option(
+        None, "--test-fraction",
+        help="Share of groups in test (default: params split.test_fraction; 0 with "
+             "--val-fraction 0.2: the thesis's 80/20)."),
     seed: int | None = typer.Option(
         None, "--seed", help="Split seed (default: params.yaml split.seed)."
     ),
     params: Path = typer.Option(Path("params.yaml"), "--params", help="Params file."),
 ) -> None:
-    """Split the dataset 80/20 by duplicate group, stably (a photo never changes side)."""
+    """Split the dataset 80/10/10 (train/val/test) by verified duplicate group, stably."""
     from negobs.data.split import apply_split, check_fraction, load_dataset, write_split
     from negobs.errors import UsageError
-    from negobs.params import section
 
-    cfg = section("split", params)
-    val_fraction = float(cfg.get("val_fraction", 0.2) if val_fraction is None else val_fraction)
+    cfg, check, hash_max = _split_params(params)
+    val_fraction = float(cfg.get("val_fraction", 0.1) if val_fraction is None else val_fraction)
+    test_fraction = float(cfg.get("test_fraction", 0.1) if test_fraction is None
+                          else test_fraction)
     seed = int(cfg.get("seed", 0) if seed is None else seed)
-    check_fraction(val_fraction)
+    check_fraction(val_fraction, test_fraction)
     dataset = load_dataset(manifest, labels, images, classes)
     if not dataset.items:
         raise UsageError(f"no images to split in {manifest}")
-    apply_split(dataset, val_fraction, seed)
+    _verify(dataset, check, hash_max)
+    apply_split(dataset, val_fraction, seed, test_fraction)
     summary = write_split(dataset, out, dataset_yaml)
     for warning in dataset.warnings:
         typer.secho(f"warning: {warning}", fg=typer.colors.YELLOW, err=True)
     if dataset.unlisted:
         typer.echo(f"{dataset.unlisted} exact-duplicate manifest row(s) have no image: not listed")
-    typer.echo(f"split (seed {seed}, val fraction {val_fraction}): {summary['images']} images, "
-               f"{summary['boxes']} boxes, {summary['groups']} groups")
-    for name in ("train", "val"):
+    typer.echo(f"split (seed {seed}, val fraction {val_fraction}, test fraction "
+               f"{test_fraction}): {summary['images']} images, {summary['boxes']} boxes, "
+               f"{summary['groups']} groups")
+    _print_summary(summary, {"val": val_fraction, "test": test_fraction})
+    typer.echo(f"wrote {out}/{{train,val,test}}.txt, {out}/{{train,val,test}}.coco.json, "
+               f"{dataset_yaml}")
+
+
+def _split_params(params: Path) -> tuple[dict, object, tuple[int, int]]:
+    """The split section, its scene check and the ingest stage's hash maxima."""
+    from negobs.data.dedupe import SceneCheck
+    from negobs.errors import UsageError
+    from negobs.params import section
+
+    cfg = section("split", params)
+    ingest = section("ingest", params)
+    raw = cfg.get("scene_check") or {}
+    try:
+        check = SceneCheck(**raw)
+    except TypeError as exc:
+        raise UsageError(f"params split.scene_check: {exc}") from None
+    return cfg, check, (int(ingest.get("near_duplicate_phash", 10)),
+                        int(ingest.get("near_duplicate_dhash", 10)))
+
+
+def _verify(dataset: object, check: object, hash_max: tuple[int, int]) -> None:
+    from negobs.data.split import verify_groups
+
+    stats = verify_groups(dataset, check, *hash_max)  # type: ignore[arg-type]
+    if stats["groups_checked"]:
+        typer.echo(f"scene check ({check.method}): {stats['groups_checked']} near-duplicate "  # type: ignore[attr-defined]
+                   f"group(s) verified pairwise -> {stats['groups_after']} group(s), "
+                   f"{stats['pair_checks']} pair checks")
+
+
+def _print_summary(summary: dict, asked: dict[str, float]) -> None:
+    for name in ("train", "val", "test"):
         s = summary[name]
         typer.echo(f"  {name:5s} {s['images']:6d} images ({_pct(s['image_fraction'])}) "
                    f"{s['boxes']:6d} boxes ({_pct(s['box_fraction'])}) {s['groups']:6d} groups")
-    if summary["val"]["images"] == 0 or summary["train"]["images"] == 0:
-        empty = "val" if summary["val"]["images"] == 0 else "train"
-        typer.secho(f"warning: the {empty} split is empty ({summary['groups']} group(s) are too "
-                    "few for this fraction)", fg=typer.colors.YELLOW, err=True)
-    typer.echo(f"wrote {out}/{{train,val}}.txt, {out}/{{train,val}}.coco.json, {dataset_yaml}")
+    asked = {"train": 1.0 - sum(asked.values()), **asked}
+    for name, fraction in asked.items():
+        s = summary[name]
+        if fraction > 0 and s["images"] == 0:
+            typer.secho(f"warning: the {name} split is empty ({summary['groups']} group(s) are "
+                        "too few for this fraction)", fg=typer.colors.YELLOW, err=True)
+        elif summary["boxes"] and abs(s["box_fraction"] - fraction) > 0.05:
+            typer.secho(f"warning: the {name} split holds {_pct(s['box_fraction'])} of the "
+                        f"boxes, asked {_pct(fraction)} (large groups; docs/split.md)",
+                        fg=typer.colors.YELLOW, err=True)
 
 
 def register(app: typer.Typer, synth: typer.Typer) -> None:

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from negobs.data.split import Dataset, Item
+from negobs.data.split import SPLITS, Dataset, Item
 from negobs.errors import InputError
 from negobs.labels.types import Annotation
 
@@ -201,7 +201,7 @@ def dataset_stats(dataset: Dataset, truth: Mapping[str, Mapping[str, str]] | Non
         "box_aspect_w_over_h": _describe(aspect),
         "splits": {},
     }
-    for split in ("train", "val"):
+    for split in SPLITS:
         chosen = [i for i in items if i.split == split]
         s = count_summary(chosen)
         s["image_fraction"] = round(len(chosen) / len(items), 4) if items else None
@@ -264,7 +264,7 @@ def write_plots(items: Sequence[Item], stats: Mapping[str, Any], out: Path) -> l
     save(fig, "boxes_per_image.png")
 
     fig, ax = plt.subplots(figsize=(4.5, 4.5), dpi=100)
-    for split, colour in (("train", "#4477aa"), ("val", "#ee6677")):
+    for split, colour in (("train", "#4477aa"), ("val", "#ee6677"), ("test", "#228833")):
         sel = [b for b in boxes if b["split"] == split]
         ax.scatter([b["width_rel"] for b in sel], [b["height_rel"] for b in sel], s=6,
                    alpha=0.5, color=colour, label=f"{split} ({len(sel)})")
