@@ -61,11 +61,26 @@ labels:
   skip_invalid: false
 
 split:
-  # Share of duplicate groups that go to validation (a group is in val when a hash of its
-  # photos' sha256 and the seed is < fraction: stable as the dataset grows; docs/split.md).
-  # Independent of the global `seed`, so retraining with other seeds keeps the val set.
-  val_fraction: 0.2
+  # `negobs split` (docs/split.md). A duplicate group's score, sha256(seed, group key) in
+  # [0, 1), puts it in val below val_fraction, in test below val_fraction + test_fraction,
+  # else in train: stable as the dataset grows. Val picks the checkpoint and stops training;
+  # every reported number is computed on test. The thesis's 80/20 (no test split):
+  # `negobs split --val-fraction 0.2 --test-fraction 0`.
+  # Independent of the global `seed`, so retraining with other seeds keeps the split.
+  val_fraction: 0.1
+  test_fraction: 0.1
   seed: 0
+  # A near-duplicate link of the ingest stage (both hashes within ingest.near_duplicate_*)
+  # holds only when the two photos show the same scene: ORB features matched with Lowe's
+  # ratio test and at least min_inliers of them on one RANSAC homography. Groups join only
+  # when every pair across them holds (complete linkage). method: none trusts the hashes.
+  # Measured: `python benchmarks/bench_scene_groups.py` (docs/split.md).
+  scene_check:
+    method: orb
+    features: 1000
+    ratio: 0.75
+    ransac_px: 5.0
+    min_inliers: 25
 
 stats:
   # Per-image truth files whose categorical fields (surface, fill, lighting...) are counted,

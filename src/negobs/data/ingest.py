@@ -183,6 +183,8 @@ def _ultralytics_label_dir(rel_dir: PurePosixPath) -> PurePosixPath | None:
 
 def scan(roots: Sequence[tuple[str, Path]]) -> Scan:
     """Find photos, their labels and classes files; list everything else as a warning."""
+    from negobs.labels.masks import split_mask_files
+
     sources: list[Source] = []
     problems: list[Problem] = []
     unreadable: list[tuple[str, str]] = []
@@ -243,6 +245,7 @@ def scan(roots: Sequence[tuple[str, Path]]) -> Scan:
                         shown, "ignored-file",
                         f"not ingested: not a photo ({', '.join(sorted(IMAGE_SUFFIXES))}), a "
                         "label (.txt/.xml) or classes.txt", "warning"))
+        images, mask_labels = split_mask_files(images)
         used: set[PurePosixPath] = set()
         for rel, full in images:
             try:
@@ -252,6 +255,8 @@ def scan(roots: Sequence[tuple[str, Path]]) -> Scan:
                                          f"cannot read: {exc.strerror}"))
                 continue
             src = Source(index, given, rel.as_posix(), full, st.st_size, st.st_mtime_ns)
+            if rel in mask_labels:  # a mask dataset (negobs.labels.masks)
+                src.labels["mask"] = mask_labels[rel]
             dirs = [rel.parent]
             alt = _ultralytics_label_dir(rel.parent)
             if alt is not None:
@@ -443,7 +448,12 @@ def _process_one(item: dict[str, Any], problems: list[Problem]) -> dict[str, Any
     label_errors = False
     for fmt, label_path in sorted(item["labels"].items()):
         label_shown = item["label_display"][fmt]
-        if fmt == "yolo":
+        if fmt == "mask":
+            from negobs.labels.masks import MaskParams, read_masks
+
+            ann, found = read_masks(path, (disp_w, disp_h), names, MaskParams())
+            fmt = "yolo"  # written as the canonical YOLO labels
+        elif fmt == "yolo":
             local = item["yolo_classes"] or names
             ann, found = read_yolo(label_path, disp_w, disp_h, num_classes=len(local),
                                    image=out_name)
