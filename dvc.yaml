@@ -65,8 +65,11 @@ stages:
       - labels/yolo
       - labels/classes.txt
       - src/negobs/data/split.py
+      - src/negobs/data/dedupe.py
     params:
       - split
+      - ingest.near_duplicate_phash
+      - ingest.near_duplicate_dhash
     outs:
       - data/splits
       - data/dataset.yaml
@@ -149,10 +152,10 @@ stages:
       - resnet
       - densenet
     do:
-      cmd: negobs evaluate --model ${item}
+      cmd: negobs evaluate --model ${item} --split data/splits/test.txt
       deps:
         - training/${item}/best.pt
-        - data/splits/val.txt
+        - data/splits/test.txt
         - data/images
         - labels/yolo
         - src/negobs/eval/evaluate.py
@@ -191,10 +194,10 @@ stages:
       - densenet
     do:
       cmd: negobs export training/${item}/best.pt --out export/${item}.onnx
-        --val data/splits/val.txt
+        --test data/splits/test.txt
       deps:
         - training/${item}/best.pt
-        - data/splits/val.txt
+        - data/splits/test.txt
         - data/images
         - src/negobs/export
         - src/negobs/runtime
@@ -207,7 +210,7 @@ stages:
             cache: false
   bench:
     cmd: negobs quantize export/tinyyolo.onnx --out export/tinyyolo.int8.onnx
-      --calib data/splits/train.txt --val data/splits/val.txt --report eval/int8.json
+      --calib data/splits/train.txt --test data/splits/test.txt --report eval/int8.json
       && negobs bench export/tinyyolo.onnx export/resnet.onnx export/densenet.onnx
       --int8-report eval/int8.json --out eval/bench.json
     deps:
@@ -215,7 +218,7 @@ stages:
       - export/resnet.onnx
       - export/densenet.onnx
       - data/splits/train.txt
-      - data/splits/val.txt
+      - data/splits/test.txt
       - data/images
       - labels/yolo
       - src/negobs/runtime/bench.py

@@ -26,6 +26,7 @@ def trained(tmp_path_factory) -> tuple[Path, Path]:
     tmp = tmp_path_factory.mktemp("evaluate")
     root = make_toy_dataset(tmp / "d", 4, 4, width=128, height=96)
     shutil.copy(root / "data/splits/train.txt", root / "data/splits/val.txt")
+    shutil.copy(root / "data/splits/train.txt", root / "data/splits/test.txt")  # overfit check
     train("tinyyolo", PARAMS, family="t", data_root=root, out_dir=tmp / "training",
           log=lambda _m: None, progress_bar=False)
     return root, tmp / "training" / "best.pt"
@@ -41,6 +42,7 @@ def test_evaluate_writes_metrics_curve_and_coco_results(trained, tmp_path) -> No
     assert rc == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["model"] == "tinyyolo" and m["images"] == 4 and m["iou_threshold"] == 0.7
+    assert m["split_name"] == "test" and m["split"].endswith("splits/test.txt")  # the default
     assert m["coco"]["ap50"] >= 0.9  # it overfitted these four images
     assert set(m["conf25"]) >= {"tp", "fp", "fn", "precision", "recall", "f1"}
     assert m["conf60"]["conf_threshold"] == 0.6

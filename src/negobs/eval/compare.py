@@ -84,6 +84,7 @@ def compare_row(metrics: dict[str, Any], bench: dict[str, Any] | None,
         "conf_threshold": counts.get("conf_threshold"),
         "iou_threshold": metrics.get("iou_threshold"),
         "val_images": metrics.get("images"), "val_boxes": metrics.get("boxes"),
+        "split": metrics.get("split_name") or Path(str(metrics.get("split") or "?")).stem,
     }
     c60 = metrics.get("conf60") or {}
     row.update({f"{k}_conf60": c60.get(k) for k in ("tp", "fp", "fn", "precision", "recall",
@@ -116,8 +117,9 @@ def markdown(rows: Sequence[dict[str, Any]]) -> str:
         lines += [
             "",
             f"Counts at IoU {_f(r0.get('iou_threshold'), '.2f')} and confidence "
-            f"{_f(r0.get('conf_threshold'), '.2f')} (Darknet `detector map`) on the validation "
-            f"split ({r0.get('val_images')} images, {r0.get('val_boxes')} boxes); "
+            f"{_f(r0.get('conf_threshold'), '.2f')} (Darknet `detector map`) on the "
+            f"`{r0.get('split')}` split ({r0.get('val_images')} images, "
+            f"{r0.get('val_boxes')} boxes; test: held out, val chose the checkpoint); "
             f"input {r0.get('input_size')} px, family `{r0.get('family')}`.",
             "Latency: " + "; ".join(f"{r['model']}: {r['latency_source']}" for r in rows) + ".",
             "",

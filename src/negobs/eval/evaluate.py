@@ -84,7 +84,7 @@ def evaluate(
 
     cfg = {**DEFAULTS, **(params or {})}
     root = Path(data_root)
-    split = Path(split) if split else root / "data" / "splits" / "val.txt"
+    split = Path(split) if split else root / "data" / "splits" / "test.txt"
     threads = training_threads()
     torch.set_num_threads(threads)
     dev = device or ("cuda" if torch.cuda.is_available() else "cpu")
@@ -111,6 +111,7 @@ def evaluate(
         "checkpoint": str(checkpoint),
         "checkpoint_epoch": meta.get("epoch"),
         "split": str(split),
+        "split_name": split.stem,  # test: held out; val chose the checkpoint
         "input_size": int(meta["input_size"]),
         "dataset_version": meta.get("dataset_version"),
         "params": count_parameters(model),
@@ -134,7 +135,7 @@ def evaluate(
     atomic_write_json(out / "predictions.json", to_coco_results(preds, image_ids))
     coco = result["coco"]
     c25 = result.get("conf25", {})
-    log(f"{name}: AP {_pct(coco['ap'])} AP50 {_pct(coco['ap50'])} AP70 {_pct(coco['ap70'])}; "
+    log(f"{name} on {split.stem} ({split}): AP {_pct(coco['ap'])} AP50 {_pct(coco['ap50'])} AP70 {_pct(coco['ap70'])}; "
         f"at IoU {cfg['iou_threshold']:.2f}, conf 0.25: TP {c25.get('tp')} FP {c25.get('fp')} "
         f"FN {c25.get('fn')} -> {out}/metrics.json")
     return result

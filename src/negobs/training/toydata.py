@@ -2,7 +2,7 @@
 
 Dark ellipses ("potholes") on a textured grey road, with exact YOLO labels:
 ``<root>/data/images/<id>.jpg``, ``<root>/labels/yolo/<id>.txt``, ``<root>/labels/classes.txt``
-and ``<root>/data/splits/{train,val}.txt``. (The project's real default data comes from
+and ``<root>/data/splits/{train,val,test}.txt``. (The project's real default data comes from
 ``negobs synth photos``; this is only a fixture.)
 """
 
@@ -18,6 +18,7 @@ def make_toy_dataset(
     root: str | Path,
     n_train: int = 8,
     n_val: int = 4,
+    n_test: int = 4,
     *,
     width: int = 160,
     height: int = 120,
@@ -32,9 +33,9 @@ def make_toy_dataset(
     (root / "labels" / "yolo").mkdir(parents=True, exist_ok=True)
     (root / "data" / "splits").mkdir(parents=True, exist_ok=True)
     (root / "labels" / "classes.txt").write_text("pothole\n")
-    lists: dict[str, list[str]] = {"train": [], "val": []}
-    for i in range(n_train + n_val):
-        split = "train" if i < n_train else "val"
+    lists: dict[str, list[str]] = {"train": [], "val": [], "test": []}
+    for i in range(n_train + n_val + n_test):
+        split = "train" if i < n_train else "val" if i < n_train + n_val else "test"
         name = f"toy{i:04d}"
         img = rng.normal(150, 18, (height, width, 1)).clip(0, 255).astype(np.uint8)
         img = cv2.GaussianBlur(np.repeat(img, 3, axis=2), (3, 3), 0)
