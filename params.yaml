@@ -172,6 +172,9 @@ bench:
   max_iterations: 2000
   int8_mode: static     # static (calibrated on train images) or dynamic
   int8_calib_images: 64
+  # `negobs quantize` fails (exit 1, the dvc stage stops) when the int8 model's AP50 on the
+  # test split is more than this below the float model's (absolute AP50, same images, one run)
+  int8_max_ap50_drop: 0.02
 
 localize:
   # depth of a point of interest = median of the valid pixels in a window just inside the

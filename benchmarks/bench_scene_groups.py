@@ -99,7 +99,7 @@ def synthetic(work: Path, checks, hash_max, fractions, count: int) -> list[dict]
                           heic_fraction=0.0)
         generate_photos(src, cfg)
     records = json.loads((src / "scenes.json").read_text())["images"]
-    scene = {r["filename"]: r["source"] or r["filename"] for r in records}
+    scene = {r["file"]: r["source"] or r["file"] for r in records}
     dataset = _ingested(src, work / "synth")
     source_of = {r.id: Path(r.source or "").name for r in dataset.rows}
 
@@ -112,7 +112,7 @@ def synthetic(work: Path, checks, hash_max, fractions, count: int) -> list[dict]
     for check in checks:
         res = _measure(dataset, check, same, hash_max, fractions)
         group_of = {i: g for g, ids in res.pop("_groups").items() for i in ids}
-        kept = {kind: [group_of.get(id_of.get(r["filename"])) == group_of.get(
+        kept = {kind: [group_of.get(id_of.get(r["file"])) == group_of.get(
             id_of.get(r["source"])) for r in derived if r["kind"] == kind]
             for kind in ("reshot", "reencoded")}
         out.append({**res, **{f"{k}_recall": f"{sum(v)}/{len(v)}" for k, v in kept.items()}})
@@ -139,6 +139,7 @@ def main(argv: list[str] | None = None) -> int:
                           "fractions": fractions, "near_m": args.near_m}}
     if BRAZIL.is_dir():
         results["brazil"] = brazil(args.work, checks, hash_max, fractions, args.near_m)
+        print(json.dumps(results["brazil"], indent=1), flush=True)
     else:
         print(f"skipped: {BRAZIL} not found", file=sys.stderr)
     results["synthetic"] = synthetic(args.work, checks, hash_max, fractions,

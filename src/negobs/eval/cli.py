@@ -14,8 +14,8 @@ def evaluate_cmd(
     data_root: Path = typer.Option(Path("."), "--data-root",
                                    help="Folder holding data/splits, data/images, labels/."),
     split: Path = typer.Option(None, "--split",
-                               help="Split list (default <data-root>/data/splits/test.txt: held out; val "
-                                    "chose the checkpoint)."),
+                               help="Split list (default <data-root>/data/splits/test.txt: "
+                                    "held out; val chose the checkpoint)."),
     out: Path = typer.Option(None, "--out", "-o", help="Output folder (default eval/<model>)."),
     params: Path = typer.Option(Path("params.yaml"), "--params", help="The params file."),
     device: str = typer.Option(None, "--device", help="cpu or cuda (default cuda if present)."),

@@ -135,7 +135,8 @@ def evaluate(
     atomic_write_json(out / "predictions.json", to_coco_results(preds, image_ids))
     coco = result["coco"]
     c25 = result.get("conf25", {})
-    log(f"{name} on {split.stem} ({split}): AP {_pct(coco['ap'])} AP50 {_pct(coco['ap50'])} AP70 {_pct(coco['ap70'])}; "
+    log(f"{name} on {split.stem} ({split}): AP {_pct(coco['ap'])} AP50 {_pct(coco['ap50'])} "
+        f"AP70 {_pct(coco['ap70'])}; "
         f"at IoU {cfg['iou_threshold']:.2f}, conf 0.25: TP {c25.get('tp')} FP {c25.get('fp')} "
         f"FN {c25.get('fn')} -> {out}/metrics.json")
     return result

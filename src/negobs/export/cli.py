@@ -72,12 +72,18 @@ def quantize_cmd(
     result = quantize_and_compare(
         model, out, mode=mode, calib_split=calib, calib_images=calib_images, val_split=val,
         root=root, report_path=report, threads=threads, seconds=seconds,
+        max_ap50_drop=bench.get("int8_max_ap50_drop"),
     )
     typer.echo(
         f"wrote {out}: AP50 {result['fp32']['ap50']:.4f} -> {result['int8']['ap50']:.4f}, "
         f"latency p50 {result['fp32']['latency_ms_p50']:.2f} -> "
-        f"{result['int8']['latency_ms_p50']:.2f} ms (x{result['speedup']:.2f})"
+        f"{result['int8']['latency_ms_p50']:.2f} ms (x{result['speedup']:.2f}) on {val}"
     )
+    if not result["passed"]:
+        typer.secho(f"int8 FAILED: AP50 dropped {-result['ap50_change']:.4f}, more than params "
+                    f"bench.int8_max_ap50_drop {result['max_ap50_drop']}", fg=typer.colors.RED,
+                    err=True)
+        raise typer.Exit(1)
 
 
 def register(app: typer.Typer, synth: typer.Typer) -> None:

@@ -184,8 +184,12 @@ def quantize_and_compare(
     report_path: str | Path | None = None,
     threads: int = 0,
     seconds: float = 2.0,
+    max_ap50_drop: float | None = None,
 ) -> dict[str, Any]:
-    """Quantise, then AP50 and latency of both models measured in this one run."""
+    """Quantise, then AP50 and latency of both models measured in this one run.
+
+    ``max_ap50_drop`` (params ``bench.int8_max_ap50_drop``): the int8 model passes when its
+    AP50 is at most this much below the float model's on the same images (``passed``)."""
     from negobs.runtime.bench import bench_model
     from negobs.runtime.media import read_image_rgb
 
@@ -206,6 +210,9 @@ def quantize_and_compare(
     result["speedup"] = result["int8"]["fps"] / result["fp32"]["fps"]
     a, b = result["fp32"]["ap50"], result["int8"]["ap50"]
     result["ap50_change"] = None if a is None or b is None else b - a
+    result["max_ap50_drop"] = max_ap50_drop
+    result["passed"] = (max_ap50_drop is None or result["ap50_change"] is None
+                        or result["ap50_change"] >= -float(max_ap50_drop))
     result["markdown"] = int8_markdown(result)
     report_path = Path(report_path) if report_path else out.with_name(
         out.name.removesuffix(".onnx") + ".json")
@@ -223,5 +230,9 @@ def int8_markdown(result: dict[str, Any]) -> str:
                      f"{r['latency_ms_p50']:.2f} | {r['size_bytes'] / 1e6:.2f} |")
     change = "-" if result["ap50_change"] is None else f"{result['ap50_change']:+.4f}"
     lines += ["", f"int8 ({result['mode']}): speed-up x{result['speedup']:.2f} "
-              f"(FPS ratio, measured in one run), AP50 change {change}."]
+              f"(FPS ratio, measured in one run), AP50 change {change} on "
+              f"`{Path(result['val_split']).stem}`"
+              + ("" if result.get("max_ap50_drop") is None else
+                 f" (limit -{result['max_ap50_drop']:.3f}: "
+                 f"{'passed' if result['passed'] else 'FAILED'})") + "."]
     return "\n".join(lines)
