@@ -81,6 +81,7 @@ split:
     ratio: 0.75
     ransac_px: 5.0
     min_inliers: 25
+    same_picture_ncc: 0.99   # ... or 64x64 grey thumbnails this correlated (re-encode, resize)
 
 stats:
   # Per-image truth files whose categorical fields (surface, fill, lighting...) are counted,

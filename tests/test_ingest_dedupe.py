@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from PIL import Image
@@ -47,3 +49,53 @@ def test_hashes_survive_reencoding_but_separate_different_images(tmp_path) -> No
     pb, db = image_hashes(b)
     assert hamming(pa, pl) <= 4 and hamming(da, dl) <= 4
     assert hamming(pa, pb) > 10 or hamming(da, db) > 10
+
+
+# --------------------------------------------------------------------------- scene check
+
+
+def test_complete_linkage_never_chains() -> None:
+    from negobs.data.dedupe import complete_linkage
+
+    holds = {(0, 1), (1, 2), (3, 4)}  # 0~1 and 1~2 hold, 0~2 does not
+
+    def same(a: int, b: int) -> bool:
+        return (min(a, b), max(a, b)) in holds
+
+    assert complete_linkage(5, [(0, 1), (1, 2), (3, 4)], same) == [0, 0, 2, 3, 3]
+    assert complete_linkage(5, [(1, 2), (0, 1), (3, 4)], same) == [0, 1, 1, 3, 3]
+    assert complete_linkage(3, [], same) == [0, 1, 2]
+
+
+def _texture(seed: int, size: tuple[int, int] = (400, 300)) -> np.ndarray:
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    img = rng.integers(0, 255, (size[1] // 8, size[0] // 8), np.uint8)
+    img = cv2.resize(img, size, interpolation=cv2.INTER_NEAREST)
+    for _ in range(40):
+        cv2.circle(img, tuple(int(v) for v in rng.integers(0, 300, 2)), int(rng.integers(4, 30)),
+                   int(rng.integers(0, 255)), -1)
+    return img
+
+
+def test_scene_groups_verify_pairs_on_drawn_photos(tmp_path: Path) -> None:
+    import cv2
+
+    from negobs.data.dedupe import SceneCheck, scene_groups
+
+    a = _texture(1)
+    h = np.array([[1.02, 0.03, -6], [-0.02, 0.99, 4], [1e-5, 2e-5, 1]])
+    paths = []
+    for name, img, quality in (("a", a, 95), ("a_small", cv2.resize(a, (200, 150)), 40),
+                               ("a_reshot", cv2.warpPerspective(a, h, (400, 300)), 90),
+                               ("b", _texture(2), 95)):
+        path = tmp_path / f"{name}.jpg"
+        cv2.imwrite(str(path), img, [cv2.IMWRITE_JPEG_QUALITY, quality])
+        paths.append(path)
+    every = [(i, j) for i in range(4) for j in range(i + 1, 4)]
+    reps, checks = scene_groups(paths, every, SceneCheck())
+    assert reps == [0, 0, 0, 3] and checks > 0
+    assert scene_groups(paths, every, SceneCheck(method="none"))[0] == [0, 0, 0, 0]
+    with pytest.raises(Exception, match="orb or none"):
+        SceneCheck(method="sift")

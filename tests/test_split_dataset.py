@@ -288,3 +288,39 @@ def test_sides_follow_the_photo_bytes_not_its_id(tmp_path: Path) -> None:
                                                tmp_path / g / "data/images").items}
             for g in ("g1", "g2")]
     assert keys[0] == keys[1] == {"a": "sha256:" + "0" * 64, "b": "sha256:" + "0" * 64}
+
+
+def test_hash_groups_are_verified_pairwise(tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    """An ingest group of look-alike hashes splits where the photos differ (docs/split.md)."""
+    import csv
+
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    rows = [{"id": i, "group": "g", "boxes": []} for i in ("a", "a2", "b")]
+    make_dataset(tmp_path, rows, size=(320, 240))
+    textures = {k: Image.fromarray(rng.integers(0, 255, (30, 40), np.uint8)).resize(
+        (320, 240), Image.NEAREST) for k in ("a", "b")}
+    textures["a"].save(tmp_path / "data/images/a.jpg", quality=95)
+    textures["a"].save(tmp_path / "data/images/a2.jpg", quality=60)  # a re-encode
+    textures["b"].save(tmp_path / "data/images/b.jpg", quality=95)
+    manifest = tmp_path / "data/manifest.csv"
+    with open(manifest, newline="") as fh:
+        table = list(csv.DictReader(fh))
+    for row in table:  # the hashes say: all three alike
+        row["phash"], row["dhash"] = "0" * 16, "0" * 15 + "1"
+    write_manifest(manifest, table)
+    assert run_split(tmp_path) == 0
+    assert "1 near-duplicate group(s) verified pairwise -> 2 group(s)" in capsys.readouterr().out
+    summary = json.loads((tmp_path / "data/splits/summary.json").read_text())
+    assert summary["groups"] == 2
+    ds = load_dataset(manifest, tmp_path / "labels/yolo", tmp_path / "data/images")
+    from negobs.data.dedupe import SceneCheck
+    from negobs.data.split import verify_groups
+
+    verify_groups(ds, SceneCheck())
+    group = {i.id: i.group for i in ds.items}
+    assert group["a"] == group["a2"] != group["b"]
+    keys = {i.id: i.key for i in ds.items}
+    assert keys["a"] == keys["a2"] != keys["b"]

@@ -8,7 +8,8 @@ components of the "is a duplicate of" relation (union-find), so a chain a~b~c is
 
 On look-alike road scenes two close 64-bit hashes are not enough (frames of one drive chain
 into one group). :func:`scene_groups` therefore verifies each hash link with local features
-(ORB keypoints, Lowe's ratio test, a RANSAC homography: :func:`homography_inliers`) and joins
+(the same picture: correlated thumbnails; else ORB keypoints, Lowe's ratio test and a
+RANSAC homography: :func:`homography_inliers`) and joins
 two groups only when *every* pair across them verifies (complete linkage), so a group never
 chains through links that do not hold against its members (docs/split.md).
 """
@@ -119,6 +120,8 @@ class SceneCheck:
     ratio: float = 0.75          # Lowe's ratio test on the two nearest descriptors
     ransac_px: float = 5.0       # RANSAC reprojection threshold of the homography
     min_inliers: int = 25        # homography inliers for "the same scene"
+    same_picture_ncc: float = 0.99  # 64x64 grey thumbnails this correlated: the same picture
+                                    # (a re-encode or resize), no features needed
 
     def __post_init__(self) -> None:
         from negobs.errors import UsageError
@@ -130,17 +133,37 @@ class SceneCheck:
 
 
 Features = tuple[np.ndarray, np.ndarray | None]  # keypoint xy (k, 2), ORB descriptors (k, 32)
+THUMBNAIL_PX = 64
 
 
-def orb_features(path: str | Path, features: int) -> Features:
+def _grey(path: str | Path) -> np.ndarray | None:
+    import cv2
+
+    return cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+
+
+def orb_features(path: str | Path, features: int, grey: np.ndarray | None = None) -> Features:
     """ORB keypoints and descriptors of an image file (grey); none when it has no texture."""
     import cv2
 
-    grey = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    grey = _grey(path) if grey is None else grey
     if grey is None:
         return np.zeros((0, 2), np.float32), None
     keypoints, descriptors = cv2.ORB_create(features).detectAndCompute(grey, None)
     return np.float32([k.pt for k in keypoints]).reshape(-1, 2), descriptors
+
+
+def thumbnail(grey: np.ndarray | None) -> np.ndarray:
+    """A zero-mean, unit-norm 64x64 thumbnail: its dot product with another is their NCC."""
+    import cv2
+
+    if grey is None:
+        return np.zeros((THUMBNAIL_PX, THUMBNAIL_PX), np.float32)
+    t = cv2.resize(grey.astype(np.float32), (THUMBNAIL_PX, THUMBNAIL_PX),
+                   interpolation=cv2.INTER_AREA)
+    t -= t.mean()
+    norm = float(np.linalg.norm(t))
+    return t / norm if norm > 0 else t
 
 
 def homography_inliers(a: Features, b: Features, ratio: float, ransac_px: float) -> int:
@@ -185,7 +208,7 @@ def scene_groups(paths: Sequence[str | Path], links: Sequence[tuple[int, int]],
     representative and the number of pair checks run."""
     if check.method == "none":
         return duplicate_groups(len(paths), links), 0
-    features: dict[int, Features] = {}
+    features: dict[int, tuple[np.ndarray, Features]] = {}
     verdicts: dict[tuple[int, int], bool] = {}
 
     def same(x: int, y: int) -> bool:
@@ -193,10 +216,12 @@ def scene_groups(paths: Sequence[str | Path], links: Sequence[tuple[int, int]],
         if key not in verdicts:
             for k in key:
                 if k not in features:
-                    features[k] = orb_features(paths[k], check.features)
-            inliers = homography_inliers(features[key[0]], features[key[1]], check.ratio,
-                                         check.ransac_px)
-            verdicts[key] = inliers >= check.min_inliers
+                    grey = _grey(paths[k])
+                    features[k] = thumbnail(grey), orb_features(paths[k], check.features, grey)
+            (ta, fa), (tb, fb) = features[key[0]], features[key[1]]
+            verdicts[key] = (float((ta * tb).sum()) >= check.same_picture_ncc or
+                             homography_inliers(fa, fb, check.ratio, check.ransac_px)
+                             >= check.min_inliers)
         return verdicts[key]
 
     return complete_linkage(len(paths), links, same), len(verdicts)
