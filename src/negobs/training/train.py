@@ -21,6 +21,7 @@ import math
 import os
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -216,6 +217,58 @@ def validation_metrics(model: torch.nn.Module, samples: list, cfg: dict[str, Any
     return out
 
 
+@dataclass
+class TrainRun:
+    """Everything one training run holds between its steps (setup, epochs, validation)."""
+
+    model_name: str
+    family: str
+    cfg: dict[str, Any]
+    out: Path
+    dev: str
+    info: Any  # distributed.DistInfo
+    say: Callable[[str], None]
+    threads: int
+    size: int
+    seed: int
+    budget_s: float | None
+    max_steps: int | None
+    progress_bar: bool
+    val_samples: list
+    model: torch.nn.Module
+    net: torch.nn.Module
+    criterion: torch.nn.Module
+    optimizer: torch.optim.Optimizer
+    ema: ModelEMA
+    augment: Any
+    dataset: Any
+    sampler: Any
+    batch: int
+    steps_per_epoch: int
+    total_steps: int
+    warmup_steps: int
+    meta: dict[str, Any]
+    n_params: int
+    gflops: float
+    live: Any = None
+    start_epoch: int = 0
+    step: int = 0
+    best: float = -1.0
+    stale: int = 0
+    t0: float = 0.0
+    lr: float = 0.0
+    history: list[dict[str, Any]] = field(default_factory=list)
+    stop_reason: str = "epochs"
+
+    @property
+    def last_path(self) -> Path:
+        return self.out / "last.pt"
+
+    @property
+    def best_path(self) -> Path:
+        return self.out / "best.pt"
+
+
 def train(
     model_name: str,
     train_params: dict[str, Any],
@@ -234,21 +287,85 @@ def train(
     log: Callable[[str], None] = print,
     progress_bar: bool = True,
 ) -> dict[str, Any]:
-    """Train one detector; returns the training summary (also written as ``summary.json``)."""
-    from negobs.dataset import class_names
-    from negobs.training.anchors import compute_anchors
-    from negobs.training.augment import Augment
-    from negobs.training.checkpoint import read_checkpoint, save_checkpoint
-    from negobs.training.dataset import DetectionDataset, collate, dataset_version, load_samples
-    from negobs.training.loss import YoloLoss
+    """Train one detector; returns the training summary (also written as ``summary.json``).
 
+    The steps, as in Ultralytics' trainer: :func:`setup_run` (data, model, optimizer,
+    resume), :func:`train_epoch` per epoch, :func:`validate_and_save` (val AP50 picks
+    ``best.pt`` and drives early stopping), :func:`finish_run` (summary)."""
+    run = setup_run(model_name, train_params, family=family, data_root=data_root,
+                    out_dir=out_dir, epochs=epochs, time_budget_minutes=time_budget_minutes,
+                    resume=resume, seed=seed, device=device, max_steps=max_steps,
+                    train_split=train_split, val_split=val_split, log=log,
+                    progress_bar=progress_bar)
+    epoch = run.start_epoch - 1
+    try:
+        for epoch in range(run.start_epoch, int(run.cfg["epochs"])):
+            record, stop = train_epoch(run, epoch)
+            last_epoch = stop or epoch + 1 >= int(run.cfg["epochs"])
+            validate = last_epoch or (epoch + 1) % max(1, int(run.cfg["val_interval"])) == 0
+            if run.info.is_main and not validate:
+                run.history.append(record)
+                _log_live(run.live, record)
+            elif run.info.is_main:
+                validate_and_save(run, epoch, record)
+            patience = math.ceil(int(run.cfg["patience"]) / max(1, int(run.cfg["val_interval"])))
+            early = run.info.is_main and run.stale >= patience
+            if ddp.broadcast_flag(early, run.info, run.dev) and not stop:
+                stop = True
+                run.stop_reason = f"early stopping (no AP50 gain in {run.cfg['patience']} epochs)"
+            if stop:
+                break
+        sync = ddp.max_parameter_difference(run.model, run.info)
+    finally:
+        if run.live is not None:
+            run.live.end()
+    return finish_run(run, epoch, sync)
+
+
+def _resolve_config(train_params: dict[str, Any], model_name: str, family: str,
+                    epochs: int | None, time_budget_minutes: float | None) -> dict[str, Any]:
     cfg = model_config(train_params, model_name, family)
     if epochs is not None:
         cfg["epochs"] = int(epochs)
     if time_budget_minutes is not None:
         cfg["time_budget_minutes"] = float(time_budget_minutes)
+    return cfg
+
+
+def _resume_state(last_path: Path, model_name: str, cfg: dict[str, Any], size: int
+                  ) -> dict[str, Any]:
+    """The checkpoint to resume from, refused when it is another model or architecture."""
+    from negobs.training.checkpoint import read_checkpoint
+
+    if not last_path.is_file():
+        raise UsageError(f"--resume: no checkpoint to resume from at {last_path}")
+    state = read_checkpoint(last_path)
+    if state["meta"]["model"] != model_name:
+        raise ModelError(f"checkpoint is a {state['meta']['model']}, not a {model_name}",
+                         path=last_path)
+    old = state["meta"]
+    if old.get("config") != cfg["arch"] or int(old["input_size"]) != size:
+        raise ModelError("checkpoint was trained with another architecture or input size "
+                         f"({old.get('config')}, {old['input_size']} px) than params.yaml "
+                         f"now gives ({cfg['arch']}, {size} px): start without --resume",
+                         path=last_path)
+    return state
+
+
+def setup_run(model_name: str, train_params: dict[str, Any], *, family: str,
+              data_root: str | Path, out_dir: str | Path | None, epochs: int | None,
+              time_budget_minutes: float | None, resume: bool, seed: int, device: str | None,
+              max_steps: int | None, train_split: str | Path | None,
+              val_split: str | Path | None, log: Callable[[str], None],
+              progress_bar: bool) -> TrainRun:
+    """Data, anchors, model, loss, optimizer, EMA, sampler and logger of a run (resumed
+    from ``last.pt`` with ``resume``)."""
+    from negobs.dataset import class_names
+    from negobs.training.anchors import compute_anchors
+    from negobs.training.dataset import load_samples
+
+    cfg = _resolve_config(train_params, model_name, family, epochs, time_budget_minutes)
     budget = cfg["time_budget_minutes"]
-    budget_s = float(budget) * 60 if budget else None
     root = Path(data_root)
     out = Path(out_dir) if out_dir is not None else Path("training") / model_name
     train_split = Path(train_split) if train_split else root / "data" / "splits" / "train.txt"
@@ -270,27 +387,41 @@ def train(
     say(f"data: {len(train_samples)} training and {len(val_samples)} validation images "
         f"letterboxed to {size} px ({time.perf_counter() - t_load:.1f} s)")
 
-    last_path, best_path = out / "last.pt", out / "best.pt"
-    state: dict[str, Any] | None = None
-    if resume:
-        if not last_path.is_file():
-            raise UsageError(f"--resume: no checkpoint to resume from at {last_path}")
-        state = read_checkpoint(last_path)
-        if state["meta"]["model"] != model_name:
-            raise ModelError(f"checkpoint is a {state['meta']['model']}, not a {model_name}",
-                             path=last_path)
-        old = state["meta"]
-        if old.get("config") != cfg["arch"] or int(old["input_size"]) != size:
-            raise ModelError("checkpoint was trained with another architecture or input size "
-                             f"({old.get('config')}, {old['input_size']} px) than params.yaml "
-                             f"now gives ({cfg['arch']}, {size} px): start without --resume",
-                             path=last_path)
+    state = _resume_state(out / "last.pt", model_name, cfg, size) if resume else None
+    if state is not None:
         anchors = state["meta"]["anchors"]
         avg_iou = state["meta"].get("anchor_iou", 0.0)
     else:
         anchors, avg_iou = compute_anchors([s.annotation for s in train_samples], size,
                                            per_stride=int(cfg["anchors_per_stride"]), seed=seed)
     say(f"anchors (k-means, IoU distance; mean best IoU {avg_iou:.3f}): {anchors}")
+    run = _build_run(model_name, family, cfg, out, dev, info, say, threads, size, seed, names,
+                     anchors, avg_iou, train_samples, val_samples, train_split, root)
+    run.budget_s = float(budget) * 60 if budget else None
+    run.max_steps, run.progress_bar = max_steps, progress_bar
+    if state is not None:
+        _restore(run, state)
+    if info.enabled:  # wrapped after the resumed weights are in
+        run.net = torch.nn.parallel.DistributedDataParallel(
+            run.model, device_ids=[info.local_rank] if dev.startswith("cuda") else None)
+    if info.is_main:
+        from dvclive import Live
+
+        run.live = Live(dir=str(out / "dvclive"), resume=resume, save_dvc_exp=False,
+                        dvcyaml=None, report=None)
+    run.lr = float(cfg["lr"])
+    run.t0 = time.perf_counter() - run.t0  # t0 holds the resumed elapsed time until here
+    return run
+
+
+def _build_run(model_name: str, family: str, cfg: dict[str, Any], out: Path, dev: str,
+               info: Any, say: Callable[[str], None], threads: int, size: int, seed: int,
+               names: list[str], anchors: Any, avg_iou: float, train_samples: list,
+               val_samples: list, train_split: Path, root: Path) -> TrainRun:
+    """Model, loss, optimizer, EMA, augmentation, sampler and checkpoint metadata."""
+    from negobs.training.augment import Augment
+    from negobs.training.dataset import DetectionDataset, dataset_version
+    from negobs.training.loss import YoloLoss
 
     seed_everything(seed)
     model = Detector(model_name, cfg["arch"], len(names), anchors, size, STRIDES)
@@ -301,32 +432,12 @@ def train(
     criterion = YoloLoss(model.anchors, STRIDES, len(names), **cfg["loss"]).to(dev)
     optimizer = build_optimizer(model, cfg)
     ema = ModelEMA(model, float(cfg["ema_decay"]), float(cfg["ema_tau"]))
-
-    start_epoch, step, best, stale, elapsed = 0, 0, -1.0, 0, 0.0
-    if state is not None:
-        model.load_state_dict(state["raw_model"])
-        ema.module.load_state_dict(state["model"])
-        ema.updates = int(state["ema_updates"])
-        optimizer.load_state_dict(state["optimizer"])
-        start_epoch, step = int(state["epoch"]) + 1, int(state["step"])
-        best, stale = float(state["best_fitness"]), int(state["stale_epochs"])
-        elapsed = float(state["elapsed"])
-        say(f"resumed from {last_path} after epoch {start_epoch} (step {step})")
-
-    net: torch.nn.Module = model
-    if info.enabled:
-        net = torch.nn.parallel.DistributedDataParallel(
-            model, device_ids=[info.local_rank] if dev.startswith("cuda") else None)
-
     augment = Augment(size, cfg["augment"], seed=seed)
     dataset = DetectionDataset(train_samples, augment)
     batch = min(int(cfg["batch_size"]), len(dataset))
     sampler = (torch.utils.data.distributed.DistributedSampler(dataset, seed=seed, drop_last=True)
                if info.enabled else None)
     steps_per_epoch = max(1, (len(sampler) if sampler else len(dataset)) // batch)
-    total_steps = steps_per_epoch * int(cfg["epochs"])
-    warmup_steps = int(float(cfg["warmup_epochs"]) * steps_per_epoch)
-
     meta = {
         "model": model_name, "family": family, "config": cfg["arch"], "input_size": size,
         "class_names": names, "anchors": anchors, "anchor_iou": avg_iou, "strides": list(STRIDES),
@@ -334,122 +445,140 @@ def train(
         "dataset_version": dataset_version(train_split, root), "params": n_params,
         "gflops": gflops, "epoch": -1, "metrics": {},
     }
+    return TrainRun(
+        model_name=model_name, family=family, cfg=cfg, out=out, dev=dev, info=info, say=say,
+        threads=threads, size=size, seed=seed, budget_s=None, max_steps=None,
+        progress_bar=True, val_samples=val_samples, model=model, net=model,
+        criterion=criterion, optimizer=optimizer, ema=ema, augment=augment, dataset=dataset,
+        sampler=sampler, batch=batch, steps_per_epoch=steps_per_epoch,
+        total_steps=steps_per_epoch * int(cfg["epochs"]),
+        warmup_steps=int(float(cfg["warmup_epochs"]) * steps_per_epoch), meta=meta,
+        n_params=n_params, gflops=gflops)
 
-    live = None
-    if info.is_main:
-        from dvclive import Live
 
-        live = Live(dir=str(out / "dvclive"), resume=resume, save_dvc_exp=False, dvcyaml=None,
-                    report=None)
-    history: list[dict[str, Any]] = []
-    stop_reason = "epochs"
-    epoch = start_epoch - 1
-    lr = float(cfg["lr"])
-    t0 = time.perf_counter() - elapsed
-    try:
-        for epoch in range(start_epoch, int(cfg["epochs"])):
-            if not cfg["threads"] and epoch > start_epoch:
-                torch.set_num_threads(training_threads(info.local_world_size))  # load changes
-            seed_everything(seed + epoch)
-            augment.reseed(seed + epoch)
-            if sampler is not None:
-                sampler.set_epoch(epoch)
-            gen = torch.Generator().manual_seed(seed + epoch)
-            loader = torch.utils.data.DataLoader(
-                dataset, batch_size=batch, shuffle=sampler is None, sampler=sampler,
-                drop_last=True, collate_fn=collate, num_workers=0, generator=gen)
-            net.train()
-            sums = {"loss": 0.0, "box": 0.0, "obj": 0.0, "cls": 0.0}
-            n_batches, stop = 0, False
-            bar = _progress(progress_bar and info.is_main, f"epoch {epoch + 1}", steps_per_epoch)
-            for images, targets in loader:
-                progress = step / max(1, total_steps)
-                if budget_s:
-                    progress = max(progress, (time.perf_counter() - t0) / budget_s)
-                lr = learning_rate(cfg, step, warmup_steps, progress)
-                for group in optimizer.param_groups:
-                    group["lr"] = lr
-                loss, parts = criterion(net(images.to(dev, non_blocking=True)), targets)
-                if not torch.isfinite(loss):
-                    raise ModelError(f"training diverged: loss is {float(loss)} at step {step} "
-                                     "(lower train.lr)", path=out)
-                optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                if cfg["grad_clip"]:
-                    torch.nn.utils.clip_grad_norm_(model.parameters(), float(cfg["grad_clip"]))
-                optimizer.step()
-                ema.update(model)
-                step += 1
-                n_batches += 1
-                sums["loss"] += float(loss.detach()) / images.shape[0]
-                for k, v in parts.items():
-                    sums[k] += v
-                bar.advance(f"loss {sums['loss'] / n_batches:.4f} lr {lr:.2e}")
-                over_time = bool(budget_s) and time.perf_counter() - t0 >= budget_s
-                over_steps = max_steps is not None and step >= max_steps
-                if ddp.any_rank(over_time or over_steps, info, dev):
-                    stop = True
-                    stop_reason = "time budget" if over_time else "max steps"
-                    break
-            bar.close()
-            record = {"epoch": epoch + 1, "step": step, "lr": lr,
-                      **{f"train/{k}": v / max(1, n_batches) for k, v in sums.items()},
-                      "elapsed_s": time.perf_counter() - t0}
-            improved = False
-            last_epoch = stop or epoch + 1 >= int(cfg["epochs"])
-            validate = last_epoch or (epoch + 1) % max(1, int(cfg["val_interval"])) == 0
-            if info.is_main and not validate:
-                history.append(record)
-                _log_live(live, record)
-            elif info.is_main:
-                val = validation_metrics(ema.module, val_samples, cfg, dev)
-                record.update({f"val/{k}": v for k, v in val.items()})
-                improved = val["ap50"] > best
-                if improved:
-                    best, stale = val["ap50"], 0
-                else:
-                    stale += 1
-                record["elapsed_s"] = time.perf_counter() - t0  # validation included
-                history.append(record)
-                _log_live(live, record)
-                say(f"epoch {epoch + 1}/{cfg['epochs']}: loss {record['train/loss']:.4f} "
-                    f"val AP50 {val['ap50']:.3f} AP70 {val['ap70']:.3f} "
-                    f"(best {best:.3f}) {record['elapsed_s']:.0f} s")
-                meta.update(epoch=epoch, metrics=val)
-                ckpt = {"model": ema.module.state_dict(), "meta": dict(meta)}
-                if improved:
-                    save_checkpoint(best_path, ckpt)
-                save_checkpoint(last_path, {
-                    **ckpt, "raw_model": model.state_dict(), "optimizer": optimizer.state_dict(),
-                    "ema_updates": ema.updates, "epoch": epoch, "step": step,
-                    "best_fitness": best, "stale_epochs": stale,
-                    "elapsed": time.perf_counter() - t0,
-                })
-            patience = math.ceil(int(cfg["patience"]) / max(1, int(cfg["val_interval"])))
-            early = info.is_main and stale >= patience
-            if ddp.broadcast_flag(early, info, dev) and not stop:
-                stop = True
-                stop_reason = f"early stopping (no AP50 gain in {cfg['patience']} epochs)"
-            if stop:
-                break
-        sync = ddp.max_parameter_difference(model, info)
-    finally:
-        if live is not None:
-            live.end()
-    train_seconds = time.perf_counter() - t0
+def _restore(run: TrainRun, state: dict[str, Any]) -> None:
+    """Weights, EMA, optimizer and counters of a resumed run."""
+    run.model.load_state_dict(state["raw_model"])
+    run.ema.module.load_state_dict(state["model"])
+    run.ema.updates = int(state["ema_updates"])
+    run.optimizer.load_state_dict(state["optimizer"])
+    run.start_epoch, run.step = int(state["epoch"]) + 1, int(state["step"])
+    run.best, run.stale = float(state["best_fitness"]), int(state["stale_epochs"])
+    run.t0 = float(state["elapsed"])
+    run.say(f"resumed from {run.last_path} after epoch {run.start_epoch} (step {run.step})")
+
+
+def train_epoch(run: TrainRun, epoch: int) -> tuple[dict[str, Any], bool]:
+    """One epoch of updates (reseeded with ``seed + epoch``); returns its record and whether
+    the time budget or ``max_steps`` ended training."""
+    from negobs.training.dataset import collate
+
+    cfg, info = run.cfg, run.info
+    if not cfg["threads"] and epoch > run.start_epoch:
+        torch.set_num_threads(training_threads(info.local_world_size))  # load changes
+    seed_everything(run.seed + epoch)
+    run.augment.reseed(run.seed + epoch)
+    if run.sampler is not None:
+        run.sampler.set_epoch(epoch)
+    gen = torch.Generator().manual_seed(run.seed + epoch)
+    loader = torch.utils.data.DataLoader(
+        run.dataset, batch_size=run.batch, shuffle=run.sampler is None, sampler=run.sampler,
+        drop_last=True, collate_fn=collate, num_workers=0, generator=gen)
+    run.net.train()
+    sums = {"loss": 0.0, "box": 0.0, "obj": 0.0, "cls": 0.0}
+    n_batches, stop = 0, False
+    bar = _progress(run.progress_bar and info.is_main, f"epoch {epoch + 1}", run.steps_per_epoch)
+    for images, targets in loader:
+        _train_step(run, images, targets, sums)
+        n_batches += 1
+        bar.advance(f"loss {sums['loss'] / n_batches:.4f} lr {run.lr:.2e}")
+        over_time = bool(run.budget_s) and time.perf_counter() - run.t0 >= run.budget_s
+        over_steps = run.max_steps is not None and run.step >= run.max_steps
+        if ddp.any_rank(over_time or over_steps, info, run.dev):
+            stop = True
+            run.stop_reason = "time budget" if over_time else "max steps"
+            break
+    bar.close()
+    record = {"epoch": epoch + 1, "step": run.step, "lr": run.lr,
+              **{f"train/{k}": v / max(1, n_batches) for k, v in sums.items()},
+              "elapsed_s": time.perf_counter() - run.t0}
+    return record, stop
+
+
+def _train_step(run: TrainRun, images: torch.Tensor, targets: Any,
+                sums: dict[str, float]) -> None:
+    """One optimizer update at the scheduled learning rate, EMA included."""
+    cfg = run.cfg
+    progress = run.step / max(1, run.total_steps)
+    if run.budget_s:
+        progress = max(progress, (time.perf_counter() - run.t0) / run.budget_s)
+    run.lr = learning_rate(cfg, run.step, run.warmup_steps, progress)
+    for group in run.optimizer.param_groups:
+        group["lr"] = run.lr
+    loss, parts = run.criterion(run.net(images.to(run.dev, non_blocking=True)), targets)
+    if not torch.isfinite(loss):
+        raise ModelError(f"training diverged: loss is {float(loss)} at step {run.step} "
+                         "(lower train.lr)", path=run.out)
+    run.optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    if cfg["grad_clip"]:
+        torch.nn.utils.clip_grad_norm_(run.model.parameters(), float(cfg["grad_clip"]))
+    run.optimizer.step()
+    run.ema.update(run.model)
+    run.step += 1
+    sums["loss"] += float(loss.detach()) / images.shape[0]
+    for k, v in parts.items():
+        sums[k] += v
+
+
+def validate_and_save(run: TrainRun, epoch: int, record: dict[str, Any]) -> None:
+    """Val AP50 of the EMA model: ``best.pt`` when it improved (else one more stale
+    validation), ``last.pt`` always (with what resuming needs)."""
+    from negobs.training.checkpoint import save_checkpoint
+
+    val = validation_metrics(run.ema.module, run.val_samples, run.cfg, run.dev)
+    record.update({f"val/{k}": v for k, v in val.items()})
+    improved = val["ap50"] > run.best
+    if improved:
+        run.best, run.stale = val["ap50"], 0
+    else:
+        run.stale += 1
+    record["elapsed_s"] = time.perf_counter() - run.t0  # validation included
+    run.history.append(record)
+    _log_live(run.live, record)
+    run.say(f"epoch {epoch + 1}/{run.cfg['epochs']}: loss {record['train/loss']:.4f} "
+            f"val AP50 {val['ap50']:.3f} AP70 {val['ap70']:.3f} "
+            f"(best {run.best:.3f}) {record['elapsed_s']:.0f} s")
+    run.meta.update(epoch=epoch, metrics=val)
+    ckpt = {"model": run.ema.module.state_dict(), "meta": dict(run.meta)}
+    if improved:
+        save_checkpoint(run.best_path, ckpt)
+    save_checkpoint(run.last_path, {
+        **ckpt, "raw_model": run.model.state_dict(), "optimizer": run.optimizer.state_dict(),
+        "ema_updates": run.ema.updates, "epoch": epoch, "step": run.step,
+        "best_fitness": run.best, "stale_epochs": run.stale,
+        "elapsed": time.perf_counter() - run.t0,
+    })
+
+
+def finish_run(run: TrainRun, epoch: int, sync: Any) -> dict[str, Any]:
+    """The run's summary (``summary.json`` on the main process)."""
+    train_seconds = time.perf_counter() - run.t0
     summary = {
-        "model": model_name, "family": family, "epochs_run": epoch + 1, "steps": step,
-        "stop_reason": stop_reason, "train_seconds": round(train_seconds, 1),
-        "time_budget_minutes": budget, "best_val_ap50": best, "params": n_params,
-        "gflops": round(gflops, 3), "input_size": size, "threads": threads,
-        "device": dev, "world_size": info.world_size, "ddp_max_param_diff": sync,
-        "last_epoch": history[-1] if history else None,
+        "model": run.model_name, "family": run.family, "epochs_run": epoch + 1,
+        "steps": run.step, "stop_reason": run.stop_reason,
+        "train_seconds": round(train_seconds, 1),
+        "time_budget_minutes": run.cfg["time_budget_minutes"], "best_val_ap50": run.best,
+        "params": run.n_params, "gflops": round(run.gflops, 3), "input_size": run.size,
+        "threads": run.threads, "device": run.dev, "world_size": run.info.world_size,
+        "ddp_max_param_diff": sync,
+        "last_epoch": run.history[-1] if run.history else None,
     }
-    if info.is_main:
-        atomic_write_json(out / "summary.json", summary)
-        say(f"done: {stop_reason} after {epoch + 1} epochs / {step} steps in "
-            f"{train_seconds:.0f} s; best val AP50 {best:.3f} -> {best_path}")
-    ddp.cleanup(info)
+    if run.info.is_main:
+        atomic_write_json(run.out / "summary.json", summary)
+        run.say(f"done: {run.stop_reason} after {epoch + 1} epochs / {run.step} steps in "
+                f"{train_seconds:.0f} s; best val AP50 {run.best:.3f} -> {run.best_path}")
+    ddp.cleanup(run.info)
     return summary
 
 
