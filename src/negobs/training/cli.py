@@ -25,6 +25,12 @@ def train_cmd(
     max_steps: int = typer.Option(None, "--max-steps", min=1,
                                   help="Stop after N optimiser steps."),
     no_progress: bool = typer.Option(False, "--no-progress", help="No progress bar."),
+    train_split: Path = typer.Option(None, "--train-split",
+                                     help="Training list (default <data-root>/data/splits/"
+                                          "train.txt)."),
+    val_split: Path = typer.Option(None, "--val-split",
+                                   help="Validation list: picks best.pt, stops training "
+                                        "(default <data-root>/data/splits/val.txt)."),
 ) -> None:
     """Train one detector on the train split; writes best.pt, last.pt, summary.json, dvclive/."""
     from negobs.params import load_params
@@ -38,7 +44,8 @@ def train_cmd(
         out_dir=out or Path("training") / model, epochs=epochs,
         time_budget_minutes=time_budget, resume=resume,
         seed=int(all_params.get("seed", 0)) if seed is None else seed,
-        device=device, max_steps=max_steps, log=typer.echo, progress_bar=not no_progress,
+        device=device, max_steps=max_steps, train_split=train_split, val_split=val_split,
+        log=typer.echo, progress_bar=not no_progress,
     )
 
 
