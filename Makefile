@@ -20,13 +20,14 @@ export MPLBACKEND := Agg
 # dvc.yaml stages call `negobs`: use the project's own.
 export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 
-.PHONY: help install demo test test-slow bench bench-real lint
+.PHONY: help install demo test test-slow bench bench-real bench-peer lint
 
 help:
 	@echo "make demo   - set up .venv and run the whole pipeline (dvc repro) on synthetic data"
 	@echo "make test   - set up .venv and run the fast test suite"
 	@echo "make bench  - run the benchmarks (speed goals, ratios against baselines)"
-	@echo "make bench-real DATASET=DIR - train+evaluate the cpu family on a real photo folder"
+	@echo "make bench-real DATASET='DIR [DIR]' - train+evaluate on real photos (test split; several: crossed)"
+	@echo "make bench-peer DATASET=DIR - tinyyolo vs YOLOv8n at the same budget (test split)"
 	@echo "make test-slow - run the slow tests"
 	@echo "make lint   - ruff"
 
@@ -52,9 +53,27 @@ test-slow: install
 bench: install
 	@bash scripts/bench.sh
 
+# One set: all three models, test split. Several sets (DATASET="a b"): tinyyolo on each set
+# alone, on all, on all + SYNTH synthetic photos, scored on every set's test split (crossed).
 bench-real: install
-	@test -n "$(DATASET)" || { echo "usage: make bench-real DATASET=path/to/photos [MINUTES=8]"; exit 2; }
-	$(BIN)/python benchmarks/bench_real_photos.py "$(DATASET)" --minutes $(or $(MINUTES),8)
+	@test -n "$(DATASET)" || { echo "usage: make bench-real DATASET='path [path ...]' [MINUTES=8] [SYNTH=150]"; exit 2; }
+	@if [ $(words $(DATASET)) -eq 1 ]; then \
+	  $(BIN)/python benchmarks/bench_real_photos.py "$(DATASET)" --minutes $(or $(MINUTES),8); \
+	else \
+	  $(BIN)/python benchmarks/bench_real_combos.py $(DATASET) --minutes $(or $(MINUTES),8) \
+	    --synthetic $(or $(SYNTH),150) --results eval/results/real-photos-combos.md; \
+	fi
+
+# Equal-budget peer comparison (YOLOv8n from its yaml, extra `peer`) on one real set's test split.
+PEER_WORK = /tmp/negobs-peer-$(notdir $(DATASET))
+bench-peer: install
+	@test -n "$(DATASET)" || { echo "usage: make bench-peer DATASET=path [MINUTES=8]"; exit 2; }
+	$(BIN)/python benchmarks/bench_real_photos.py "$(DATASET)" --models tinyyolo \
+	  --minutes $(or $(MINUTES),8) --work $(PEER_WORK) --results $(PEER_WORK)/real.md
+	cd $(PEER_WORK) && $(CURDIR)/$(BIN)/negobs export training/tinyyolo/best.pt \
+	  --out export/tinyyolo.onnx --test data/splits/test.txt
+	$(BIN)/python benchmarks/bench_peer.py --root $(PEER_WORK) --minutes $(or $(MINUTES),8) \
+	  --out eval/results/peer-$(notdir $(DATASET)).json
 
 lint: install
 	$(BIN)/ruff check src tests benchmarks

@@ -4,7 +4,7 @@ YOLOv8n is built from its yaml (``yolov8n.yaml``, ``pretrained=False``: no weigh
 downloaded), trained fully offline on CPU on the same train split for the same wall-clock
 budget as our tinyyolo (``train.families.<family>.models.tinyyolo.time_budget_minutes`` in
 params.yaml, or ``--minutes``), exported to ONNX at the same input size, and then both
-models are measured in this one run: AP50 on the same validation split with the same
+models are measured in this one run: AP50 on the same split with the same
 letterbox, NMS (IoU 0.45) and AP code (:func:`negobs.metrics.average_precision`), and
 onnxruntime CPU throughput at batch 1 with the same threads.
 
@@ -14,7 +14,7 @@ Needs the optional extra ``peer`` (``pip install -e '.[peer]'``, i.e.
     .venv/bin/python benchmarks/bench_peer.py [--ours export/tinyyolo.onnx] [--minutes M]
         [--out eval/peer.json] [--threads 0]
 
-Goals: ours >= 1.5 x YOLOv8n's throughput at no lower AP50.
+Goals: ours >= 1.1 x YOLOv8n's AP50 (test split) and >= 1.5 x its throughput.
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 SPEED_GOAL = 1.5
+AP50_GOAL = 1.1  # ours / YOLOv8n's AP50 on the test split, same budget and input
 
 
 def _offline_environment(config_dir: Path) -> None:
@@ -148,13 +149,20 @@ def _ap50(detect, val: Path, root: Path, num_classes: int) -> float:
     return float(average_precision(gt, preds, 0.5))
 
 
+def _ratio(x: float | None) -> str:
+    return "n/a" if x is None else f"{x:.2f}"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--root", type=Path, default=REPO,
                     help="data root: split lists, images and labels/ are relative to it")
     ap.add_argument("--ours", type=Path, default=None, help="[<root>/export/tinyyolo.onnx]")
     ap.add_argument("--train", type=Path, default=None, help="[<root>/data/splits/train.txt]")
-    ap.add_argument("--val", type=Path, default=None, help="[<root>/data/splits/val.txt]")
+    ap.add_argument("--val", type=Path, default=None,
+                    help="validation list of YOLOv8n's training [<root>/data/splits/val.txt]")
+    ap.add_argument("--test", type=Path, default=None,
+                    help="list both models are scored on [<root>/data/splits/test.txt]")
     ap.add_argument("--minutes", type=float, default=None,
                     help="YOLOv8n training budget [default: tinyyolo's time budget]")
     ap.add_argument("--family", default=None)
@@ -168,13 +176,14 @@ def main(argv: list[str] | None = None) -> int:
     args.ours = args.ours or root / "export" / "tinyyolo.onnx"
     args.train = args.train or root / "data" / "splits" / "train.txt"
     args.val = args.val or root / "data" / "splits" / "val.txt"
+    args.test = args.test or root / "data" / "splits" / "test.txt"
     args.out = args.out or root / "eval" / "peer.json"
 
     if importlib.util.find_spec("ultralytics") is None:
         print("bench_peer: skipped - Ultralytics is not installed (optional extra `peer`: "
               "pip install -e '.[peer]', i.e. ultralytics-opencv-headless)")
         return 0
-    for need in (args.ours, args.train, args.val):
+    for need in (args.ours, args.train, args.val, args.test):
         if not need.is_file():
             print(f"bench_peer: skipped - {need} not found (run `dvc repro export` first)")
             return 0
@@ -197,9 +206,9 @@ def main(argv: list[str] | None = None) -> int:
         conf, iou = 0.001, 0.45
         result = {"ours": {"model": str(args.ours), "name": ours.meta.model,
                            "family": ours.meta.family}, "peer": {"model": "yolov8n.yaml"}}
-        result["ours"]["ap50"] = _ap50(lambda im: ours.detect(im, conf, iou), args.val,
+        result["ours"]["ap50"] = _ap50(lambda im: ours.detect(im, conf, iou), args.test,
                                        root, len(names))
-        result["peer"]["ap50"] = _ap50(lambda im: peer.detect(im, conf, iou), args.val,
+        result["peer"]["ap50"] = _ap50(lambda im: peer.detect(im, conf, iou), args.test,
                                        root, len(names))
         image = sample_image()
         ob, _ = ours.preprocess([image])
@@ -219,7 +228,12 @@ def main(argv: list[str] | None = None) -> int:
         "nms_iou": iou, "ap_conf_threshold": conf, "speed_ratio": ratio,
         "speed_goal": SPEED_GOAL, "speed_goal_met": ratio >= SPEED_GOAL,
         "ap50_not_lower": result["ours"]["ap50"] >= result["peer"]["ap50"],
+        "ap50_ratio": (result["ours"]["ap50"] / result["peer"]["ap50"]
+                       if result["peer"]["ap50"] else None),
+        "ap50_goal": AP50_GOAL, "scored_on": str(args.test),
     })
+    result["ap50_goal_met"] = (result["ap50_ratio"] is not None
+                               and result["ap50_ratio"] >= AP50_GOAL)
     rows = [
         "| model | input | AP50 | FPS | p50 ms | p95 ms |", "|---|---|---|---|---|---|",
         *(f"| {name} | {imgsz} | {r['ap50']:.4f} | {r['fps']:.1f} | "
@@ -227,8 +241,11 @@ def main(argv: list[str] | None = None) -> int:
           for name, r in (("negobs tinyyolo", result["ours"]),
                           ("YOLOv8n (from yaml)", result["peer"]))),
         "",
-        f"Same split, input {imgsz}, YOLOv8n trained {minutes:g} min on CPU; measured in one "
-        f"run. Throughput ratio {ratio:.2f} (goal >= {SPEED_GOAL}: "
+        f"AP50 on the test split ({args.test}); input {imgsz}, YOLOv8n trained {minutes:g} "
+        f"min on CPU; measured in one run. AP50 ratio "
+        f"{_ratio(result['ap50_ratio'])} (goal >= {AP50_GOAL}: "
+        f"{'met' if result['ap50_goal_met'] else 'NOT met'}). Throughput ratio {ratio:.2f} "
+        f"(goal >= {SPEED_GOAL}: "
         f"{'met' if result['speed_goal_met'] else 'NOT met'}); AP50 "
         f"{'not lower' if result['ap50_not_lower'] else 'LOWER'} than YOLOv8n's.",
     ]

@@ -7,7 +7,8 @@ The dataset is never modified: its images and labels are copied side by side int
 ``WORK/raw/`` (ingest wants each label beside its photo), then the curation stages run with the
 project's own commands (``negobs ingest`` -> ``negobs labels build`` -> ``negobs split``) into
 ``WORK/``, each model trains for a fixed wall-clock budget (``negobs train --time-budget``),
-``negobs evaluate`` scores it on the validation split and ``negobs compare`` builds the table,
+``negobs evaluate`` scores it on the held-out test split (val picks ``best.pt``) and
+``negobs compare`` builds the table,
 which goes into the results file with the exact command, the budget and the machine.
 Layouts: ``images/`` + ``labels/`` folders (VOC ``.xml`` or YOLO ``.txt`` + ``classes.txt``), or
 photos with their labels beside them. Exits 0 after writing the results (the numbers are
@@ -101,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
         log_lines.append(msg)
 
     t_start = time.perf_counter()
-    if not (args.reuse_data and (work / "data" / "splits" / "val.txt").is_file()):
+    if not (args.reuse_data and (work / "data" / "splits" / "test.txt").is_file()):
         if work.exists():
             shutil.rmtree(work)
         n = stage_dataset(src, work / "raw" / src.name)
@@ -115,7 +116,8 @@ def main(argv: list[str] | None = None) -> int:
              "data/dataset.yaml", "--params", params], work, log)
     n_train = len((work / "data/splits/train.txt").read_text().split())
     n_val = len((work / "data/splits/val.txt").read_text().split())
-    log(f"split: {n_train} train / {n_val} val images")
+    n_test = len((work / "data/splits/test.txt").read_text().split())
+    log(f"split: {n_train} train / {n_val} val / {n_test} test images")
     for model in models:
         run([*NEGOBS, "train", "--model", model, "--family", args.family, "--params", params,
              "--data-root", ".", "--out", f"training/{model}", "--time-budget", args.minutes,
@@ -140,8 +142,9 @@ def main(argv: list[str] | None = None) -> int:
         f"    {command}",
         "",
         f"- Data: {src} (read-only; staged copies, ingest, labels and split under {work}).",
-        f"- Split (`negobs split`, 80/20 by duplicate group): {n_train} train / {n_val} val "
-        "images; the metrics are on our val split, not the dataset's own split.",
+        f"- Split (`negobs split`, 80/10/10 by verified duplicate group): {n_train} train / "
+        f"{n_val} val / {n_test} test images; val picks `best.pt` and stops training, the "
+        "metrics are on our **test** split (not the dataset's own split).",
         f"- Training budget: {args.minutes:g} minutes wall clock per model (`--time-budget`), "
         f"on {os.cpu_count()} CPU cores shared with other jobs ({platform.processor() or 'cpu'});"
         " a busier machine means fewer steps in the same budget.",
@@ -152,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
     for m, s in summaries.items():
         lines.append(f"| {m} | {s['epochs_run']} | {s['steps']} | {s['threads']} | "
                      f"{s['stop_reason']} | {s['train_seconds']:.0f} |")
-    lines += ["", "AP50 and AP70 (COCO, pycocotools) on the validation split:", ""]
+    lines += ["", "AP50 and AP70 (COCO, pycocotools) on the test split:", ""]
     for r in rows:
         ap50 = "n/a" if r["ap50"] is None else f"{100 * r['ap50']:.1f} %"
         ap70 = "n/a" if r["ap70"] is None else f"{100 * r['ap70']:.1f} %"
