@@ -3,8 +3,11 @@
 On synthetic 640x480 RGB-D scenes (``negobs.synth.rgbd``), times
 
 * ``localize_detection``: A-E windows, medians, deprojection, decision for one box (the goal);
-* a naive baseline in the same process: deproject the whole frame (``depth_to_points``) and
-  read the five points from it, as a per-pixel pipeline would;
+* the baseline a competent user would write, in the same process: read the depth at the
+  five points A-E and deproject each single pixel (``deproject_pixel_to_point``, i.e.
+  librealsense's ``rs2_deproject_pixel_to_point``); no window, no median, no decision;
+* for reference, deprojecting the whole frame (``depth_to_points``) and reading A-E (a
+  floor, not the baseline);
 * ``localize_frame`` on a frame with 3 detections;
 * detect + localize frames per second with ``export/tinyyolo.onnx`` (or the model given as
   the first argument); skipped with a message when no exported model exists.
@@ -22,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from negobs.camera.intrinsics import depth_to_points
+from negobs.camera.intrinsics import deproject_pixel_to_point, depth_to_points
 from negobs.localize.points import LocalizeConfig, localize_detection, localize_frame, point_pixels
 from negobs.synth.rgbd import SceneConfig, make_scene
 
@@ -47,12 +50,17 @@ def main() -> int:
     distorted = replace(intr, coeffs=(0.12, -0.05, 0.001, -0.002, 0.01))
     ms_dist = per_call_ms(lambda: localize_detection(depth, distorted, box, 0.9, cfg))
 
-    def naive() -> None:
+    def five_pixels() -> None:
+        for u, v in point_pixels(box).values():
+            np.linalg.norm(deproject_pixel_to_point(intr, (u, v), float(depth[v, u])))
+
+    def whole_frame() -> None:
         pts = depth_to_points(intr, depth).reshape(intr.height, intr.width, 3)
         for u, v in point_pixels(box).values():
             np.linalg.norm(pts[v, u])
 
-    ms_naive = per_call_ms(naive, min_calls=5)
+    ms_naive = per_call_ms(five_pixels)
+    ms_frame_all = per_call_ms(whole_frame, min_calls=5)
     dets = np.array([[*box, 0.9, 0], [100, 300, 220, 380, 0.8, 0], [400, 250, 600, 330, 0.7, 0]])
     ms_frame = per_call_ms(lambda: localize_frame(depth, intr, dets, cfg))
 
@@ -60,9 +68,11 @@ def main() -> int:
     print(f"{'what':<48}{'ms':>10}")
     print(f"{'localize_detection (one box)':<48}{ms_one:>10.3f}")
     print(f"{'  same, inverse Brown-Conrady, non-zero coeffs':<48}{ms_dist:>10.3f}")
-    print(f"{'naive: deproject whole frame + read A-E':<48}{ms_naive:>10.3f}")
+    print(f"{'baseline: five single-pixel deprojections':<48}{ms_naive:>10.3f}")
+    print(f"{'  (reference: deproject whole frame + read A-E)':<48}{ms_frame_all:>10.3f}")
     print(f"{'localize_frame (3 boxes)':<48}{ms_frame:>10.3f}")
-    print(f"speed-up vs naive: {ms_naive / ms_one:.1f}x")
+    print(f"localize_detection / baseline: {ms_one / ms_naive:.2f}x the time of five bare "
+          "deprojections (it adds windows, medians, validity and the decision)")
     ms_one = max(ms_one, ms_dist)
     ratio = ms_one / GOAL_MS_PER_DETECTION
     verdict = "meets" if ratio <= 1 else "MISSES"

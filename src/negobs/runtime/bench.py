@@ -130,11 +130,13 @@ def frames_per_metre(fps: float, speed_ms: float) -> float:
     return fps / speed_ms
 
 
-def frames_per_metre_table(measured_fps: Mapping[str, float] | None = None) -> dict[str, Any]:
+def frames_per_metre_table(measured_fps: Mapping[str, float] | None = None,
+                           model_only_fps: Mapping[str, float] | None = None) -> dict[str, Any]:
     """Eq. 4.6 at 30, 8 and 4 mph: the thesis's figures beside correct conversions.
 
-    ``measured_fps``: our models' throughput by name; their frames per metre are computed with
-    the correct conversions.
+    ``measured_fps``: our models' end-to-end throughput (letterbox + model + NMS: what a
+    chair gets) by name; ``model_only_fps``: the network alone, shown beside (``ours_model_only``).
+    Frames per metre use the correct conversions.
     """
     rows = []
     for i, (label, mph, stated) in enumerate(THESIS_SPEEDS):
@@ -155,10 +157,14 @@ def frames_per_metre_table(measured_fps: Mapping[str, float] | None = None) -> d
             },
             "ours": {k: round(frames_per_metre(f, correct), 2)
                      for k, f in (measured_fps or {}).items()},
+            "ours_model_only": {k: round(frames_per_metre(f, correct), 2)
+                                for k, f in (model_only_fps or {}).items()},
         }
         rows.append(row)
     return {
-        "formula": "frames per metre = FPS / speed (m/s); 1 mph = 0.44704 m/s",
+        "formula": "frames per metre = FPS / speed (m/s); 1 mph = 0.44704 m/s; ours from the "
+                   "end-to-end FPS (1000 / end-to-end p50 ms: letterbox + model + NMS), "
+                   "model-only beside",
         "rows": rows,
         "notes": [
             "The thesis states 14.411 m/s for 30 mph but its printed 78.29 and 60.91 use "
@@ -201,7 +207,9 @@ def markdown(report: Mapping[str, Any]) -> str:
         lines += ["", "## Frames per metre (thesis Eq. 4.6)", "", fpm["formula"], ""]
         head = ["speed", "m/s correct", "m/s thesis (stated)", "m/s implied by its figure",
                 "thesis printed @1050", "1050 / correct", "thesis printed @816.92",
-                "816.92 / correct", "52 (video) / correct", *[f"{m} (ours)" for m in ours]]
+                "816.92 / correct", "52 (video) / correct",
+                *[f"{m} (ours, end-to-end)" for m in ours],
+                *[f"{m} (ours, model only)" for m in ours]]
         lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for r in fpm["rows"]:
             cells = [r["speed"], _fmt(r["ms_correct"], 3), _fmt(r["ms_thesis_stated"], 4),
@@ -211,7 +219,8 @@ def markdown(report: Mapping[str, Any]) -> str:
                      _fmt(r["thesis_printed"]["minimum (GPU)"]),
                      _fmt(r["thesis_fps_correct_divisor"]["minimum (GPU)"]),
                      _fmt(r["thesis_fps_correct_divisor"]["video (avg)"]),
-                     *[_fmt(r["ours"][m]) for m in ours]]
+                     *[_fmt(r["ours"][m]) for m in ours],
+                     *[_fmt(r.get("ours_model_only", {}).get(m)) for m in ours]]
             lines.append("| " + " | ".join(cells) + " |")
         lines += [""] + [f"- {n}" for n in fpm["notes"]]
     for key, title in (("int8", "int8 quantisation"), ("peer", "Peer: Ultralytics YOLOv8n")):
@@ -239,7 +248,10 @@ def bench_models(
         "threads": threads,
         "timing": timing,
         "models": results,
-        "frames_per_metre": frames_per_metre_table({k: v["fps"] for k, v in results.items()}),
+        "frames_per_metre": frames_per_metre_table(
+            {k: 1000.0 / v["end_to_end_ms_p50"] for k, v in results.items()
+             if v.get("end_to_end_ms_p50")},
+            {k: v["fps"] for k, v in results.items()}),
     }
     if goal_model in results:
         fps = results[goal_model]["fps"]
