@@ -20,14 +20,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import sys
 import time
 from datetime import datetime, timezone
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_real_photos import NEGOBS, REPO, run, stage_dataset  # noqa: E402
+from bench_real_photos import NEGOBS, REPO, Log, fresh_work, run, stage_dataset  # noqa: E402
 
 
 def _is_mask_dataset(src: Path) -> bool:
@@ -95,17 +94,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     work, params = args.work.resolve(), args.params.resolve()
     sources = [d.resolve() for d in args.datasets]
-    log_lines: list[str] = []
-
-    def log(msg: str) -> None:
-        print(msg, flush=True)
-        log_lines.append(msg)
-
+    log = Log()
     t_start = time.perf_counter()
-    if not (args.reuse_data and (work / "data" / "splits" / "test.txt").is_file()):
-        if work.exists():
-            shutil.rmtree(work)
-        work.mkdir(parents=True)
+    fresh_work(work, args.reuse_data)
     prefixes = json.loads((work / "prefixes.json").read_text()) if args.reuse_data and (
         work / "prefixes.json").is_file() else None
     if prefixes is None:
@@ -137,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
     text = markdown(args, sources, real, mixes, counts, results,
                     (time.perf_counter() - t_start) / 60)
     print(text)
-    (work / "bench.log").write_text("\n".join(log_lines) + "\n")
+    (work / "bench.log").write_text("\n".join(log.lines) + "\n")
     (work / "results.json").write_text(json.dumps(
         {f"{k[0]}|{k[1]}": v for k, v in results.items()}, indent=1, default=str))
     if args.results:

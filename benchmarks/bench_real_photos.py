@@ -59,6 +59,27 @@ def stage_dataset(src: Path, raw: Path) -> int:
     return n
 
 
+class Log:
+    """Print each line and keep it (``lines``: written to ``WORK/bench.log``)."""
+
+    def __init__(self) -> None:
+        self.lines: list[str] = []
+
+    def __call__(self, msg: str) -> None:
+        print(msg, flush=True)
+        self.lines.append(msg)
+
+
+def fresh_work(work: Path, reuse: bool) -> bool:
+    """Empty ``work`` unless ``reuse`` and a split is there; True when it was emptied."""
+    if reuse and (work / "data" / "splits" / "test.txt").is_file():
+        return False
+    if work.exists():
+        shutil.rmtree(work)
+    work.mkdir(parents=True)
+    return True
+
+
 def run(cmd: list[str], cwd: Path, log, ok=(0,)) -> subprocess.CompletedProcess:  # noqa: ANN001
     shown = " ".join(str(c) for c in cmd).replace(sys.executable + " -m negobs.cli", "negobs")
     log(f"$ (cd {cwd} && {shown})")
@@ -95,16 +116,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     models = [m.strip() for m in args.models.split(",") if m.strip()]
     params = args.params.resolve()
-    log_lines: list[str] = []
-
-    def log(msg: str) -> None:
-        print(msg, flush=True)
-        log_lines.append(msg)
-
+    log = Log()
     t_start = time.perf_counter()
-    if not (args.reuse_data and (work / "data" / "splits" / "test.txt").is_file()):
-        if work.exists():
-            shutil.rmtree(work)
+    if fresh_work(work, args.reuse_data):
         n = stage_dataset(src, work / "raw" / src.name)
         log(f"staged {n} photos (+ labels) from {src} into {work / 'raw'}")
         run([*NEGOBS, "ingest", work / "raw", "--out", work / "data", "--quiet", "--params",
@@ -171,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
     tmp = args.results.with_suffix(".tmp")
     tmp.write_text("\n".join(lines), encoding="utf-8")
     tmp.replace(args.results)
-    (work / "bench.log").write_text("\n".join(log_lines) + "\n" + proc.stdout)
+    (work / "bench.log").write_text("\n".join(log.lines) + "\n" + proc.stdout)
     print(f"wrote {args.results}")
     return 0
 
