@@ -124,3 +124,20 @@ def test_int8_keeps_heads_and_decoding_float(tmp_path: Path) -> None:
     q = quantize_model(model, tmp_path / "q.onnx", calib_images=random_images(3))
     ops = {n.op_type for n in onnx.load(str(q)).graph.node}
     assert {"QuantizeLinear", "DequantizeLinear"} <= ops
+
+
+def test_quantize_fails_beyond_the_ap50_limit(tmp_path: Path, monkeypatch) -> None:
+    model = export_toy(tmp_path / "toy.onnx", size=64)[1]
+    _tiny_dataset(tmp_path, model)
+    monkeypatch.chdir(tmp_path)
+    args = ["quantize", "toy.onnx", "--out", "toy.int8.onnx", "--mode", "dynamic",
+            "--test", "val.txt", "--report", "int8.json", "--threads", "1", "--seconds", "0.1"]
+    Path("params.yaml").write_text("bench:\n  int8_max_ap50_drop: 1.0\n")
+    assert main(args) == 0
+    rep = json.loads(Path("int8.json").read_text())
+    assert rep["passed"] and rep["max_ap50_drop"] == 1.0 and "passed" in rep["markdown"]
+    # a limit no model can meet (int8 would have to gain 2 AP50 points): the stage fails
+    Path("params.yaml").write_text("bench:\n  int8_max_ap50_drop: -2.0\n")
+    assert main(args) == 1
+    rep = json.loads(Path("int8.json").read_text())
+    assert rep["passed"] is False and "FAILED" in rep["markdown"]
