@@ -62,11 +62,27 @@ labels:
   skip_invalid: false
 
 split:
-  # Share of duplicate groups that go to validation (a group is in val when a hash of its
-  # photos' sha256 and the seed is < fraction: stable as the dataset grows; docs/split.md).
-  # Independent of the global `seed`, so retraining with other seeds keeps the val set.
-  val_fraction: 0.2
+  # `negobs split` (docs/split.md). A duplicate group's score, sha256(seed, group key) in
+  # [0, 1), puts it in val below val_fraction, in test below val_fraction + test_fraction,
+  # else in train: stable as the dataset grows. Val picks the checkpoint and stops training;
+  # every reported number is computed on test. The thesis's 80/20 (no test split):
+  # `negobs split --val-fraction 0.2 --test-fraction 0`.
+  # Independent of the global `seed`, so retraining with other seeds keeps the split.
+  val_fraction: 0.1
+  test_fraction: 0.1
   seed: 0
+  # A near-duplicate link of the ingest stage (both hashes within ingest.near_duplicate_*)
+  # holds only when the two photos show the same scene: ORB features matched with Lowe's
+  # ratio test and at least min_inliers of them on one RANSAC homography. Groups join only
+  # when every pair across them holds (complete linkage). method: none trusts the hashes.
+  # Measured: `python benchmarks/bench_scene_groups.py` (docs/split.md).
+  scene_check:
+    method: orb
+    features: 1000
+    ratio: 0.75
+    ransac_px: 5.0
+    min_inliers: 25
+    same_picture_ncc: 0.99   # ... or 64x64 grey thumbnails this correlated (re-encode, resize)
 
 stats:
   # Per-image truth files whose categorical fields (surface, fill, lighting...) are counted,
@@ -158,6 +174,9 @@ bench:
   max_iterations: 2000
   int8_mode: static     # static (calibrated on train images) or dynamic
   int8_calib_images: 64
+  # `negobs quantize` fails (exit 1, the dvc stage stops) when the int8 model's AP50 on the
+  # test split is more than this below the float model's (absolute AP50, same images, one run)
+  int8_max_ap50_drop: 0.02
 
 localize:
   # depth of a point of interest = median of the valid pixels in a window just inside the

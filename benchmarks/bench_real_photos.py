@@ -7,7 +7,8 @@ The dataset is never modified: its images and labels are copied side by side int
 ``WORK/raw/`` (ingest wants each label beside its photo), then the curation stages run with the
 project's own commands (``negobs ingest`` -> ``negobs labels build`` -> ``negobs split``) into
 ``WORK/``, each model trains for a fixed wall-clock budget (``negobs train --time-budget``),
-``negobs evaluate`` scores it on the validation split and ``negobs compare`` builds the table,
+``negobs evaluate`` scores it on the held-out test split (val picks ``best.pt``) and
+``negobs compare`` builds the table,
 which goes into the results file with the exact command, the budget and the machine.
 Layouts: ``images/`` + ``labels/`` folders (VOC ``.xml`` or YOLO ``.txt`` + ``classes.txt``), or
 photos with their labels beside them. Exits 0 after writing the results (the numbers are
@@ -58,6 +59,27 @@ def stage_dataset(src: Path, raw: Path) -> int:
     return n
 
 
+class Log:
+    """Print each line and keep it (``lines``: written to ``WORK/bench.log``)."""
+
+    def __init__(self) -> None:
+        self.lines: list[str] = []
+
+    def __call__(self, msg: str) -> None:
+        print(msg, flush=True)
+        self.lines.append(msg)
+
+
+def fresh_work(work: Path, reuse: bool) -> bool:
+    """Empty ``work`` unless ``reuse`` and a split is there; True when it was emptied."""
+    if reuse and (work / "data" / "splits" / "test.txt").is_file():
+        return False
+    if work.exists():
+        shutil.rmtree(work)
+    work.mkdir(parents=True)
+    return True
+
+
 def run(cmd: list[str], cwd: Path, log, ok=(0,)) -> subprocess.CompletedProcess:  # noqa: ANN001
     shown = " ".join(str(c) for c in cmd).replace(sys.executable + " -m negobs.cli", "negobs")
     log(f"$ (cd {cwd} && {shown})")
@@ -94,16 +116,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     models = [m.strip() for m in args.models.split(",") if m.strip()]
     params = args.params.resolve()
-    log_lines: list[str] = []
-
-    def log(msg: str) -> None:
-        print(msg, flush=True)
-        log_lines.append(msg)
-
+    log = Log()
     t_start = time.perf_counter()
-    if not (args.reuse_data and (work / "data" / "splits" / "val.txt").is_file()):
-        if work.exists():
-            shutil.rmtree(work)
+    if fresh_work(work, args.reuse_data):
         n = stage_dataset(src, work / "raw" / src.name)
         log(f"staged {n} photos (+ labels) from {src} into {work / 'raw'}")
         run([*NEGOBS, "ingest", work / "raw", "--out", work / "data", "--quiet", "--params",
@@ -115,7 +130,8 @@ def main(argv: list[str] | None = None) -> int:
              "data/dataset.yaml", "--params", params], work, log)
     n_train = len((work / "data/splits/train.txt").read_text().split())
     n_val = len((work / "data/splits/val.txt").read_text().split())
-    log(f"split: {n_train} train / {n_val} val images")
+    n_test = len((work / "data/splits/test.txt").read_text().split())
+    log(f"split: {n_train} train / {n_val} val / {n_test} test images")
     for model in models:
         run([*NEGOBS, "train", "--model", model, "--family", args.family, "--params", params,
              "--data-root", ".", "--out", f"training/{model}", "--time-budget", args.minutes,
@@ -140,8 +156,9 @@ def main(argv: list[str] | None = None) -> int:
         f"    {command}",
         "",
         f"- Data: {src} (read-only; staged copies, ingest, labels and split under {work}).",
-        f"- Split (`negobs split`, 80/20 by duplicate group): {n_train} train / {n_val} val "
-        "images; the metrics are on our val split, not the dataset's own split.",
+        f"- Split (`negobs split`, 80/10/10 by verified duplicate group): {n_train} train / "
+        f"{n_val} val / {n_test} test images; val picks `best.pt` and stops training, the "
+        "metrics are on our **test** split (not the dataset's own split).",
         f"- Training budget: {args.minutes:g} minutes wall clock per model (`--time-budget`), "
         f"on {os.cpu_count()} CPU cores shared with other jobs ({platform.processor() or 'cpu'});"
         " a busier machine means fewer steps in the same budget.",
@@ -152,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     for m, s in summaries.items():
         lines.append(f"| {m} | {s['epochs_run']} | {s['steps']} | {s['threads']} | "
                      f"{s['stop_reason']} | {s['train_seconds']:.0f} |")
-    lines += ["", "AP50 and AP70 (COCO, pycocotools) on the validation split:", ""]
+    lines += ["", "AP50 and AP70 (COCO, pycocotools) on the test split:", ""]
     for r in rows:
         ap50 = "n/a" if r["ap50"] is None else f"{100 * r['ap50']:.1f} %"
         ap70 = "n/a" if r["ap70"] is None else f"{100 * r['ap70']:.1f} %"
@@ -168,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
     tmp = args.results.with_suffix(".tmp")
     tmp.write_text("\n".join(lines), encoding="utf-8")
     tmp.replace(args.results)
-    (work / "bench.log").write_text("\n".join(log_lines) + "\n" + proc.stdout)
+    (work / "bench.log").write_text("\n".join(log.lines) + "\n" + proc.stdout)
     print(f"wrote {args.results}")
     return 0
 

@@ -171,7 +171,12 @@ def _read_labels(item: dict[str, Any], disp: tuple[int, int], scale: tuple[float
     label_errors = False
     for fmt, label_path in sorted(item["labels"].items()):
         label_shown = item["label_display"][fmt]
-        if fmt == "yolo":
+        if fmt == "mask":
+            from negobs.labels.masks import MaskParams, read_masks
+
+            ann, found = read_masks(item["path"], disp, names, MaskParams())
+            fmt = "yolo"  # written as the canonical YOLO labels
+        elif fmt == "yolo":
             local = item["yolo_classes"] or names
             ann, found = read_yolo(label_path, *disp, num_classes=len(local), image=out_name)
             if ann is not None and local is not names:

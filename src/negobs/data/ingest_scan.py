@@ -190,7 +190,11 @@ def _file_kind(full: Path, name: str, real_root: Path) -> str:
 def _pair(index: int, given: str, real_root: Path, images: list, labels: dict, classes: dict,
           problems: list[Problem]) -> list[Source]:
     """One :class:`Source` per photo, with its labels (beside it or in the Ultralytics
-    ``labels/`` twin folder) and the nearest classes.txt; unpaired labels are listed."""
+    ``labels/`` twin folder, or its masks in a mask dataset) and the nearest classes.txt;
+    unpaired labels are listed."""
+    from negobs.labels.masks import split_mask_files
+
+    images, mask_labels = split_mask_files(images)
     sources: list[Source] = []
     used: set[PurePosixPath] = set()
     for rel, full in images:
@@ -201,6 +205,8 @@ def _pair(index: int, given: str, real_root: Path, images: list, labels: dict, c
                                      f"cannot read: {exc.strerror}"))
             continue
         src = Source(index, given, rel.as_posix(), full, st.st_size, st.st_mtime_ns)
+        if rel in mask_labels:  # a mask dataset (negobs.labels.masks)
+            src.labels["mask"] = mask_labels[rel]
         alt = _ultralytics_label_dir(rel.parent)
         for d in [rel.parent] + ([alt] if alt is not None else []):
             for suffix, fmt in LABEL_SUFFIXES.items():
