@@ -204,3 +204,17 @@ def test_failed_push_or_interrupt_leaves_no_partial_release(tmp_path: Path,
     assert sorted(p.name for p in (root / "releases").iterdir()) == []
     assert subprocess.run(["git", "tag"], cwd=root, capture_output=True,
                           text=True).stdout == ""
+
+
+def test_release_carries_the_test_split(tmp_path: Path) -> None:
+    root = _project(tmp_path / "p", [f"img{k}" for k in range(10)])
+    val = (root / "data/splits/val.txt").read_text().split()
+    (root / "data/splits/val.txt").write_text(val[0] + "\n")
+    (root / "data/splits/test.txt").write_text("\n".join(val[1:]) + "\n")
+    result = build_release("1.0.0", root, tag=False, push=False, check_dvc=False)
+    rel = Path(result["folder"])
+    assert "test: images/test" in (rel / "dataset.yaml").read_text()
+    assert len(list((rel / "images/test").iterdir())) == 1
+    assert (rel / "splits/test.txt").read_text().split() == ["images/test/img5.jpg"]
+    assert "| test | 1 | 1 |" in (rel / "README.md").read_text()
+    assert verify_release(Path(result["archive"]))["problems"] == []

@@ -28,7 +28,7 @@ from negobs.release.contents import (
 from negobs.release.dvc import dvc_bin
 from negobs.release.version import Version, parse_version
 
-SPLITS = ("train", "val")
+SPLITS = ("train", "val", "test")  # = negobs.data.split.SPLITS; test is optional (old splits)
 #: ``releases/current/``: the newest release under a path without its version.
 CURRENT = "current"
 TAG_PREFIX = "dataset-v"
@@ -221,7 +221,9 @@ def collect_files(root: Path) -> tuple[dict[str, bytes | Path], list[dict[str, s
         raise RefusedError("missing class list: run `dvc repro` first", path=classes)
     files["classes.txt"] = classes
     names = [ln.strip() for ln in classes.read_text().splitlines() if ln.strip()]
-    for split in SPLITS:
+    present = [s for s in SPLITS
+               if s != "test" or (root / "data" / "splits" / "test.txt").exists()]
+    for split in present:
         listed = _read_lines(root / "data" / "splits" / f"{split}.txt")
         rel_paths = []
         for line in listed:
@@ -273,6 +275,7 @@ def collect_files(root: Path) -> tuple[dict[str, bytes | Path], list[dict[str, s
         "# Ultralytics dataset file: paths are relative to this file's folder",
         "train: images/train",
         "val: images/val",
+        *(["test: images/test"] if "test" in present else []),
         "names:",
         *[f"  {i}: {n}" for i, n in enumerate(names)],
     ]
@@ -335,7 +338,8 @@ def datasheet(version: str, rows: list[dict[str, str]], date: dt.datetime,
         "",
         "| split | images | potholes |",
         "|---|---:|---:|",
-        *[f"| {s} | {per_split[s]} | {boxes[s]} |" for s in SPLITS],
+        *[f"| {s} | {per_split[s]} | {boxes[s]} |" for s in SPLITS
+          if s in per_split or s != "test"],
         f"| total | {len(rows)} | {sum(boxes.values())} |",
         "",
         "Formats: YOLO Darknet (`labels/`, `classes.txt`), Pascal VOC (`voc/`), COCO (`coco/`),",
