@@ -330,3 +330,45 @@ def test_interrupted_add_leaves_nothing_behind(tmp_path: Path, contrib: Path,
     monkeypatch.setattr(add_module, "_write_tree", real)
     assert add_batch([contrib], contributor="A", licence="CC0-1.0", root=root,
                      batch="b1").added  # the same batch id can be used again
+
+
+def _mask_png(path: Path, size: tuple[int, int], rects: list[tuple[int, int, int, int]],
+              value: int = 255) -> None:
+    mask = np.zeros((size[1], size[0]), np.uint8)
+    for x0, y0, x1, y1 in rects:
+        mask[y0:y1, x0:x1] = value
+    Image.fromarray(mask).save(path)
+
+
+def test_contributor_masks_become_labels_and_bad_masks_are_all_listed(tmp_path: Path) -> None:
+    root = project(tmp_path / "proj")
+    d = tmp_path / "masks"
+    d.mkdir()
+    (d / "road1_RAW.jpg").write_bytes(smooth_photo(11))
+    _mask_png(d / "road1_POTHOLE.png", (640, 480), [(100, 200, 260, 280), (400, 50, 480, 90)])
+    (d / "road2_RAW.jpg").write_bytes(smooth_photo(12))
+    _mask_png(d / "road2_POTHOLE.png", (640, 480), [])  # empty mask: a labelled negative
+    r = add_batch([d], contributor="Eve", licence="CC0-1.0", root=root, batch="m1")
+    assert r.labelled == ["road1_RAW.jpg", "road2_RAW.jpg"] and r.queued == []
+    raw = root / "data/raw/m1"
+    assert sorted(p.name for p in raw.iterdir()) == [
+        "batch.json", "road1_RAW.jpg", "road1_RAW.txt", "road2_RAW.jpg", "road2_RAW.txt"]
+    lines = sorted((raw / "road1_RAW.txt").read_text().splitlines())
+    assert len(lines) == 2 and all(ln.startswith("0 ") for ln in lines)
+    boxes = sorted(tuple(map(float, ln.split()[1:])) for ln in lines)
+    expected = [(180 / 640, 240 / 480, 160 / 640, 80 / 480), (440 / 640, 70 / 480, 80 / 640,
+                                                              40 / 480)]
+    assert np.allclose(boxes, expected, atol=0.01)
+    assert (raw / "road2_RAW.txt").read_text() == ""
+    # a mask of the wrong size and an all-white one: both named in one run, nothing added
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "a_RAW.jpg").write_bytes(smooth_photo(13))
+    _mask_png(bad / "a_POTHOLE.png", (320, 240), [(10, 10, 50, 50)])
+    (bad / "b_RAW.jpg").write_bytes(smooth_photo(14))
+    _mask_png(bad / "b_POTHOLE.png", (640, 480), [(0, 0, 640, 480)])
+    with pytest.raises(InputError) as err:
+        add_batch([bad], contributor="Eve", licence="CC0-1.0", root=root, batch="m2")
+    files = {p["file"] for p in err.value.problems}
+    assert any("a_POTHOLE.png" in f for f in files) and any("b_POTHOLE.png" in f for f in files)
+    assert not (root / "data/raw/m2").exists()

@@ -32,6 +32,7 @@ from negobs.release.batches import (
 )
 from negobs.release.incoming import Incoming, Limits, check_names, read_inputs
 from negobs.release.labelcheck import check_batch_labels
+from negobs.release.masks import mask_labels, split_masks
 from negobs.release.merge import LabelsResult, add_labels
 from negobs.release.names import (
     LABELLING_DIR,
@@ -274,12 +275,14 @@ def _add_locked(photos: list[Path], contributor: str, licence: str, root: Path,
     problems, notes = Problems(), []
     found = read_inputs(photos, staging, add_params.limits(), problems, notes)
     check_names(found, problems)
+    found, masks = split_masks(found, classes)
     photo_in = [i for i in found if i.kind == "photo"]
     if not photo_in and not problems:
         problems.add(", ".join(map(str, photos)), "no photo in the batch (accepted: .jpg .jpeg "
                      ".png .heic .heif .webp .tif .tiff, in folders or .zip/.tar archives)")
     decoded = _decode_all(photo_in, ingest_params, keep_location, add_params.keep_icc,
                           problems)
+    found += mask_labels(decoded, masks, classes, staging, problems)
     class_file = _attach_labels(found, {p.incoming.stem.lower(): p for p in decoded}, notes)
     batches = read_batches(root)
     keep, refused = _drop_duplicates(decoded, known_hashes(root, batches), notes)
