@@ -7,6 +7,12 @@ stages:
       - src/negobs/synth/photos.py
       - src/negobs/synth/render.py
       - src/negobs/synth/cli.py
+      - src/negobs/cli.py
+      - src/negobs/errors.py
+      - src/negobs/imageio.py
+      - src/negobs/io.py
+      - src/negobs/labels/types.py
+      - src/negobs/params.py
     params:
       - seed
       - synth
@@ -21,12 +27,21 @@ stages:
       - data/raw
       - src/negobs/imageio.py
       - src/negobs/data/ingest.py
+      - src/negobs/data/ingest_outputs.py
+      - src/negobs/data/ingest_rows.py
+      - src/negobs/data/ingest_scan.py
       - src/negobs/data/manifest.py
       - src/negobs/data/dedupe.py
       - src/negobs/data/ingest_cli.py
       - src/negobs/labels/yolo.py
       - src/negobs/labels/voc.py
       - src/negobs/labels/classes.py
+      - src/negobs/cli.py
+      - src/negobs/errors.py
+      - src/negobs/io.py
+      - src/negobs/labels/problems.py
+      - src/negobs/labels/types.py
+      - src/negobs/params.py
     params:
       - ingest
     outs:
@@ -47,6 +62,11 @@ stages:
       - data/labels
       - data/images
       - src/negobs/labels
+      - src/negobs/params.py
+      - src/negobs/cli.py
+      - src/negobs/errors.py
+      - src/negobs/imageio.py
+      - src/negobs/io.py
     params:
       - labels
     outs:
@@ -65,8 +85,22 @@ stages:
       - labels/yolo
       - labels/classes.txt
       - src/negobs/data/split.py
+      - src/negobs/cli.py
+      - src/negobs/data/split_cli.py
+      - src/negobs/errors.py
+      - src/negobs/imageio.py
+      - src/negobs/io.py
+      - src/negobs/labels/classes.py
+      - src/negobs/labels/coco.py
+      - src/negobs/labels/problems.py
+      - src/negobs/labels/types.py
+      - src/negobs/labels/yolo.py
+      - src/negobs/params.py
+      - src/negobs/data/dedupe.py
     params:
       - split
+      - ingest.near_duplicate_phash
+      - ingest.near_duplicate_dhash
     outs:
       - data/splits
       - data/dataset.yaml
@@ -82,6 +116,17 @@ stages:
       - data/synthetic/scenes.json
       - src/negobs/data/split.py
       - src/negobs/data/stats.py
+      - src/negobs/cli.py
+      - src/negobs/data/stats_cli.py
+      - src/negobs/errors.py
+      - src/negobs/imageio.py
+      - src/negobs/io.py
+      - src/negobs/labels/classes.py
+      - src/negobs/labels/coco.py
+      - src/negobs/labels/problems.py
+      - src/negobs/labels/types.py
+      - src/negobs/labels/yolo.py
+      - src/negobs/params.py
     params:
       - stats
     metrics:
@@ -128,6 +173,20 @@ stages:
         - labels/yolo
         - labels/classes.txt
         - src/negobs/training
+        - src/negobs/cli.py
+        - src/negobs/dataset.py
+        - src/negobs/errors.py
+        - src/negobs/imageio.py
+        - src/negobs/io.py
+        - src/negobs/labels/classes.py
+        - src/negobs/labels/coco.py
+        - src/negobs/labels/problems.py
+        - src/negobs/labels/types.py
+        - src/negobs/labels/yolo.py
+        - src/negobs/metrics.py
+        - src/negobs/params.py
+        - src/negobs/runtime/letterbox.py
+        - src/negobs/runtime/postprocess.py
       params:
         - seed
         - train
@@ -149,15 +208,38 @@ stages:
       - resnet
       - densenet
     do:
-      cmd: negobs evaluate --model ${item}
+      cmd: negobs evaluate --model ${item} --split data/splits/test.txt
       deps:
         - training/${item}/best.pt
-        - data/splits/val.txt
+        - data/splits/test.txt
         - data/images
         - labels/yolo
         - src/negobs/eval/evaluate.py
         - src/negobs/training/predict.py
         - src/negobs/metrics.py
+        - src/negobs/cli.py
+        - src/negobs/dataset.py
+        - src/negobs/errors.py
+        - src/negobs/eval/cli.py
+        - src/negobs/imageio.py
+        - src/negobs/io.py
+        - src/negobs/labels/classes.py
+        - src/negobs/labels/coco.py
+        - src/negobs/labels/problems.py
+        - src/negobs/labels/types.py
+        - src/negobs/labels/yolo.py
+        - src/negobs/params.py
+        - src/negobs/runtime/letterbox.py
+        - src/negobs/runtime/postprocess.py
+        - src/negobs/training/anchors.py
+        - src/negobs/training/augment.py
+        - src/negobs/training/backbones.py
+        - src/negobs/training/checkpoint.py
+        - src/negobs/training/dataset.py
+        - src/negobs/training/detector.py
+        - src/negobs/training/distributed.py
+        - src/negobs/training/loss.py
+        - src/negobs/training/train.py
       params:
         - evaluate
       outs:
@@ -176,6 +258,10 @@ stages:
       - eval/bench.json
       - src/negobs/eval/compare.py
       - src/negobs/reference/table_4_1_detectors.csv
+      - src/negobs/cli.py
+      - src/negobs/errors.py
+      - src/negobs/eval/cli.py
+      - src/negobs/io.py
     outs:
       - eval/compare.md:
           cache: false
@@ -191,13 +277,27 @@ stages:
       - densenet
     do:
       cmd: negobs export training/${item}/best.pt --out export/${item}.onnx
-        --val data/splits/val.txt
+        --test data/splits/test.txt
       deps:
         - training/${item}/best.pt
-        - data/splits/val.txt
+        - data/splits/test.txt
         - data/images
         - src/negobs/export
         - src/negobs/runtime
+        - src/negobs/__init__.py
+        - src/negobs/cli.py
+        - src/negobs/dataset.py
+        - src/negobs/errors.py
+        - src/negobs/imageio.py
+        - src/negobs/io.py
+        - src/negobs/labels/classes.py
+        - src/negobs/labels/problems.py
+        - src/negobs/labels/types.py
+        - src/negobs/labels/yolo.py
+        - src/negobs/params.py
+        - src/negobs/training/backbones.py
+        - src/negobs/training/checkpoint.py
+        - src/negobs/training/detector.py
       params:
         - export
       outs:
@@ -207,7 +307,7 @@ stages:
             cache: false
   bench:
     cmd: negobs quantize export/tinyyolo.onnx --out export/tinyyolo.int8.onnx
-      --calib data/splits/train.txt --val data/splits/val.txt --report eval/int8.json
+      --calib data/splits/train.txt --test data/splits/test.txt --report eval/int8.json
       && negobs bench export/tinyyolo.onnx export/resnet.onnx export/densenet.onnx
       --int8-report eval/int8.json --out eval/bench.json
     deps:
@@ -215,12 +315,25 @@ stages:
       - export/resnet.onnx
       - export/densenet.onnx
       - data/splits/train.txt
-      - data/splits/val.txt
+      - data/splits/test.txt
       - data/images
       - labels/yolo
       - src/negobs/runtime/bench.py
       - src/negobs/export/quantize.py
       - src/negobs/runtime
+      - src/negobs/cli.py
+      - src/negobs/dataset.py
+      - src/negobs/errors.py
+      - src/negobs/export/cli.py
+      - src/negobs/imageio.py
+      - src/negobs/io.py
+      - src/negobs/labels/classes.py
+      - src/negobs/labels/coco.py
+      - src/negobs/labels/problems.py
+      - src/negobs/labels/types.py
+      - src/negobs/labels/yolo.py
+      - src/negobs/metrics.py
+      - src/negobs/params.py
     params:
       - bench
     outs:
@@ -250,6 +363,21 @@ stages:
       - src/negobs/synth/depth_noise.py
       - src/negobs/runtime
       - src/negobs/reference/table_4_3_pothole_localisation.csv
+      - src/negobs/camera/frames.py
+      - src/negobs/camera/intrinsics.py
+      - src/negobs/cli.py
+      - src/negobs/errors.py
+      - src/negobs/imageio.py
+      - src/negobs/io.py
+      - src/negobs/labels/classes.py
+      - src/negobs/labels/problems.py
+      - src/negobs/labels/types.py
+      - src/negobs/labels/voc.py
+      - src/negobs/labels/yolo.py
+      - src/negobs/params.py
+      - src/negobs/synth/cli.py
+      - src/negobs/synth/depth_noise.py
+      - src/negobs/synth/rgbd.py
     params:
       - seed
       - localize
@@ -285,6 +413,17 @@ stages:
       - src/negobs/reference/table_5_1_incline_lab.csv
       - src/negobs/reference/table_5_2_incline_outdoor.csv
       - src/negobs/reference/table_6_1_curb_edge.csv
+      - src/negobs/cli.py
+      - src/negobs/errors.py
+      - src/negobs/imageio.py
+      - src/negobs/io.py
+      - src/negobs/labels/problems.py
+      - src/negobs/labels/types.py
+      - src/negobs/labels/voc.py
+      - src/negobs/labels/yolo.py
+      - src/negobs/params.py
+      - src/negobs/synth/cli.py
+      - src/negobs/synth/depth_scenes.py
     params:
       - seed
       - geometry

@@ -14,21 +14,24 @@ def evaluate_cmd(
     data_root: Path = typer.Option(Path("."), "--data-root",
                                    help="Folder holding data/splits, data/images, labels/."),
     split: Path = typer.Option(None, "--split",
-                               help="Split list (default <data-root>/data/splits/val.txt)."),
+                               help="Split list (default <data-root>/data/splits/test.txt: "
+                                    "held out; val chose the checkpoint)."),
     out: Path = typer.Option(None, "--out", "-o", help="Output folder (default eval/<model>)."),
     params: Path = typer.Option(Path("params.yaml"), "--params", help="The params file."),
     device: str = typer.Option(None, "--device", help="cpu or cuda (default cuda if present)."),
 ) -> None:
     """Evaluate a detector: metrics.json, pr_curve.png, predictions.json (COCO results)."""
+    from dataclasses import asdict
+
     from negobs.errors import UsageError
-    from negobs.eval.evaluate import evaluate
-    from negobs.params import load_params
+    from negobs.eval.evaluate import EvaluateParams, evaluate
+    from negobs.params import section_params
 
     if checkpoint is None:
         if model is None:
             raise UsageError("give --model or --checkpoint")
         checkpoint = Path("training") / model / "best.pt"
-    section = load_params(params).get("evaluate") or {}
+    section = asdict(section_params(EvaluateParams, "evaluate", params))
     evaluate(checkpoint, data_root=data_root, split=split,
              out_dir=out or (Path("eval") / model if model else None), params=section,
              device=device, log=typer.echo)

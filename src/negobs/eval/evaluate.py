@@ -12,20 +12,28 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from negobs.io import atomic_write_json
+from negobs.params import between
 
-DEFAULTS: dict[str, Any] = {
-    "conf_threshold": 0.001,  # keep low-score detections: AP needs the whole PR curve
-    "nms_iou": 0.45,
-    "iou_threshold": 0.70,  # TP/FP/FN matching (the thesis's IoU)
-    "count_conf_thresholds": [0.25, 0.60],
-    "latency_runs": 30,
-}
+
+@dataclass(frozen=True)
+class EvaluateParams:
+    """``params.yaml`` ``evaluate:`` (``negobs evaluate``)."""
+
+    conf_threshold: float = between(0.001, lo=0.0, hi=1.0)  # AP needs the whole PR curve
+    nms_iou: float = between(0.45, lo=0.0, hi=1.0)
+    iou_threshold: float = between(0.70, lo=0.0, hi=1.0)  # TP/FP/FN matching (thesis's IoU)
+    count_conf_thresholds: list[float] = field(default_factory=lambda: [0.25, 0.60])
+    latency_runs: int = between(30, lo=1)
+
+
+DEFAULTS: dict[str, Any] = asdict(EvaluateParams())
 
 
 def torch_cpu_latency_ms(model, input_size: int, runs: int = 30) -> float:  # noqa: ANN001
@@ -84,7 +92,7 @@ def evaluate(
 
     cfg = {**DEFAULTS, **(params or {})}
     root = Path(data_root)
-    split = Path(split) if split else root / "data" / "splits" / "val.txt"
+    split = Path(split) if split else root / "data" / "splits" / "test.txt"
     threads = training_threads()
     torch.set_num_threads(threads)
     dev = device or ("cuda" if torch.cuda.is_available() else "cpu")
@@ -111,6 +119,7 @@ def evaluate(
         "checkpoint": str(checkpoint),
         "checkpoint_epoch": meta.get("epoch"),
         "split": str(split),
+        "split_name": split.stem,  # test: held out; val chose the checkpoint
         "input_size": int(meta["input_size"]),
         "dataset_version": meta.get("dataset_version"),
         "params": count_parameters(model),
@@ -134,7 +143,8 @@ def evaluate(
     atomic_write_json(out / "predictions.json", to_coco_results(preds, image_ids))
     coco = result["coco"]
     c25 = result.get("conf25", {})
-    log(f"{name}: AP {_pct(coco['ap'])} AP50 {_pct(coco['ap50'])} AP70 {_pct(coco['ap70'])}; "
+    log(f"{name} on {split.stem} ({split}): AP {_pct(coco['ap'])} AP50 {_pct(coco['ap50'])} "
+        f"AP70 {_pct(coco['ap70'])}; "
         f"at IoU {cfg['iou_threshold']:.2f}, conf 0.25: TP {c25.get('tp')} FP {c25.get('fp')} "
         f"FN {c25.get('fn')} -> {out}/metrics.json")
     return result

@@ -11,8 +11,8 @@ def export_cmd(
     checkpoint: Path = typer.Argument(..., help="Trained checkpoint (training/<model>/best.pt)."),
     out: Path = typer.Option(None, "--out", "-o",
                              help="ONNX file to write [default: export/<checkpoint dir>.onnx]."),
-    val: Path = typer.Option(Path("data/splits/val.txt"), "--val",
-                             help="Split list for the parity check."),
+    val: Path = typer.Option(Path("data/splits/test.txt"), "--test", "--val",
+                             help="Split list for the parity check (the held-out test)."),
     root: Path = typer.Option(Path("."), "--root", help="Root the split list is relative to."),
     no_parity: bool = typer.Option(False, "--no-parity", help="Skip the parity check."),
     nms: bool = typer.Option(None, "--nms/--no-nms",
@@ -52,8 +52,8 @@ def quantize_cmd(
                                help="Split list of calibration images (static mode)."),
     calib_images: int = typer.Option(None, "--calib-images",
                                      help="Calibration images [params bench.int8_calib_images]."),
-    val: Path = typer.Option(Path("data/splits/val.txt"), "--val",
-                             help="Split list on which AP50 is compared."),
+    val: Path = typer.Option(Path("data/splits/test.txt"), "--test", "--val",
+                             help="Split list on which AP50 is compared (the held-out test)."),
     root: Path = typer.Option(Path("."), "--root", help="Root the split lists are relative to."),
     report: Path = typer.Option(None, "--report",
                                 help="JSON report [default: <out>.json without .onnx]."),
@@ -62,22 +62,28 @@ def quantize_cmd(
 ) -> None:
     """Quantise an exported model to int8; report its AP50 change and speed-up."""
     from negobs.export.quantize import quantize_and_compare
-    from negobs.params import section
+    from negobs.params import section_params
+    from negobs.runtime.bench import BenchParams
 
-    bench = section("bench")
-    mode = mode or str(bench.get("int8_mode", "static"))
-    calib_images = calib_images if calib_images is not None else int(
-        bench.get("int8_calib_images", 64))
+    bench = section_params(BenchParams, "bench", overrides={"int8_mode": mode,
+                                                            "int8_calib_images": calib_images})
+    mode, calib_images = bench.int8_mode, bench.int8_calib_images
     out = out or model.with_name(model.stem + ".int8.onnx")
     result = quantize_and_compare(
         model, out, mode=mode, calib_split=calib, calib_images=calib_images, val_split=val,
         root=root, report_path=report, threads=threads, seconds=seconds,
+        max_ap50_drop=bench.get("int8_max_ap50_drop"),
     )
     typer.echo(
         f"wrote {out}: AP50 {result['fp32']['ap50']:.4f} -> {result['int8']['ap50']:.4f}, "
         f"latency p50 {result['fp32']['latency_ms_p50']:.2f} -> "
-        f"{result['int8']['latency_ms_p50']:.2f} ms (x{result['speedup']:.2f})"
+        f"{result['int8']['latency_ms_p50']:.2f} ms (x{result['speedup']:.2f}) on {val}"
     )
+    if not result["passed"]:
+        typer.secho(f"int8 FAILED: AP50 dropped {-result['ap50_change']:.4f}, more than params "
+                    f"bench.int8_max_ap50_drop {result['max_ap50_drop']}", fg=typer.colors.RED,
+                    err=True)
+        raise typer.Exit(1)
 
 
 def register(app: typer.Typer, synth: typer.Typer) -> None:
