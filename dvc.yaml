@@ -357,6 +357,7 @@ stages:
       - src/negobs/hazards
       - src/negobs/camera
       - src/negobs/geometry/cloud.py
+      - src/negobs/geometry/config.py
       - src/negobs/geometry/imu.py
       - src/negobs/synth/render.py
       - src/negobs/synth/rgbd.py

@@ -97,6 +97,7 @@ def _typed_sections():
     from negobs.geometry.config import edge_params
     from negobs.labels.cli import LabelsParams
     from negobs.params import check
+    from negobs.hazards import HazardParams
     from negobs.synth.depth_scenes import SceneGrid
     from negobs.synth.photos import SynthConfig
     from negobs.synth.rgbd import SceneConfig
@@ -114,6 +115,7 @@ def _typed_sections():
                              SceneConfig.from_dict(p["localize"]["synth"])),
         "geometry": lambda: (incline_params("thesis"), edge_params("thesis"),
                              build(SceneGrid, p["geometry"]["scenes"], "geometry.scenes")),
+        "hazards": lambda: HazardParams.from_dict(p["hazards"]),
     }
 
 
