@@ -95,9 +95,9 @@ def _typed_sections():
     from negobs.eval.evaluate import EvaluateParams
     from negobs.export.stage import ExportParams
     from negobs.geometry.config import edge_params
+    from negobs.hazards import HazardParams
     from negobs.labels.cli import LabelsParams
     from negobs.params import check
-    from negobs.hazards import HazardParams
     from negobs.synth.depth_scenes import SceneGrid
     from negobs.synth.photos import SynthConfig
     from negobs.synth.rgbd import SceneConfig
