@@ -30,6 +30,7 @@ stages:
       - src/negobs/data/ingest_outputs.py
       - src/negobs/data/ingest_rows.py
       - src/negobs/data/ingest_scan.py
+      - src/negobs/labels/masks.py
       - src/negobs/data/manifest.py
       - src/negobs/data/dedupe.py
       - src/negobs/data/ingest_cli.py
@@ -115,6 +116,7 @@ stages:
       - data/splits
       - data/synthetic/scenes.json
       - src/negobs/data/split.py
+      - src/negobs/data/dedupe.py
       - src/negobs/data/stats.py
       - src/negobs/cli.py
       - src/negobs/data/stats_cli.py
@@ -354,7 +356,7 @@ stages:
     deps:
       - export/tinyyolo.onnx
       - src/negobs/localize
-      - src/negobs/hazards
+      - src/negobs/geometry/hazards
       - src/negobs/camera
       - src/negobs/geometry/cloud.py
       - src/negobs/geometry/config.py
@@ -407,7 +409,7 @@ stages:
       && negobs geometry reproduce --json eval/geometry/reproduce.json
     deps:
       - src/negobs/geometry
-      - src/negobs/hazards
+      - src/negobs/geometry/hazards
       - src/negobs/camera
       - src/negobs/synth/depth_noise.py
       - src/negobs/synth/depth_scenes.py

@@ -281,7 +281,7 @@ geometry:
         planes: {ransac_threshold_m: 0.05}
 
 hazards:
-  # Negative obstacles from one depth frame (`negobs.hazards`, docs/hazards.md): the hazard
+  # Negative obstacles from one depth frame (`negobs.geometry.hazards`, docs/hazards.md): the hazard
   # map of the ground ahead and the path decision. `negobs edge`, `negobs geometry evaluate`
   # and the depth channel of `negobs localize evaluate` use it.
   camera_height_m: 0.53       # expected camera height above its ground (RGB-D scenes: the mount's)

@@ -51,7 +51,7 @@ def main() -> int:
 
     from negobs.geometry.config import edge_params
     from negobs.geometry.edge import _assess_edge
-    from negobs.hazards import build_hazard_map, decide_path, hazard_params
+    from negobs.geometry.hazards import build_hazard_map, decide_path, hazard_params
 
     edg = edge_params()
     hp = replace(hazard_params(), camera_height_m=edg.camera_height_m)

@@ -9,8 +9,8 @@ import pytest
 
 from negobs.camera.intrinsics import d435i_depth_intrinsics
 from negobs.errors import InputError
+from negobs.geometry.hazards import HazardParams, build_hazard_map, decide_path, hazard_params
 from negobs.geometry.imu import ImuReading
-from negobs.hazards import HazardParams, build_hazard_map, decide_path, hazard_params
 from negobs.synth.depth_scenes import _quad, raycast_depth
 
 INTR = d435i_depth_intrinsics(212, 120)
@@ -87,7 +87,8 @@ def test_deployable_imports_no_torch_and_no_synth() -> None:
     import subprocess
     import sys
 
-    code = ("import sys; import negobs.hazards, negobs.localize.fusion, negobs.geometry.edge; "
+    code = ("import sys; import negobs.geometry.hazards, negobs.localize.fusion; "
+            "import negobs.geometry.edge; "
             "bad = [m for m in sys.modules if m == 'torch' or m.startswith('negobs.synth') "
             "or m.startswith('negobs.training')]; print(bad); sys.exit(1 if bad else 0)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

@@ -10,7 +10,7 @@ import pytest
 from typer.testing import CliRunner
 
 from negobs.cli import app
-from negobs.hazards import HazardParams
+from negobs.geometry.hazards import HazardParams
 from negobs.localize.evaluate import evaluate_scenes
 from negobs.localize.fusion import depth_channel, fuse
 from negobs.localize.points import LocalizeConfig, localize_frame

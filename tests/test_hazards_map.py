@@ -7,9 +7,9 @@ import pytest
 
 from negobs.camera.intrinsics import d435i_depth_intrinsics
 from negobs.geometry.cloud import cached_rays
+from negobs.geometry.hazards import HazardParams, build_hazard_map, decide_path
+from negobs.geometry.hazards.map import UNKNOWN, corridor_columns
 from negobs.geometry.imu import ImuReading, camera_to_level
-from negobs.hazards import HazardParams, build_hazard_map, decide_path
-from negobs.hazards.map import UNKNOWN, corridor_columns
 from negobs.synth.depth_noise import apply_d435i_noise
 from negobs.synth.depth_scenes import _quad, edge_polygons, hole_polygons, raycast_depth
 

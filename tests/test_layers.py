@@ -25,7 +25,7 @@ FLOORS: list[tuple[str, list[str]]] = [
                 "negobs.dataset", "negobs.runtime.letterbox", "negobs.runtime.postprocess",
                 "negobs.runtime.metadata"]),
     ("stages", ["negobs.data", "negobs.training", "negobs.export", "negobs.eval",
-                "negobs.localize", "negobs.geometry", "negobs.hazards", "negobs.ride",
+                "negobs.localize", "negobs.geometry", "negobs.ride",
                 "negobs.release", "negobs.synth", "negobs.runtime", "negobs.summary"]),
     ("cli", ["negobs.cli"]),
 ]
@@ -39,15 +39,14 @@ SIDEWAYS: dict[str, set[str]] = {
     "negobs.dataset": {"negobs.labels", "negobs.imageio"},
     "negobs.eval": {"negobs.training", "negobs.runtime"},
     "negobs.export": {"negobs.training", "negobs.runtime"},
-    "negobs.localize": {"negobs.runtime"},
-    "negobs.hazards": {"negobs.runtime", "negobs.localize", "negobs.geometry"},
-    "negobs.ride": {"negobs.runtime", "negobs.localize", "negobs.geometry", "negobs.hazards"},
+    "negobs.localize": {"negobs.runtime", "negobs.geometry"},  # the depth channel: hazards
+    "negobs.ride": {"negobs.runtime", "negobs.localize", "negobs.geometry"},
     "negobs.synth": {"negobs.geometry", "negobs.localize"},
     "negobs.release": {"negobs.data"},
 }
 #: What runs on the wheelchair's computer (the base install): never reaches these.
 DEPLOYABLE = ["negobs.runtime", "negobs.camera", "negobs.localize", "negobs.geometry",
-              "negobs.hazards", "negobs.ride"]
+              "negobs.ride"]
 NOT_DEPLOYABLE = ["negobs.training", "negobs.synth", "negobs.export", "negobs.eval",
                   "negobs.data", "negobs.release"]
 HEAVY = {name for name, extra in OPTIONAL_MODULES.items() if extra in ("train", "data")}

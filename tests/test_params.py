@@ -95,7 +95,7 @@ def _typed_sections():
     from negobs.eval.evaluate import EvaluateParams
     from negobs.export.stage import ExportParams
     from negobs.geometry.config import edge_params
-    from negobs.hazards import HazardParams
+    from negobs.geometry.hazards import HazardParams
     from negobs.labels.cli import LabelsParams
     from negobs.params import check
     from negobs.synth.depth_scenes import SceneGrid

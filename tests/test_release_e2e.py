@@ -161,9 +161,8 @@ def test_add_label_release_verify_diff(tmp_path: Path, monkeypatch, capsys,
     rows = manifest_rows(root)
     near, s1 = rows["raw__alice-1__near"], rows["synthetic__s1"]
     assert near["duplicate_group"] and near["duplicate_group"] == s1["duplicate_group"]
-    train, val = ids_of_split(root, "train"), ids_of_split(root, "val")
-    assert ({"raw__alice-1__near", "synthetic__s1"} <= train
-            or {"raw__alice-1__near", "synthetic__s1"} <= val)
+    group = {"raw__alice-1__near", "synthetic__s1"}  # a duplicate group stays whole
+    assert any(group <= ids_of_split(root, split) for split in ("train", "val", "test"))
     for r in rows.values():  # outputs carry no EXIF (so no GPS)
         if not r["duplicate_of"]:
             assert not Image.open(root / "data" / r["output_path"]).getexif()

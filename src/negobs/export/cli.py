@@ -72,7 +72,7 @@ def quantize_cmd(
     result = quantize_and_compare(
         model, out, mode=mode, calib_split=calib, calib_images=calib_images, val_split=val,
         root=root, report_path=report, threads=threads, seconds=seconds,
-        max_ap50_drop=bench.get("int8_max_ap50_drop"),
+        max_ap50_drop=bench.int8_max_ap50_drop,
     )
     typer.echo(
         f"wrote {out}: AP50 {result['fp32']['ap50']:.4f} -> {result['int8']['ap50']:.4f}, "

@@ -143,7 +143,7 @@ def edge_cmd(
     (potholes, trenches, missing depth): distance to go, or STOP."""
     from negobs.geometry.config import edge_params
     from negobs.geometry.edge import assess_edge
-    from negobs.hazards import hazard_params
+    from negobs.geometry.hazards import hazard_params
     from negobs.params import wants_defaults
 
     params = edge_params(preset, params_file, defaults=wants_defaults(params_file))
@@ -182,7 +182,7 @@ def evaluate_cmd(
     """Score the assessors on the synthetic scenes: errors, confusion, unsafe verdicts."""
     from negobs.geometry.config import edge_params, incline_params
     from negobs.geometry.evaluate import check_finite, evaluate_scenes, plot_errors, rows_csv
-    from negobs.hazards import hazard_params
+    from negobs.geometry.hazards import hazard_params
     from negobs.io import atomic_write_json, atomic_write_text
 
     inc, edg = incline_params(preset, params_file), edge_params(preset, params_file)

@@ -13,7 +13,7 @@
    ``edge - margin_m`` (the 1 m margin); STOP when that is <= 0, when no walkable ground is
    found, or when the ground is too small to assess. Without an edge in view the allowed
    distance ends ``margin_m`` before the last ground seen.
-   What lies *inside* the ground bounds it too: the hazard map (``negobs.hazards``) of the
+   What lies *inside* the ground bounds it too: the hazard map (``negobs.geometry.hazards``) of the
    same frame, whose nearest hazard or unknown region in the corridor (a pothole, a trench,
    a band of missing depth) or whose own end of the ground in view is nearer wins; a frame
    the hazard map cannot assess is a STOP.
@@ -39,9 +39,9 @@ from negobs.geometry.cloud import (
     segment_planes,
 )
 from negobs.geometry.config import EdgeParams
+from negobs.geometry.hazards import HazardParams, build_hazard_map, decide_path
 from negobs.geometry.imu import ImuReading
 from negobs.geometry.incline import CANNOT_ASSESS, NOT_TRAVERSABLE, TRAVERSABLE
-from negobs.hazards import HazardParams, build_hazard_map, decide_path
 
 
 def min_safe_distance(camera_height_m: float, tilt_deg: float) -> float:
@@ -70,7 +70,7 @@ class EdgeResult:
     min_safe_distance_m: float | None = None
     thesis_rule_traversable: bool | None = None
     ground_plane: dict[str, Any] | None = None
-    hazard_decision: dict[str, Any] | None = None  # negobs.hazards.decide_path of the frame
+    hazard_decision: dict[str, Any] | None = None  # hazards.decide_path of the frame
     hazards: list[dict[str, Any]] | None = None  # the hazard map's hazards
     planes_found: int = 0
     points: int = 0

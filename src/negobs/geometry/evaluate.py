@@ -25,9 +25,9 @@ from negobs.camera.intrinsics import load_intrinsics
 from negobs.errors import InputError
 from negobs.geometry.config import EdgeParams, InclineParams
 from negobs.geometry.edge import assess_edge
+from negobs.geometry.hazards import HazardParams
 from negobs.geometry.imu import ImuReading
 from negobs.geometry.incline import TRAVERSABLE, assess_incline
-from negobs.hazards import HazardParams
 
 ANGLE_TOL_DEG = 0.5
 WIDTH_TOL_M = 0.10

@@ -145,7 +145,7 @@ def localize_cmd(
 
     hp = imu = None
     if pitch is not None:
-        from negobs.hazards import hazard_params
+        from negobs.geometry.hazards import hazard_params
 
         hp = hazard_params(camera_height_m=camera_height)
         imu = {"pitch_deg": pitch, "roll_deg": roll}
@@ -195,7 +195,7 @@ def evaluate_cmd(
     cfg = _config()
     hp = None
     if depth_channel:
-        from negobs.hazards import hazard_params
+        from negobs.geometry.hazards import hazard_params
 
         hp = hazard_params()
     cache: dict[str, Any] = {}

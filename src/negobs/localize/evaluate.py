@@ -149,7 +149,7 @@ def evaluate_scenes(
 ) -> dict[str, Any]:
     """Localise every scene (boxes from ``detector`` or from the label files) and score it.
 
-    With ``hazards`` (``negobs.hazards.HazardParams``) the depth channel runs as well (its
+    With ``hazards`` (``negobs.geometry.hazards.HazardParams``) the depth channel runs as well (its
     result per scene is kept in ``depth_cache``: it does not depend on the boxes).
     Returns the metrics and the per-case rows.
     """

@@ -2,7 +2,7 @@
 
 The detector channel (``negobs.localize.points``) warns when a detected box's B, C or D lies
 within the safety distance. The depth channel reads the same aligned depth frame with the
-hazard map (``negobs.hazards``): it warns when a *negative* hazard (a depression, a drop, or
+hazard map (``geometry.hazards``): it warns when a *negative* hazard (a depression, a drop, or
 an unknown region: missing depth is never safe) lies within the same distance of the camera,
 whether or not the detector saw it. A frame the hazard map cannot assess (no IMU, no
 plausible ground) warns when ``warn_on_invalid`` is on, as a detection without depth does.
@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from negobs.camera.intrinsics import Intrinsics
-from negobs.hazards import NEGATIVE_KINDS, HazardParams, build_hazard_map
+from negobs.geometry.hazards import NEGATIVE_KINDS, HazardParams, build_hazard_map
 from negobs.localize.points import LocalizeConfig
 
 

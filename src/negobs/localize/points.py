@@ -226,7 +226,7 @@ def localize_frame(
     """The per-frame output: ``{"warning": any, "detections": [...]}``.
 
     ``detections`` rows are ``x0 y0 x1 y1 score [cls]`` in colour-frame pixels; rows below
-    ``cfg.conf_threshold`` are dropped. With ``hazards`` (``negobs.hazards.HazardParams``)
+    ``cfg.conf_threshold`` are dropped. With ``hazards`` (``negobs.geometry.hazards.HazardParams``)
     the depth channel runs too (``imu``: the camera's attitude; None = cannot assess):
     ``warning`` is then the fused warning, ``detector_warning`` / ``depth`` the channels
     and ``channels`` the ones that fired.

@@ -13,8 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from negobs.hazards.map import Hazard, HazardMap
-from negobs.hazards.params import HazardParams
+from negobs.geometry.hazards.map import Hazard, HazardMap
+from negobs.geometry.hazards.params import HazardParams
 
 TRAVERSABLE = "traversable"
 NOT_TRAVERSABLE = "not_traversable"

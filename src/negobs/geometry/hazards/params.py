@@ -12,8 +12,8 @@ from negobs.params import DEFAULT_PARAMS, section
 
 @dataclass(frozen=True)
 class HazardParams:
-    """Every tunable of :func:`negobs.hazards.build_hazard_map` and
-    :func:`negobs.hazards.decide_path`, with the defaults of ``params.yaml``."""
+    """Every tunable of :func:`negobs.geometry.hazards.build_hazard_map` and
+    :func:`negobs.geometry.hazards.decide_path`, with the defaults of ``params.yaml``."""
 
     # the camera and the depth it reads
     camera_height_m: float = 0.53  # expected height of the camera above its ground

@@ -2,7 +2,7 @@
 
 Public API (docs/hazards.md)::
 
-    from negobs.hazards import HazardParams, build_hazard_map, decide_path, hazard_params
+    from negobs.geometry.hazards import HazardParams, build_hazard_map, decide_path, hazard_params
 
     params = hazard_params()                       # params.yaml `hazards:` (or HazardParams())
     hmap = build_hazard_map(depth_m, intrinsics, imu, params)   # HazardMap
@@ -13,7 +13,7 @@ Public API (docs/hazards.md)::
 Deployable: numpy + OpenCV only, never torch or ``negobs.synth``.
 """
 
-from negobs.hazards.map import (
+from negobs.geometry.hazards.map import (
     CELL_KINDS,
     HAZARD_KINDS,
     NEGATIVE_KINDS,
@@ -21,8 +21,8 @@ from negobs.hazards.map import (
     HazardMap,
     build_hazard_map,
 )
-from negobs.hazards.params import HazardParams, hazard_params
-from negobs.hazards.path import PathDecision, corridor_hazards, decide_path
+from negobs.geometry.hazards.params import HazardParams, hazard_params
+from negobs.geometry.hazards.path import PathDecision, corridor_hazards, decide_path
 
 __all__ = [
     "CELL_KINDS", "HAZARD_KINDS", "NEGATIVE_KINDS", "Hazard", "HazardMap", "HazardParams",

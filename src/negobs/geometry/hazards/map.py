@@ -38,8 +38,8 @@ from negobs.camera.intrinsics import Intrinsics
 from negobs.camera.stereo import depth_rms_m
 from negobs.errors import NegobsError
 from negobs.geometry.cloud import Plane, cached_rays, check_depth, fit_plane_trimmed
+from negobs.geometry.hazards.params import HazardParams
 from negobs.geometry.imu import ImuReading, camera_to_level
-from negobs.hazards.params import HazardParams
 
 #: Cell kind codes of :attr:`HazardMap.cells`, and their names.
 UNSEEN, GROUND, DEPRESSION, DROP, RAISED, UNKNOWN = range(6)
