@@ -265,3 +265,25 @@ release:
   max_batch_mb: 4096        # bytes in one batch (it is read into memory once)
   repro_target: stats       # `negobs add` runs `dvc repro <this>` (ingest..stats) afterwards;
                             # `negobs release` needs `dvc status <this> --with-deps` clean
+
+ride:
+  # `negobs ride SOURCE` (docs/ride.md): one decision per frame, with hysteresis
+  warn_m: 1.8               # an obstacle within this forward distance: WARN ...
+  stop_m: 1.0               # ... within this: STOP (the thesis's 1 m safety distance)
+  raise_n: 2                # a warning is raised on raise_n of the last raise_m frames
+  raise_m: 3
+  clear_n: 3                # ... and cleared on clear_n GO of the last clear_m frames
+  clear_m: 4
+  target_fps: 15.0          # budget: over it, incline and edge run on alternate frames
+  budget: live              # live (camera only) | always | off
+  max_speed_mps: 1.7        # a reused finding is moved this much nearer per second of age
+  max_age_frames: 1
+  detector_threads: 0       # onnxruntime intra-op threads (0 = all cores)
+  synth:                    # negobs synth ride
+    speed_mps: 1.0
+    fps: 15.0
+    height_m: 0.53
+    tilt_deg: 30.0
+    approach_m: [4.0, 0.5]  # each obstacle from 4 m to 0.5 m ahead
+    flat_m: 4.0             # the flat segment (false warnings)
+    segments: [flat, pothole, ramp, curb, pothole]

@@ -52,6 +52,7 @@ STAGE_CLIS = (
     "negobs.runtime.cli",
     "negobs.localize.cli",
     "negobs.geometry.cli",
+    "negobs.ride.cli",
     "negobs.synth.cli",
     "negobs.release.cli",
 )

@@ -101,8 +101,31 @@ def synth_geometry_cmd(
     typer.echo(f"wrote {summary['count']} scenes to {out}")
 
 
+def synth_ride_cmd(
+    out: Path = typer.Option(Path("data/ride"), "--out", help="output folder (replaced)"),
+    seed: int = typer.Option(None, "--seed", help="random seed (default: params.yaml seed)"),
+    params_file: Path = typer.Option(Path("params.yaml"), "--params", help="params file"),
+) -> None:
+    """A synthetic RGB-D ride past potholes, a ramp and a curb, with exact truth (ride.synth)."""
+    from negobs.params import load_params
+    from negobs.synth.ride import RideConfig, write_ride
+
+    all_params = load_params(params_file)
+    sec = (all_params.get("ride") or {}).get("synth") or {}
+    if not isinstance(sec, dict):
+        raise InputError("must be a mapping", path=params_file, field="ride.synth")
+    sec = dict(sec)
+    if seed is not None:
+        sec["seed"] = seed
+    cfg = RideConfig.from_dict(sec, seed=int(all_params.get("seed", 0) or 0))
+    truth = write_ride(out, cfg)
+    typer.echo(f"wrote {len(truth['frames'])} frames, {truth['distance_m']:.1f} m past "
+               f"{len(truth['obstacles'])} obstacles to {out}")
+
+
 def register(app: typer.Typer, synth: typer.Typer) -> None:
     """Add this stage's commands."""
     synth.command("photos")(photos_cmd)
     synth.command("rgbd")(synth_rgbd_cmd)
     synth.command("geometry")(synth_geometry_cmd)
+    synth.command("ride")(synth_ride_cmd)

@@ -1,0 +1,127 @@
+"""``negobs ride SOURCE`` and ``negobs ride evaluate`` (registered by negobs.cli)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from typer.core import TyperGroup
+
+from negobs.errors import InputError
+
+
+class _RideGroup(TyperGroup):
+    """``negobs ride SOURCE ...`` runs the loop; ``negobs ride evaluate ...`` the evaluation."""
+
+    def parse_args(self, ctx, args):  # type: ignore[no-untyped-def]
+        if args and args[0] not in self.commands and args[0] not in ("--help", "-h"):
+            args = ["run", *args]
+        return super().parse_args(ctx, args)
+
+
+ride_app = typer.Typer(cls=_RideGroup, no_args_is_help=True,
+                       help="The whole perception loop, frame by frame (docs/ride.md): "
+                            "`negobs ride SOURCE` or `negobs ride evaluate`.")
+
+
+def load_stages(params_file: Path, model: Path | None, preset: str):
+    """Parameters and stages of the loop from ``params_file`` (+ the detector, hazard map)."""
+    from negobs.geometry.config import edge_params, incline_params
+    from negobs.localize.points import LocalizeConfig
+    from negobs.params import load_params
+    from negobs.ride.decide import RideParams
+    from negobs.ride.hazards import hazard_stage
+    from negobs.ride.loop import Stages
+
+    all_params = load_params(params_file)
+    ride = RideParams.from_dict(all_params.get("ride"))
+    loc = LocalizeConfig.from_dict(all_params.get("localize"))
+    detector = None
+    if model is not None:
+        from negobs.runtime.detector import OnnxDetector
+
+        detector = OnnxDetector(model, threads=ride.detector_threads)
+    hazards, missing = hazard_stage(params_file)
+    return Stages(ride, loc, incline_params(preset, params_file), edge_params(preset, params_file),
+                  detector, hazards, missing)
+
+
+@ride_app.command("run", hidden=True)
+def ride_cmd(
+    source: str = typer.Argument(..., help="a frame folder (docs/ride.md), a RealSense .bag, "
+                                           "or 'camera' for a live RealSense camera"),
+    model: Path = typer.Option(None, "--model", help="ONNX detector (negobs export); without "
+                                                     "it the detector channel is off"),
+    out: Path = typer.Option(Path("runs/ride"), "--out", help="output folder"),
+    params_file: Path = typer.Option(Path("params.yaml"), "--params", help="params file"),
+    preset: str = typer.Option("default", "--preset", help="geometry preset"),
+    pitch: float = typer.Option(None, "--pitch", help="fixed camera pitch (deg) for a source "
+                                                      "without IMU"),
+    roll: float = typer.Option(0.0, "--roll", help="fixed camera roll (deg), with --pitch"),
+    max_frames: int = typer.Option(None, "--max-frames", min=1, help="stop after N frames"),
+    video: bool = typer.Option(True, "--video/--no-video", help="write ride.mp4"),
+    budget: str = typer.Option(None, "--budget", help="live | always | off (ride.budget)"),
+    quiet: bool = typer.Option(False, "--quiet", help="no progress bar"),
+) -> None:
+    """Ride SOURCE: one decision per frame; writes timeline.jsonl, ride.mp4, summary.json/md."""
+    from negobs.ride.loop import run_ride
+    from negobs.ride.sources import open_source
+
+    if budget is not None and budget not in ("live", "always", "off"):
+        from negobs.errors import UsageError
+
+        raise UsageError(f"--budget must be live, always or off (got {budget!r})")
+    stages = load_stages(params_file, model, preset)
+    src = open_source(source, pitch=pitch, roll=roll, max_frames=max_frames)
+    summary = run_ride(src, stages, out, video=video, max_frames=max_frames,
+                       progress=not quiet, budget=budget)
+    d = summary["decisions"]
+    tot = summary["stages"].get("total", {})
+    typer.echo(f"{summary['frames']} frames: GO {d['GO']}, WARN {d['WARN']}, STOP {d['STOP']}, "
+               f"cannot assess {d['cannot_assess']}; {tot.get('fps')} frames/s per frame "
+               f"(stages), {summary['end_to_end_fps']} frames/s with outputs -> {out}")
+    if summary["hazards"] != "on":
+        typer.secho(f"hazard map: {summary['hazards']}", fg=typer.colors.YELLOW, err=True)
+    if summary["problems"]:
+        typer.secho(f"{len(summary['problems'])} input problems (those frames are "
+                    "cannot_assess):", fg=typer.colors.RED, err=True)
+        for prob in summary["problems"]:
+            typer.echo(f"  {prob}", err=True)
+        if not src.live:
+            raise InputError(f"the recording has {len(summary['problems'])} bad frames "
+                             f"(listed above and in {out / 'summary.md'})", path=source)
+
+
+@ride_app.command("evaluate")
+def evaluate_cmd(
+    truth: Path = typer.Argument(..., help="a synthetic ride folder (negobs synth ride)"),
+    ride: Path = typer.Option(Path("runs/ride"), "--ride", help="the `negobs ride` output "
+                                                                "folder of that ride"),
+    out: Path = typer.Option(Path("eval/ride"), "--out", help="metrics.json + timeline plot"),
+    params_file: Path = typer.Option(Path("params.yaml"), "--params", help="params file"),
+) -> None:
+    """Per obstacle: distance of the first warning, late warnings; false warnings per 100 m."""
+    from negobs.params import load_params
+    from negobs.ride.decide import RideParams
+    from negobs.ride.evaluate import evaluate_ride, plot_timeline
+
+    p = RideParams.from_dict(load_params(params_file).get("ride"))
+    metrics = evaluate_ride(truth, ride, p)
+    from negobs.io import atomic_write_json
+
+    atomic_write_json(out / "metrics.json", metrics)
+    plot_timeline(truth, ride, metrics, out / "timeline.png")
+    for ob in metrics["obstacles"]:
+        first = ob["first_warning_m"]
+        typer.echo(f"  {ob['id']:<12} {ob['kind']:<8} first warning at "
+                   f"{'never' if first is None else f'{first:.2f} m'}"
+                   f"{'  LATE' if ob['late'] else ''}")
+    typer.echo(f"late warnings {metrics['late_warnings']} of {len(metrics['obstacles'])}; "
+               f"false warnings {metrics['false_warnings']} over {metrics['distance_m']:.1f} m "
+               f"= {metrics['false_warnings_per_100m']:.2f} per 100 m; cannot-assess frames "
+               f"{metrics['cannot_assess_frames']} -> {out}")
+
+
+def register(app: typer.Typer, synth: typer.Typer) -> None:
+    """Add this stage's commands."""
+    app.add_typer(ride_app, name="ride")

@@ -1,0 +1,172 @@
+"""One decision per frame from every channel's findings, and the hysteresis that steadies it.
+
+Each channel reports *obstacles* (kind, forward distance in metres along the level frame's
+Y, the channel that saw it), *limits* (how far the path ahead is known to be clear) and
+*unknowns* (why it could not assess). The frame's raw decision:
+
+* ``STOP``: an obstacle at or within ``stop_m`` (the 1 m safety distance), or the path
+  ends there;
+* ``WARN``: an obstacle within ``warn_m`` (ahead of the stop distance, so the warning comes
+  while there is room to stop);
+* ``cannot_assess``: a channel that must clear the path could not (no depth, no IMU, no
+  ground...), and nothing nearer is known: unknown is never GO;
+* ``GO``: with the allowed distance, the smallest of every limit and every obstacle's
+  distance less ``stop_m``.
+
+:class:`Hysteresis` turns raw decisions into shown ones: a warning is raised when
+``raise_n`` of the last ``raise_m`` raw frames are WARN/STOP and cleared back to GO only when
+``clear_n`` of the last ``clear_m`` are GO (and the current one is); cannot-assess frames
+never count as GO.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, fields
+from typing import Any
+
+from negobs.errors import InputError
+
+GO, WARN, STOP, CANNOT = "GO", "WARN", "STOP", "cannot_assess"
+ALARMS = (WARN, STOP)
+
+
+@dataclass(frozen=True)
+class RideParams:
+    """``ride:`` in params.yaml (docs/ride.md)."""
+
+    warn_m: float = 1.8  # obstacle within this forward distance: WARN
+    stop_m: float = 1.0  # ... within this: STOP (the thesis's 1 m)
+    raise_n: int = 2  # raise a warning on raise_n of the last raise_m frames
+    raise_m: int = 3
+    clear_n: int = 3  # clear it on clear_n GO of the last clear_m frames
+    clear_m: int = 4
+    target_fps: float = 15.0  # the budget: stages are skipped when the loop is slower
+    budget: str = "live"  # live | always | off: when the skipping policy applies
+    max_speed_mps: float = 1.7  # a reused (skipped-stage) finding moves nearer this fast
+    max_age_frames: int = 1  # a finding is reused at most this many frames
+    detector_threads: int = 0  # onnxruntime intra-op threads (0 = all cores)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any] | None) -> RideParams:
+        data = dict(data or {})
+        data.pop("synth", None)
+        data.pop("evaluate", None)
+        known = {f.name: f for f in fields(cls)}
+        kwargs: dict[str, Any] = {}
+        for key, value in data.items():
+            if key not in known:
+                raise InputError(f"unknown key (known: {', '.join(known)})", field=f"ride.{key}")
+            want = type(getattr(cls(), key))
+            if want is str:
+                if not isinstance(value, str):
+                    raise InputError(f"must be text, got {value!r}", field=f"ride.{key}")
+            elif isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise InputError(f"must be a number, got {value!r}", field=f"ride.{key}")
+            kwargs[key] = want(value)
+        p = cls(**kwargs)
+        if not 1 <= p.raise_n <= p.raise_m or not 1 <= p.clear_n <= p.clear_m:
+            raise InputError("need 1 <= raise_n <= raise_m and 1 <= clear_n <= clear_m",
+                             field="ride.raise_n")
+        if not 0 < p.stop_m <= p.warn_m:
+            raise InputError("need 0 < stop_m <= warn_m", field="ride.warn_m")
+        if p.budget not in ("live", "always", "off"):
+            raise InputError("must be live, always or off", field="ride.budget")
+        if p.target_fps <= 0:
+            raise InputError("must be > 0", field="ride.target_fps")
+        return p
+
+
+def raw_decision(channels: dict[str, dict[str, Any]], p: RideParams) -> dict[str, Any]:
+    """The frame's own decision from the channels' ``obstacles``/``limits``/``unknowns``."""
+    obstacles = [o for c in channels.values() for o in c.get("obstacles", [])]
+    unknowns = [f"{name}: {u}" for name, c in channels.items() for u in c.get("unknowns", [])]
+    limits = [(lim["distance_m"], f"{name}: {lim['why']}")
+              for name, c in channels.items() for lim in c.get("limits", [])]
+    nearest = min(obstacles, key=lambda o: o["distance_m"]) if obstacles else None
+    if nearest is not None and nearest["distance_m"] <= p.stop_m:
+        decision = STOP
+    elif nearest is not None and nearest["distance_m"] <= p.warn_m:
+        decision = WARN
+    elif unknowns:
+        decision = CANNOT
+    else:
+        decision = GO
+    allowed = None
+    if decision == GO:
+        cands = [(o["distance_m"] - p.stop_m, f"{o['channel']}: {o['kind']} at "
+                  f"{o['distance_m']:.2f} m") for o in obstacles] + limits
+        if cands:
+            allowed, why = min(cands)
+            allowed = round(max(allowed, 0.0), 3)
+            reason = f"GO {allowed:.2f} m ({why})"
+        else:
+            reason = "GO: nothing bounds the path (no channel gave a limit)"
+            decision, reason = CANNOT, "no channel assessed the path"
+    elif decision == CANNOT:
+        reason = "; ".join(unknowns)
+    else:
+        reason = (f"{nearest['kind']} at {nearest['distance_m']:.2f} m ({nearest['channel']})")
+        if unknowns:
+            reason += "; also " + "; ".join(unknowns)
+    return {"decision": decision, "allowed_m": allowed, "obstacle": nearest, "reason": reason}
+
+
+class Hysteresis:
+    """N-of-M raise and clear of warnings over the raw decisions (module docstring)."""
+
+    def __init__(self, p: RideParams) -> None:
+        self.p = p
+        self.history: deque[str] = deque(maxlen=max(p.raise_m, p.clear_m))
+        self.shown = GO
+        self.held: dict[str, Any] | None = None  # the raw result that raised the shown alarm
+
+    def _last(self, m: int) -> list[str]:
+        return list(self.history)[-m:]
+
+    def update(self, raw: dict[str, Any]) -> dict[str, Any]:
+        """The shown decision for this frame (``raw`` plus ``decision``/``held``)."""
+        p = self.p
+        self.history.append(raw["decision"])
+        recent = self._last(p.raise_m)
+        alarms = sum(d in ALARMS for d in recent)
+        stops = sum(d == STOP for d in recent)
+        clear = self._last(p.clear_m)
+        cleared = raw["decision"] == GO and sum(d == GO for d in clear) >= p.clear_n
+        out = dict(raw)
+        out["raw_decision"] = raw["decision"]
+        out["held"] = False
+        if alarms >= p.raise_n:
+            self.shown = STOP if stops >= p.raise_n else WARN
+            if raw["decision"] in ALARMS:
+                self.held = raw
+            out["decision"] = self.shown
+            if raw["decision"] not in ALARMS:
+                out.update(self._held(raw))
+            return out
+        if self.shown in ALARMS and not cleared:
+            out.update(decision=self.shown, **self._held(raw))
+            return out
+        if raw["decision"] == CANNOT:
+            self.shown = CANNOT
+            return out
+        if raw["decision"] == GO:
+            if self.shown == GO or cleared:
+                self.shown = GO
+                return out
+            out.update(decision=CANNOT, held=True, allowed_m=None,
+                       reason=f"waiting for {p.clear_n} of {p.clear_m} clear frames "
+                              f"({raw['reason']})")
+            return out
+        # one alarm frame: not raised yet, but a GO never reaches past what it saw
+        out["decision"] = self.shown
+        out["reason"] = (f"{raw['reason']} (1 frame: not raised, needs {p.raise_n} of "
+                         f"{p.raise_m})")
+        if self.shown == GO:
+            out["allowed_m"] = round(max(0.0, raw["obstacle"]["distance_m"] - p.stop_m), 3)
+        return out
+
+    def _held(self, raw: dict[str, Any]) -> dict[str, Any]:
+        h = self.held or raw
+        return {"held": True, "obstacle": h.get("obstacle"), "allowed_m": None,
+                "reason": f"held: {h['reason']} (this frame: {raw['reason']})"}

@@ -1,0 +1,332 @@
+"""The perception loop: every frame through detector + localisation, hazard map, incline and
+edge, one decision per frame with hysteresis, and the timeline / video / summary outputs.
+
+Budget policy (``ride.budget``, docs/ride.md): when the loop's measured latency (an
+exponential average) exceeds ``1 / target_fps``, the incline and edge stages run on
+alternate frames (edge on even, incline on odd frames) instead of delaying every frame;
+the detector, localisation and hazard map run on every frame. A skipped stage's last
+finding is reused at most ``max_age_frames`` frames, with every distance shortened by
+``max_speed_mps`` times its age (the chair may have come that much nearer); older, it is
+unknown. By default the policy applies to a live camera only: a recording is processed
+frame by frame whatever the speed, so its results do not depend on the machine.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from negobs.geometry.config import EdgeParams, InclineParams
+from negobs.localize.points import LocalizeConfig, localize_frame
+from negobs.ride import channels as ch
+from negobs.ride.decide import CANNOT, Hysteresis, RideParams, raw_decision
+from negobs.ride.sources import Frame
+
+STAGES = ("read", "detect", "localize", "hazards", "incline", "edge", "decide")
+ALTERNATE = {"edge": 0, "incline": 1}  # frame parity on which each runs when over budget
+
+
+@dataclass
+class Stages:
+    """What the loop runs with."""
+
+    ride: RideParams
+    localize: LocalizeConfig
+    incline: InclineParams
+    edge: EdgeParams
+    detector: Any = None  # an OnnxDetector, or None: no detector channel
+    hazards: Any = None  # negobs.ride.hazards.HazardStage, or None when not available
+    hazards_missing: str | None = None  # why the hazard channel is not available
+
+
+@dataclass
+class LoopState:
+    hysteresis: Hysteresis
+    ema_ms: float = 0.0
+    last: dict[str, tuple[int, float, dict[str, Any]]] = field(default_factory=dict)
+    skipped: dict[str, int] = field(default_factory=dict)
+
+
+def _reused(name: str, frame: Frame, st: LoopState, p: RideParams) -> dict[str, Any]:
+    """A skipped stage's last finding, distances shortened by its age, or unknown."""
+    if name not in st.last:
+        return {"obstacles": [], "unknowns": ["skipped for the budget, no earlier result"],
+                "skipped": True}
+    n, t, found = st.last[name]
+    age = frame.index - n
+    if age > p.max_age_frames or age < 0:
+        return {"obstacles": [], "unknowns": [f"skipped for the budget, last result {age} "
+                                              "frames old"], "skipped": True}
+    shift = p.max_speed_mps * max(frame.t - t, 0.0)
+    out = copy.deepcopy(found)
+    for key in ("obstacles", "limits"):
+        for item in out.get(key, []):
+            item["distance_m"] = round(max(item["distance_m"] - shift, 0.0), 3)
+    out["skipped"] = True
+    out["reused_from_frame"] = n
+    return out
+
+
+def process_frame(frame: Frame, stages: Stages, st: LoopState, budget_on: bool,
+                  read_ms: float) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The timeline row of one frame and the heavy results (for the video)."""
+    from negobs.geometry.edge import assess_edge
+    from negobs.geometry.incline import assess_incline
+
+    p = stages.ride
+    lat: dict[str, float] = {"read": round(read_ms, 2)}
+    heavy: dict[str, Any] = {}
+    chans: dict[str, dict[str, Any]] = {}
+    skipped: list[str] = []
+    if frame.problems or frame.color is None:
+        chans = ch.frame_problem_channels(frame.problems or ["no frame data"])
+    else:
+        if stages.detector is not None:
+            t0 = time.perf_counter()
+            dets = stages.detector.detect(frame.color, conf_threshold=stages.localize.conf_threshold)
+            lat["detect"] = _ms(t0)
+            t0 = time.perf_counter()
+            loc = localize_frame(frame.aligned, frame.color_intr, dets, stages.localize)
+            chans["detector"] = ch.pothole_channel(loc, frame.imu)
+            lat["localize"] = _ms(t0)
+        else:
+            chans["detector"] = {"obstacles": [], "unknowns": [], "off": "no --model given"}
+        if stages.hazards is not None:
+            t0 = time.perf_counter()
+            chans["hazards"], heavy["hazards"] = stages.hazards(frame)
+            lat["hazards"] = _ms(t0)
+        else:
+            chans["hazards"] = {"obstacles": [], "unknowns": [],
+                                "off": stages.hazards_missing or "not available"}
+        over = budget_on and st.ema_ms > 1000.0 / p.target_fps
+        for name, run in (("incline", assess_incline), ("edge", assess_edge)):
+            if over and frame.index % 2 != ALTERNATE[name]:
+                chans[name] = _reused(name, frame, st, p)
+                skipped.append(name)
+                st.skipped[name] = st.skipped.get(name, 0) + 1
+                continue
+            t0 = time.perf_counter()
+            res = run(frame.depth, frame.depth_intr, frame.imu,
+                      stages.incline if name == "incline" else stages.edge)
+            found = ch.incline_channel(res) if name == "incline" else ch.edge_channel(res)
+            lat[name] = _ms(t0)
+            chans[name] = found
+            heavy[name] = res
+            st.last[name] = (frame.index, frame.t, found)
+    t0 = time.perf_counter()
+    raw = raw_decision(chans, p)
+    shown = st.hysteresis.update(raw)
+    lat["decide"] = _ms(t0)
+    lat["total"] = round(sum(lat.values()), 2)
+    if not frame.problems:
+        st.ema_ms = lat["total"] if st.ema_ms == 0 else 0.8 * st.ema_ms + 0.2 * lat["total"]
+    row = {"frame": frame.index, "t": round(frame.t, 4), "decision": shown["decision"],
+           "raw_decision": shown["raw_decision"], "allowed_m": shown["allowed_m"],
+           "obstacle": _slim(shown.get("obstacle")), "reason": shown["reason"],
+           "held": shown["held"], "problems": frame.problems, "skipped": skipped,
+           "channels": {k: _slim_channel(v) for k, v in chans.items()}, "latency_ms": lat}
+    return row, heavy
+
+
+def _ms(t0: float) -> float:
+    return round((time.perf_counter() - t0) * 1000.0, 2)
+
+
+def _slim(o: dict[str, Any] | None) -> dict[str, Any] | None:
+    return None if o is None else {k: v for k, v in o.items() if k != "reason"} | (
+        {"reason": o["reason"]} if "reason" in o else {})
+
+
+def _slim_channel(c: dict[str, Any]) -> dict[str, Any]:
+    out = {k: v for k, v in c.items() if k != "detections"}
+    if "detections" in c:
+        out["detections"] = [{"box": d["box"], "confidence": d["confidence"],
+                              "nearest_bcd": d["nearest_bcd"], "valid": d["valid"],
+                              "warning": d["warning"]} for d in c["detections"]]
+    return out
+
+
+def _stats(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    per: dict[str, Any] = {}
+    for stage in (*STAGES, "total"):
+        vals = [r["latency_ms"][stage] for r in rows if stage in r["latency_ms"]]
+        if not vals:
+            continue
+        mean = float(np.mean(vals))
+        per[stage] = {"runs": len(vals), "mean_ms": round(mean, 2),
+                      "p95_ms": round(float(np.percentile(vals, 95)), 2),
+                      "fps": round(1000.0 / mean, 2) if mean > 0 else None}
+    total = per.get("total", {}).get("mean_ms") or 0.0
+    for stage, s in per.items():
+        if stage != "total" and total:
+            s["share"] = round(s["mean_ms"] * s["runs"] / (total * per["total"]["runs"]), 4)
+    return per
+
+
+def summarize(rows: list[dict[str, Any]], wall_s: float, source: str, problems: list[str],
+              stages: Stages, skipped: dict[str, int]) -> dict[str, Any]:
+    decisions = ("GO", "WARN", "STOP", CANNOT)
+    assessed = [r for r in rows if not r["problems"]]
+    return {
+        "source": source,
+        "frames": len(rows),
+        "frames_with_problems": len(rows) - len(assessed),
+        "decisions": {d: sum(r["decision"] == d for r in rows) for d in decisions},
+        "raw_decisions": {d: sum(r["raw_decision"] == d for r in rows) for d in decisions},
+        "stages": _stats(assessed),
+        "end_to_end_fps": round(len(rows) / wall_s, 2) if wall_s > 0 else None,
+        "wall_s": round(wall_s, 3),
+        "skipped_for_budget": skipped,
+        "detector": "on" if stages.detector is not None else "off (no --model)",
+        "hazards": "on" if stages.hazards is not None else
+                   f"not available: {stages.hazards_missing}",
+        "params": stages.ride.__dict__,
+        "problems": problems,
+    }
+
+
+def summary_markdown(s: dict[str, Any]) -> str:
+    lines = [f"# negobs ride: {s['source']}", "",
+             f"{s['frames']} frames ({s['frames_with_problems']} with input problems), "
+             f"{s['end_to_end_fps']} frames/s end to end (outputs included), "
+             f"{s['wall_s']} s.", "",
+             "| decision | frames | raw |", "|---|---:|---:|"]
+    lines += [f"| {d} | {n} | {s['raw_decisions'][d]} |" for d, n in s["decisions"].items()]
+    lines += ["", "| stage | runs | mean ms | p95 ms | frames/s | share |",
+              "|---|---:|---:|---:|---:|---:|"]
+    for stage, v in s["stages"].items():
+        share = f"{v['share']:.0%}" if "share" in v else ""
+        lines.append(f"| {stage} | {v['runs']} | {v['mean_ms']} | {v['p95_ms']} | "
+                     f"{v['fps']} | {share} |")
+    lines += ["", f"detector: {s['detector']}; hazard map: {s['hazards']}; "
+              f"skipped for the budget: {s['skipped_for_budget'] or 'none'}"]
+    if s["problems"]:
+        lines += ["", f"## Input problems ({len(s['problems'])})", ""]
+        lines += [f"- {p}" for p in s["problems"]]
+    return "\n".join(lines) + "\n"
+
+
+def run_ride(source: Any, stages: Stages, out: Path, *, video: bool = True,
+             max_frames: int | None = None, progress: bool = True,
+             budget: str | None = None) -> dict[str, Any]:
+    """Run the loop over ``source``; write ``out``/timeline.jsonl, ride.mp4, summary.json/md."""
+    import contextlib
+
+    from negobs.io import atomic_path, atomic_write_json, atomic_write_text
+    from negobs.ride.annotate import annotate_frame
+
+    p = stages.ride
+    mode = budget or p.budget
+    budget_on = mode == "always" or (mode == "live" and source.live)
+    st = LoopState(Hysteresis(p))
+    rows: list[dict[str, Any]] = []
+    out.mkdir(parents=True, exist_ok=True)
+    with contextlib.ExitStack() as stack:
+        tl_tmp = stack.enter_context(atomic_path(out / "timeline.jsonl"))
+        tl = stack.enter_context(open(tl_tmp, "w", encoding="utf-8"))
+        vid_tmp = stack.enter_context(atomic_path(out / "ride.mp4")) if video else None
+        writer = None
+        show = stack.enter_context(_Progress(source, progress, max_frames))
+        start = time.perf_counter()
+        frames = iter(source.frames())
+        while max_frames is None or len(rows) < max_frames:
+            t0 = time.perf_counter()
+            try:
+                frame = next(frames)
+            except StopIteration:
+                break
+            row, heavy = process_frame(frame, stages, st, budget_on, _ms(t0))
+            rows.append(row)
+            tl.write(json.dumps(row, allow_nan=False) + "\n")
+            if video:
+                img = annotate_frame(frame, row, heavy)
+                if writer is None:
+                    writer = _open_writer(vid_tmp, getattr(source, "fps", 15.0), img)
+                    stack.callback(writer.release)
+                if img.shape[:2] != writer_size(writer, img):
+                    img = _fit(img, writer)
+                writer.write(img)
+            show.update(row)
+        wall = time.perf_counter() - start
+        if not rows:
+            from negobs.errors import InputError
+
+            raise InputError("the source gave no frame", path=source.name)
+    summary = summarize(rows, wall, source.name, list(source.problems), stages, st.skipped)
+    atomic_write_json(out / "summary.json", summary)
+    atomic_write_text(out / "summary.md", summary_markdown(summary))
+    return summary
+
+
+def writer_size(writer: Any, img: np.ndarray) -> tuple[int, int]:
+    return writer.negobs_size[1], writer.negobs_size[0]
+
+
+def _fit(img: np.ndarray, writer: Any) -> np.ndarray:
+    import cv2
+
+    w, h = writer.negobs_size
+    return cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA)
+
+
+def _open_writer(path: Path, fps: float, img: np.ndarray):
+    from negobs.runtime.media import open_video_writer
+
+    h, w = img.shape[:2]
+    writer = open_video_writer(path, fps, (w, h))
+    writer.negobs_size = (w, h)
+    return writer
+
+
+class _Progress:
+    """A rich progress bar on a recording, one live status line on a camera."""
+
+    def __init__(self, source: Any, enabled: bool, max_frames: int | None) -> None:
+        self.source, self.enabled = source, enabled
+        total = source.total if max_frames is None else min(source.total or max_frames,
+                                                            max_frames)
+        self.total = total
+        self.bar = None
+
+    def __enter__(self) -> _Progress:
+        if not self.enabled:
+            return self
+        from rich.console import Console
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+        console = Console(stderr=True)
+        if self.source.live:
+            self.status = console.status("waiting for the camera...")
+            self.status.__enter__()
+        else:
+            self.bar = Progress(TextColumn("ride"), BarColumn(), MofNCompleteColumn(),
+                                TextColumn("{task.fields[line]}"), console=console,
+                                transient=False)
+            self.bar.__enter__()
+            self.task = self.bar.add_task("ride", total=self.total, line="")
+        return self
+
+    def update(self, row: dict[str, Any]) -> None:
+        if not self.enabled:
+            return
+        text = (f"frame {row['frame']} {row['decision']}"
+                + (f" {row['allowed_m']:.2f} m" if row["allowed_m"] is not None else "")
+                + f" ({row['latency_ms']['total']:.0f} ms)")
+        if self.bar is not None:
+            self.bar.update(self.task, advance=1, line=text)
+        else:
+            self.status.update(text + ": " + row["reason"][:80])
+
+    def __exit__(self, *exc: Any) -> None:
+        if not self.enabled:
+            return
+        if self.bar is not None:
+            self.bar.__exit__(*exc)
+        else:
+            self.status.__exit__(*exc)

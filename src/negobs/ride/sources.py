@@ -1,0 +1,383 @@
+"""Frame sources of `negobs ride`: a folder of frames, a RealSense .bag, a live RealSense camera.
+
+Every source yields :class:`Frame` objects in order. A frame that cannot be used (dropped,
+out of order, unreadable, mismatched sizes, no IMU) is still yielded, with its ``problems``
+filled and the unusable parts ``None``: the loop turns it into an explicit cannot-assess
+decision, never a silent skip or a GO. Problems that make a whole recording unusable (no
+depth at all, no intrinsics) raise :class:`InputError` with every problem listed.
+
+The folder layout is documented in ``docs/ride.md``.
+"""
+
+from __future__ import annotations
+
+import csv
+import functools
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from negobs.camera.intrinsics import Intrinsics, load_intrinsics, pixel_rays, project_points
+from negobs.errors import InputError, UsageError
+from negobs.geometry.imu import ImuReading, imu_from_accel
+
+COLOR_SUFFIXES = (".png", ".jpg", ".jpeg")
+DEPTH_SUFFIXES = (".png", ".npy")
+
+
+@dataclass
+class Frame:
+    """One RGB-D frame; ``None`` parts could not be read (see ``problems``)."""
+
+    index: int  # the recording's frame number
+    t: float  # seconds since the recording's first frame
+    color: np.ndarray | None = None  # RGB uint8 [H, W, 3]
+    color_intr: Intrinsics | None = None
+    depth: np.ndarray | None = None  # metres, native depth stream (0 = no data)
+    depth_intr: Intrinsics | None = None
+    aligned: np.ndarray | None = None  # metres, aligned to the colour frame
+    imu: ImuReading | None = None
+    problems: list[str] = field(default_factory=list)
+    dropped: bool = False  # the source lost this frame: nothing was seen
+
+
+@functools.lru_cache(maxsize=4)
+def _align_map(depth_intr: Intrinsics, color_intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
+    rays = pixel_rays(color_intr).reshape(-1, 3)
+    uv = project_points(depth_intr, rays).reshape(color_intr.height, color_intr.width, 2)
+    return np.rint(uv[..., 0]).astype(np.float32), np.rint(uv[..., 1]).astype(np.float32)
+
+
+def align_to_color(depth: np.ndarray, depth_intr: Intrinsics, color_intr: Intrinsics
+                   ) -> np.ndarray:
+    """Depth resampled onto the colour pixels, for a depth and a colour camera that share
+    their optical centre and axes (nearest depth pixel; outside the depth view = 0)."""
+    import cv2
+
+    mu, mv = _align_map(depth_intr, color_intr)
+    return cv2.remap(depth.astype(np.float32), mu, mv, cv2.INTER_NEAREST,
+                     borderMode=cv2.BORDER_CONSTANT, borderValue=0.0).astype(np.float64)
+
+
+def _fixed_imu(pitch: float | None, roll: float) -> ImuReading | None:
+    return None if pitch is None else ImuReading(float(pitch), float(roll), 0.0)
+
+
+# --- folder ---------------------------------------------------------------------------------
+
+
+def _one(folder: Path, stem: str, suffixes: tuple[str, ...]) -> Path | None:
+    for s in suffixes:
+        p = folder / f"{stem}{s}"
+        if p.is_file():
+            return p
+    return None
+
+
+def _float(row: dict[str, str], key: str) -> float | None:
+    text = (row.get(key) or "").strip()
+    if not text:
+        return None
+    value = float(text)  # ValueError handled by the caller
+    if not math.isfinite(value):
+        raise ValueError(f"{key} is {text}")
+    return value
+
+
+class FolderSource:
+    """``SOURCE/`` with ``intrinsics.json``, ``frames.csv``, ``color/`` and ``depth/``."""
+
+    live = False
+
+    def __init__(self, root: Path, *, pitch: float | None = None, roll: float = 0.0) -> None:
+        self.root = root
+        self.name = str(root)
+        fatal: list[str] = []
+        self.problems: list[str] = []
+        self.color_intr = self.depth_intr = None
+        try:
+            self.color_intr = load_intrinsics(root / "intrinsics.json")
+        except InputError as exc:
+            fatal.append(str(exc))
+        if (root / "depth_intrinsics.json").is_file():
+            try:
+                self.depth_intr = load_intrinsics(root / "depth_intrinsics.json")
+            except InputError as exc:
+                fatal.append(str(exc))
+        for sub in ("color", "depth"):
+            if not (root / sub).is_dir():
+                what = "depth" if sub == "depth" else "colour"
+                fatal.append(f"{root / sub}: no {sub}/ folder (a recording without {what})")
+        self.rows: list[tuple[int, int, float, ImuReading | None, list[str]]] = []
+        table = root / "frames.csv"
+        has_imu = False
+        if not table.is_file():
+            fatal.append(f"{table}: missing (columns frame,t and the IMU: pitch_deg[,roll_deg] "
+                         "or accel_x,accel_y,accel_z)")
+        else:
+            has_imu = self._read_table(table, fatal)
+        if not has_imu and pitch is None and table.is_file() and not fatal:
+            fatal.append(f"{table}: no IMU columns (pitch_deg or accel_x,accel_y,accel_z): a "
+                         "recording without IMU; give --pitch DEG for a fixed camera mount")
+        if fatal:
+            raise InputError("cannot ride this folder:\n  " + "\n  ".join(fatal), path=root)
+        self.fixed_imu = _fixed_imu(pitch, roll)
+        self.total = len(self.rows)
+        dts = np.diff([r[2] for r in self.rows])
+        dts = dts[dts > 0]
+        self.fps = float(1.0 / np.median(dts)) if len(dts) else 15.0
+
+    def _read_table(self, table: Path, fatal: list[str]) -> bool:
+        with table.open(newline="", encoding="utf-8") as fh:
+            reader = csv.DictReader(fh)
+            cols = set(reader.fieldnames or [])
+            if not {"frame", "t"} <= cols:
+                fatal.append(f"{table}: line 1: needs columns frame and t, has "
+                             f"{', '.join(sorted(cols)) or 'none'}")
+                return False
+            accel = {"accel_x", "accel_y", "accel_z"} <= cols
+            has_imu = "pitch_deg" in cols or accel
+            last_n, last_t = None, None
+            for line, row in enumerate(reader, start=2):
+                problems: list[str] = []
+                try:
+                    n = int((row.get("frame") or "").strip())
+                    t = _float(row, "t")
+                    if t is None:
+                        raise ValueError("t is empty")
+                except ValueError as exc:
+                    fatal.append(f"{table}: line {line}: bad frame/t: {exc}")
+                    continue
+                imu = None
+                try:
+                    if "pitch_deg" in cols and _float(row, "pitch_deg") is not None:
+                        imu = ImuReading(_float(row, "pitch_deg"), _float(row, "roll_deg") or 0.0)
+                    elif accel and _float(row, "accel_x") is not None:
+                        imu = imu_from_accel([_float(row, k) for k in
+                                              ("accel_x", "accel_y", "accel_z")])
+                    elif has_imu:
+                        problems.append(f"{table}: line {line}: no IMU reading for this frame")
+                except (ValueError, InputError) as exc:
+                    problems.append(f"{table}: line {line}: bad IMU reading: {exc}")
+                if last_n is not None and n <= last_n:
+                    problems.append(f"{table}: line {line}: frame {n} out of order (after "
+                                    f"frame {last_n})")
+                elif last_t is not None and t <= last_t:
+                    problems.append(f"{table}: line {line}: time {t} s does not advance (previous "
+                                    f"{last_t} s)")
+                self.rows.append((line, n, t, imu, problems))
+                if not problems or last_n is None or n > last_n:
+                    last_n, last_t = max(n, last_n or n), t
+            if not self.rows and not fatal:
+                fatal.append(f"{table}: no frames listed")
+            return has_imu
+
+    def frames(self) -> Iterator[Frame]:
+        from negobs.camera.frames import load_color, load_depth
+
+        prev: int | None = None
+        for line, n, t, imu, problems in self.rows:
+            if prev is not None and n > prev + 1:
+                for k in range(prev + 1, n):
+                    msg = f"frame {k} dropped (frames.csv jumps from {prev} to {n})"
+                    self.problems.append(msg)
+                    yield Frame(k, t, problems=[msg], dropped=True)
+            if not problems or prev is None or n > prev:
+                prev = n
+            frame = Frame(n, t, imu=imu or self.fixed_imu, problems=list(problems),
+                          color_intr=self.color_intr)
+            stem = f"{n:06d}"
+            cpath = _one(self.root / "color", stem, COLOR_SUFFIXES)
+            dpath = _one(self.root / "depth", stem, DEPTH_SUFFIXES)
+            if cpath is None:
+                frame.problems.append(f"{self.root / 'color'}/{stem}.png: missing")
+            if dpath is None:
+                frame.problems.append(f"{self.root / 'depth'}/{stem}.png: missing (no depth)")
+            if not frame.problems:
+                self._load(frame, cpath, dpath, load_color, load_depth)
+            if frame.imu is None and not any("IMU" in p for p in frame.problems):
+                frame.problems.append(f"frame {n}: no IMU reading")
+            self.problems.extend(frame.problems)
+            yield frame
+
+    def _load(self, frame: Frame, cpath: Path, dpath: Path, load_color, load_depth) -> None:
+        ci = self.color_intr
+        di = self.depth_intr or ci
+        try:
+            color = load_color(cpath)
+            depth = load_depth(dpath, di.depth_scale)
+        except InputError as exc:
+            frame.problems.append(str(exc))
+            return
+        if color.shape[:2] != (ci.height, ci.width):
+            frame.problems.append(f"{cpath}: colour is {color.shape[1]}x{color.shape[0]} but "
+                                  f"intrinsics.json says {ci.width}x{ci.height}")
+        if depth.shape != (di.height, di.width):
+            which = "depth_intrinsics.json" if self.depth_intr else "intrinsics.json (aligned)"
+            frame.problems.append(f"{dpath}: depth is {depth.shape[1]}x{depth.shape[0]} but "
+                                  f"{which} says {di.width}x{di.height}")
+        if frame.problems:
+            return
+        frame.color, frame.depth, frame.depth_intr = color, depth, di
+        frame.aligned = depth if self.depth_intr is None else align_to_color(depth, di, ci)
+
+
+# --- RealSense --------------------------------------------------------------------------------
+
+
+def _import_rs(path: str) -> Any:
+    try:
+        import pyrealsense2 as rs  # type: ignore[import-not-found]
+    except ImportError:
+        raise UsageError(f"{path}: RealSense recordings and cameras need pyrealsense2: "
+                         "pip install 'negobs[realsense]'") from None
+    return rs
+
+
+class RealSenseSource:
+    """A ``.bag`` played back frame by frame, or (``path=None``) a live RealSense camera."""
+
+    def __init__(self, path: Path | None, *, pitch: float | None = None, roll: float = 0.0,
+                 max_frames: int | None = None) -> None:
+        self.path = path
+        self.live = path is None
+        self.name = "realsense camera" if path is None else str(path)
+        self.rs = _import_rs(self.name)
+        self.fixed_imu = _fixed_imu(pitch, roll)
+        self.total = None
+        self.fps = 30.0
+        self.max_frames = max_frames
+        self.problems: list[str] = []
+        if path is not None:
+            self._check_streams(path)
+
+    def _check_streams(self, path: Path) -> None:
+        from negobs.camera.frames import open_recording
+
+        with open_recording(self.rs, path) as (_, device):
+            kinds = {str(s.stream_type()).rsplit(".", 1)[-1]
+                     for sensor in device.query_sensors() for s in sensor.get_stream_profiles()}
+        fatal = []
+        if "depth" not in kinds:
+            fatal.append("no depth stream (a recording without depth)")
+        if "color" not in kinds:
+            fatal.append("no colour stream")
+        if not ({"accel", "gyro", "motion"} & kinds) and self.fixed_imu is None:
+            fatal.append("no IMU (accel) stream: give --pitch DEG for a fixed camera mount")
+        if fatal:
+            raise InputError("cannot ride this recording: " + "; ".join(fatal), path=path)
+
+    def _pipeline(self):
+        rs = self.rs
+        if self.path is not None:
+            from negobs.camera.frames import open_recording
+
+            return open_recording(rs, self.path)
+        import contextlib
+
+        @contextlib.contextmanager
+        def live():
+            pipeline, config = rs.pipeline(), rs.config()
+            config.enable_stream(rs.stream.color, 640, 480, rs.format.rgb8, 30)
+            config.enable_stream(rs.stream.depth, 848, 480, rs.format.z16, 30)
+            config.enable_stream(rs.stream.accel)
+            try:
+                profile = pipeline.start(config)
+            except RuntimeError as exc:
+                raise InputError(f"cannot start the RealSense camera: {exc}") from None
+            try:
+                yield pipeline, profile.get_device()
+            finally:
+                pipeline.stop()
+
+        return live()
+
+    def frames(self) -> Iterator[Frame]:
+        from negobs.camera.frames import recording_intrinsics
+
+        rs = self.rs
+        with self._pipeline() as (pipeline, device):
+            scale = device.first_depth_sensor().get_depth_scale()
+            align = rs.align(rs.stream.color)
+            accel = None
+            t0 = last_n = last_t = None
+            count = 0
+            while self.max_frames is None or count < self.max_frames:
+                ok, frames = pipeline.try_wait_for_frames(1000 if self.path else 5000)
+                if not ok:
+                    if self.live:
+                        msg = "no frame from the camera for 5 s"
+                        self.problems.append(msg)
+                        yield Frame(-1, last_t or 0.0, problems=[msg], dropped=True)
+                        continue
+                    break
+                motion = frames.first_or_default(rs.stream.accel)
+                if motion:
+                    d = motion.as_motion_frame().get_motion_data()
+                    accel = (d.x, d.y, d.z)
+                depth_f = frames.get_depth_frame()
+                if not depth_f:
+                    continue
+                n = int(depth_f.get_frame_number())
+                t_ms = float(depth_f.get_timestamp())
+                t0 = t_ms if t0 is None else t0
+                t = (t_ms - t0) / 1000.0
+                frame = Frame(n, t)
+                if last_n is not None and n > last_n + 1:
+                    for k in range(last_n + 1, n):
+                        msg = f"frame {k} dropped (frame numbers jump from {last_n} to {n})"
+                        self.problems.append(msg)
+                        yield Frame(k, t, problems=[msg], dropped=True)
+                if last_n is not None and n <= last_n:
+                    frame.problems.append(f"frame {n} out of order (after frame {last_n})")
+                elif last_t is not None and t <= last_t:
+                    frame.problems.append(f"frame {n}: time {t:.3f} s does not advance")
+                else:
+                    last_n, last_t = n, t
+                frame.depth_intr = recording_intrinsics(depth_f, scale)
+                frame.depth = np.asanyarray(depth_f.get_data()).astype(np.float64) * scale
+                aligned = align.process(frames)
+                color_f, adepth = aligned.get_color_frame(), aligned.get_depth_frame()
+                if not color_f:
+                    frame.problems.append(f"frame {n}: no colour frame")
+                else:
+                    fmt = str(color_f.profile.format()).rsplit(".", 1)[-1]
+                    if fmt not in ("rgb8", "bgr8"):
+                        frame.problems.append(f"colour format {fmt} is not supported")
+                    else:
+                        rgb = np.asanyarray(color_f.get_data())
+                        frame.color = np.ascontiguousarray(rgb[..., ::-1] if fmt == "bgr8"
+                                                           else rgb)
+                        frame.color_intr = recording_intrinsics(color_f, scale)
+                        frame.aligned = (np.asanyarray(adepth.get_data()).astype(np.float64)
+                                         * scale if adepth else None)
+                try:
+                    frame.imu = imu_from_accel(accel) if accel is not None else self.fixed_imu
+                except InputError as exc:
+                    frame.problems.append(f"frame {n}: bad IMU reading: {exc}")
+                if frame.imu is None and not frame.problems:
+                    frame.problems.append(f"frame {n}: no IMU reading yet")
+                if frame.problems:
+                    frame.color = frame.depth = frame.aligned = None
+                self.problems.extend(frame.problems)
+                count += 1
+                yield frame
+
+
+def open_source(source: str, *, pitch: float | None = None, roll: float = 0.0,
+                max_frames: int | None = None):
+    """``camera`` (live RealSense), a ``.bag``/``.db3`` recording, or a frame folder."""
+    if source == "camera":
+        return RealSenseSource(None, pitch=pitch, roll=roll, max_frames=max_frames)
+    path = Path(source)
+    if path.suffix.lower() in (".bag", ".db3"):
+        if not path.is_file():
+            raise InputError("no such recording", path=path)
+        return RealSenseSource(path, pitch=pitch, roll=roll, max_frames=max_frames)
+    if not path.is_dir():
+        raise InputError("not a frame folder, a .bag recording or 'camera'", path=path)
+    return FolderSource(path, pitch=pitch, roll=roll)

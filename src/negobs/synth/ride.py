@@ -1,0 +1,239 @@
+"""A synthetic ride with exact truth: `negobs synth ride`.
+
+A wheelchair-mounted RGB-D camera drives straight ahead at ``speed_mps`` through segments:
+flat ground (nothing to warn about), then the approach to each obstacle (potholes in the
+path, a ramp too steep to climb, a curb), from ``approach_m[0]`` to ``approach_m[1]``
+before it. Each segment is its own world (level frame of :mod:`negobs.geometry.imu`,
+polygons ray-cast by :func:`negobs.synth.depth_scenes.raycast_depth`), so the chair never
+drives over an obstacle; time and distance run on across segments.
+
+Depth (848x480, D435i-like noise) and colour (640x480, a road texture sampled where each
+ray hits) share one optical centre; the folder is written in the layout `negobs ride` reads
+(docs/ride.md), with ``truth.json``: per frame, the forward distance from the camera's foot
+to the segment's obstacle.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from negobs.camera.intrinsics import (
+    Intrinsics,
+    d435i_color_intrinsics,
+    d435i_depth_intrinsics,
+)
+from negobs.errors import InputError
+from negobs.geometry.cloud import cached_rays
+from negobs.geometry.imu import ImuReading, camera_to_level
+from negobs.synth.depth_noise import apply_d435i_noise
+from negobs.synth.depth_scenes import _quad, edge_polygons, ramp_polygons, raycast_depth
+
+SEGMENTS = ("flat", "pothole", "ramp", "curb", "pothole")
+
+
+@dataclass(frozen=True)
+class RideConfig:
+    """``ride.synth`` in params.yaml."""
+
+    seed: int = 0
+    speed_mps: float = 1.0
+    fps: float = 15.0
+    height_m: float = 0.53
+    tilt_deg: float = 30.0
+    approach_m: tuple[float, float] = (4.0, 0.5)  # obstacle distance at start / end
+    flat_m: float = 4.0
+    segments: tuple[str, ...] = SEGMENTS
+    shake_deg: float = 0.5  # camera pitch/roll shake (1 sigma)
+    imu_noise_deg: float = 0.1
+    noise: bool = True
+    color_size: tuple[int, int] = (640, 480)
+    depth_size: tuple[int, int] = (848, 480)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any] | None, seed: int = 0) -> RideConfig:
+        data = dict(data or {})
+        kw: dict[str, Any] = {"seed": int(data.pop("seed", seed))}
+        try:
+            for key in ("speed_mps", "fps", "height_m", "tilt_deg", "flat_m", "shake_deg",
+                        "imu_noise_deg"):
+                if key in data:
+                    kw[key] = float(data.pop(key))
+            if "noise" in data:
+                kw["noise"] = bool(data.pop("noise"))
+            if "approach_m" in data:
+                far, near = data.pop("approach_m")
+                kw["approach_m"] = (float(far), float(near))
+            for key in ("color_size", "depth_size"):
+                if key in data:
+                    w, h = data.pop(key)
+                    kw[key] = (int(w), int(h))
+            if "segments" in data:
+                kw["segments"] = tuple(str(s) for s in data.pop("segments"))
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"bad value: {exc}", field="ride.synth") from None
+        if data:
+            raise InputError(f"unknown keys {sorted(data)}", field="ride.synth")
+        cfg = cls(**kw)
+        bad = [s for s in cfg.segments if s not in ("flat", "pothole", "ramp", "curb")]
+        if bad:
+            raise InputError(f"unknown segment kinds {bad} (flat, pothole, ramp, curb)",
+                             field="ride.synth.segments")
+        if cfg.speed_mps <= 0 or cfg.fps <= 0 or not cfg.approach_m[0] > cfg.approach_m[1] > 0:
+            raise InputError("need speed_mps > 0, fps > 0, approach_m far > near > 0",
+                             field="ride.synth")
+        return cfg
+
+
+def pothole_polygons(near_m: float, *, height_m: float, length_m: float, width_m: float,
+                     depth_m: float, x0: float) -> list[np.ndarray]:
+    """Flat ground with a rectangular pit ``near_m`` ahead (level frame, camera at 0)."""
+    g, b = -height_m, -height_m - depth_m
+    y0, y1 = near_m, near_m + length_m
+    xl, xr = x0 - width_m / 2, x0 + width_m / 2
+    far = 14.0
+    return [
+        _quad(-2.0, g, y0, g, -8.0, 8.0),  # ground before the pit
+        _quad(y1, g, far, g, -8.0, 8.0),  # ... beyond it
+        _quad(y0, g, y1, g, -8.0, xl),  # ... beside it
+        _quad(y0, g, y1, g, xr, 8.0),
+        _quad(y0, b, y1, b, xl, xr),  # the pit's floor
+        _quad(y0, g, y0, b, xl, xr),  # near wall
+        _quad(y1, g, y1, b, xl, xr),  # far wall (the one the camera sees)
+        np.array([[xl, y0, g], [xl, y1, g], [xl, y1, b], [xl, y0, b]]),
+        np.array([[xr, y0, g], [xr, y1, g], [xr, y1, b], [xr, y0, b]]),
+    ]
+
+
+def _world(kind: str, distance: float, cfg: RideConfig, spec: dict[str, Any]
+           ) -> list[np.ndarray]:
+    h = cfg.height_m
+    if kind == "flat":
+        return [_quad(-2.0, -h, 14.0, -h, -8.0, 8.0)]
+    if kind == "pothole":
+        return pothole_polygons(distance, height_m=h, length_m=spec["length_m"],
+                                width_m=spec["width_m"], depth_m=spec["depth_m"], x0=spec["x0"])
+    if kind == "ramp":
+        return ramp_polygons(spec["angle_deg"], spec["width_m"], distance, up=True, height_m=h,
+                             length_m=3.0)
+    return edge_polygons(distance, height_m=h, kind="curb", drop_m=spec["drop_m"])
+
+
+def _spec(kind: str, rng: np.random.Generator) -> dict[str, Any]:
+    if kind == "pothole":
+        return {"length_m": round(float(rng.uniform(0.3, 0.5)), 3),
+                "width_m": round(float(rng.uniform(0.35, 0.6)), 3),
+                "depth_m": round(float(rng.uniform(0.05, 0.10)), 3),
+                "x0": round(float(rng.uniform(-0.15, 0.15)), 3)}
+    if kind == "ramp":  # steeper than the 1:12 limit: not traversable
+        return {"angle_deg": round(float(rng.uniform(8.0, 10.0)), 2), "width_m": 1.4}
+    if kind == "curb":
+        return {"drop_m": round(float(rng.uniform(0.10, 0.16)), 3)}
+    return {}
+
+
+def _hits(intr: Intrinsics, imu: ImuReading, depth: np.ndarray) -> np.ndarray:
+    """Level-frame hit points ``[H, W, 3]`` of an exact depth frame (camera Z)."""
+    rays = cached_rays(intr) @ camera_to_level(imu).T
+    return rays * depth[..., None]
+
+
+def render_color(texture: np.ndarray, tex_res: float, odo_m: float, intr: Intrinsics,
+                 imu: ImuReading, depth: np.ndarray, height_m: float) -> np.ndarray:
+    """RGB: the top-down texture where each ray hits, darker below the ground, sky above."""
+    import cv2
+
+    p = _hits(intr, imu, depth)
+    cols = ((p[..., 0] + 2.5) / tex_res).astype(np.float32)
+    rows = ((p[..., 1] + odo_m + 2.0) / tex_res).astype(np.float32)
+    img = cv2.remap(texture, cols, rows, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+    below = np.clip(-(p[..., 2] + height_m) / 0.15, -1.0, 1.0)
+    img = np.clip(img.astype(np.float32) * (1.0 - 0.45 * below)[..., None], 0, 255)
+    img[depth <= 0] = (175, 188, 205)
+    return img.astype(np.uint8)
+
+
+def ride_frames(cfg: RideConfig):
+    """Yield ``(frame record, colour RGB, noisy depth m)`` along the whole ride."""
+    from negobs.synth.render import road_texture
+
+    rng = np.random.default_rng([cfg.seed, 14])
+    cintr, dintr = d435i_color_intrinsics(*cfg.color_size), d435i_depth_intrinsics(*cfg.depth_size)
+    step = cfg.speed_mps / cfg.fps
+    far, near = cfg.approach_m
+    lengths = [cfg.flat_m if k == "flat" else far - near for k in cfg.segments]
+    tex_res = 0.01
+    texture = road_texture(rng, int(5.0 / tex_res), int((sum(lengths) + 20.0) / tex_res),
+                           "asphalt", tex_res)
+    frame, odo = 0, 0.0
+    counts: dict[str, int] = {}
+    for kind, length in zip(cfg.segments, lengths, strict=True):
+        counts[kind] = counts.get(kind, 0) + 1
+        ob_id = None if kind == "flat" else f"{kind}_{counts[kind]}"
+        spec = _spec(kind, rng)
+        n = int(math.floor(length / step)) + 1
+        for k in range(n):
+            travelled = k * step
+            distance = None if kind == "flat" else far - travelled
+            pitch = cfg.tilt_deg + float(rng.normal(0, cfg.shake_deg))
+            roll = float(rng.normal(0, cfg.shake_deg))
+            true_imu = ImuReading(pitch, roll)
+            polys = _world(kind, distance if distance is not None else 0.0, cfg, spec)
+            d_exact = raycast_depth(dintr, true_imu, polys)
+            c_exact = raycast_depth(cintr, true_imu, polys)
+            color = render_color(texture, tex_res, odo + travelled, cintr, true_imu, c_exact,
+                                 cfg.height_m)
+            depth = (apply_d435i_noise(d_exact, rng, focal_px=dintr.fx) if cfg.noise
+                     else np.round(d_exact / 0.001) * 0.001)
+            record = {
+                "frame": frame, "t": round(frame / cfg.fps, 4),
+                "odometer_m": round(odo + travelled, 4), "segment": kind,
+                "obstacle": ob_id,
+                "obstacle_distance_m": None if distance is None else round(distance, 4),
+                "pitch_deg": round(pitch + float(rng.normal(0, cfg.imu_noise_deg)), 4),
+                "roll_deg": round(roll + float(rng.normal(0, cfg.imu_noise_deg)), 4),
+            }
+            yield record, spec, color, depth
+            frame += 1
+        odo += n * step
+
+
+def write_ride(out: Path, cfg: RideConfig) -> dict[str, Any]:
+    """Write the ride folder atomically (replacing ``out``); return its truth."""
+    import csv
+    import io
+
+    import cv2
+
+    from negobs.io import atomic_dir, atomic_write_json, atomic_write_text
+
+    cintr, dintr = d435i_color_intrinsics(*cfg.color_size), d435i_depth_intrinsics(*cfg.depth_size)
+    frames, obstacles = [], {}
+    with atomic_dir(out) as tmp:
+        (tmp / "color").mkdir()
+        (tmp / "depth").mkdir()
+        table = io.StringIO()
+        writer = csv.writer(table, lineterminator="\n")
+        writer.writerow(["frame", "t", "pitch_deg", "roll_deg"])
+        for rec, spec, color, depth in ride_frames(cfg):
+            stem = f"{rec['frame']:06d}"
+            cv2.imwrite(str(tmp / "color" / f"{stem}.png"), color[..., ::-1])
+            units = np.clip(np.round(depth / 0.001), 0, 65535).astype(np.uint16)
+            cv2.imwrite(str(tmp / "depth" / f"{stem}.png"), units)
+            writer.writerow([rec["frame"], rec["t"], rec["pitch_deg"], rec["roll_deg"]])
+            frames.append(rec)
+            if rec["obstacle"] and rec["obstacle"] not in obstacles:
+                obstacles[rec["obstacle"]] = {"id": rec["obstacle"], "kind": rec["segment"],
+                                              **spec}
+        atomic_write_text(tmp / "frames.csv", table.getvalue())
+        atomic_write_json(tmp / "intrinsics.json", cintr.to_dict())
+        atomic_write_json(tmp / "depth_intrinsics.json", dintr.to_dict())
+        truth = {"config": {**cfg.__dict__, "segments": list(cfg.segments)},
+                 "distance_m": round(frames[-1]["odometer_m"], 4) if frames else 0.0,
+                 "obstacles": list(obstacles.values()), "frames": frames}
+        atomic_write_json(tmp / "truth.json", truth)
+    return truth
