@@ -311,7 +311,7 @@ ride:
   detector_threads: 0       # onnxruntime intra-op threads (0 = all cores)
   synth:                    # negobs synth ride
     speed_mps: 1.0
-    fps: 15.0
+    fps: 10.0                # frames per second of the recording (10 cm per frame)
     height_m: 0.53
     tilt_deg: 30.0
     approach_m: [4.0, 0.5]  # each obstacle from 4 m to 0.5 m ahead

@@ -1,15 +1,48 @@
-"""The hazard-map channel of the ride (negobs.hazards, issue 10), when it is installed."""
+"""The hazard-map channel of the ride: :mod:`negobs.hazards` (issue 10) on the native depth.
+
+Every hazard reaching into the chair's corridor is an obstacle at the forward distance of
+its near edge (``along_path_m``); with none, the ground in view bounds the path
+(``decide_path``'s GO distance); a map that cannot be built is an unknown.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 
 def hazard_stage(params_file: Path) -> tuple[Any, str | None]:
     """``(stage, None)`` or ``(None, why it is not available)``."""
     try:
-        import negobs.hazards  # noqa: F401
-    except ImportError:
-        return None, "negobs.hazards (the depth hazard map, issue 10) is not in this install"
-    return None, "negobs.hazards found but not wired yet"
+        from negobs.hazards import build_hazard_map, corridor_hazards, decide_path, hazard_params
+    except ImportError as exc:
+        return None, f"negobs.hazards (the depth hazard map, issue 10) cannot be imported: {exc}"
+    params = hazard_params(params_file)
+
+    def stage(frame) -> tuple[dict[str, Any], dict[str, Any]]:
+        hmap = build_hazard_map(frame.depth, frame.depth_intr, frame.imu, params)
+        path = decide_path(hmap, params)
+        found: dict[str, Any] = {"verdict": path.verdict, "action": path.action,
+                                 "reason": path.reason, "obstacles": [], "limits": [],
+                                 "unknowns": []}
+        if not hmap.ok:
+            found["unknowns"].append(hmap.reason)
+            return found, {}
+        for h in corridor_hazards(hmap):
+            kind = "unknown region (no depth)" if h.kind == "unknown" else h.kind
+            found["obstacles"].append({"kind": kind, "channel": "hazards",
+                                       "distance_m": round(max(h.along_path_m, 0.0), 3),
+                                       "depth_m": h.depth_m, "depth_box": h.box})
+        if path.bound == "view_end":
+            if path.distance_m is not None:
+                found["limits"].append({"distance_m": round(path.distance_m, 3),
+                                        "why": "ground in view up to here"})
+            else:
+                found["unknowns"].append(path.reason)
+        mask = hmap.mask()
+        v, u = np.nonzero(mask)
+        return found, {"pixels": np.stack([u, v], 1) if len(u) else None}
+
+    return stage, None

@@ -89,7 +89,8 @@ def process_frame(frame: Frame, stages: Stages, st: LoopState, budget_on: bool,
     else:
         if stages.detector is not None:
             t0 = time.perf_counter()
-            dets = stages.detector.detect(frame.color, conf_threshold=stages.localize.conf_threshold)
+            dets = stages.detector.detect(frame.color,
+                                          conf_threshold=stages.localize.conf_threshold)
             lat["detect"] = _ms(t0)
             t0 = time.perf_counter()
             loc = localize_frame(frame.aligned, frame.color_intr, dets, stages.localize)
@@ -218,6 +219,8 @@ def run_ride(source: Any, stages: Stages, out: Path, *, video: bool = True,
     """Run the loop over ``source``; write ``out``/timeline.jsonl, ride.mp4, summary.json/md."""
     import contextlib
 
+    import cv2
+
     from negobs.io import atomic_path, atomic_write_json, atomic_write_text
     from negobs.ride.annotate import annotate_frame
 
@@ -247,10 +250,11 @@ def run_ride(source: Any, stages: Stages, out: Path, *, video: bool = True,
             if video:
                 img = annotate_frame(frame, row, heavy)
                 if writer is None:
+                    size = img.shape[1], img.shape[0]
                     writer = _open_writer(vid_tmp, getattr(source, "fps", 15.0), img)
                     stack.callback(writer.release)
-                if img.shape[:2] != writer_size(writer, img):
-                    img = _fit(img, writer)
+                if (img.shape[1], img.shape[0]) != size:
+                    img = cv2.resize(img, size, interpolation=cv2.INTER_AREA)
                 writer.write(img)
             show.update(row)
         wall = time.perf_counter() - start
@@ -264,24 +268,11 @@ def run_ride(source: Any, stages: Stages, out: Path, *, video: bool = True,
     return summary
 
 
-def writer_size(writer: Any, img: np.ndarray) -> tuple[int, int]:
-    return writer.negobs_size[1], writer.negobs_size[0]
-
-
-def _fit(img: np.ndarray, writer: Any) -> np.ndarray:
-    import cv2
-
-    w, h = writer.negobs_size
-    return cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA)
-
-
 def _open_writer(path: Path, fps: float, img: np.ndarray):
     from negobs.runtime.media import open_video_writer
 
     h, w = img.shape[:2]
-    writer = open_video_writer(path, fps, (w, h))
-    writer.negobs_size = (w, h)
-    return writer
+    return open_video_writer(path, fps, (w, h))
 
 
 class _Progress:

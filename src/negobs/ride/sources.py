@@ -12,7 +12,6 @@ The folder layout is documented in ``docs/ride.md``.
 from __future__ import annotations
 
 import csv
-import functools
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -21,7 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from negobs.camera.intrinsics import Intrinsics, load_intrinsics, pixel_rays, project_points
+from negobs.camera.align import align_to_color
+from negobs.camera.intrinsics import Intrinsics, load_intrinsics
 from negobs.errors import InputError, UsageError
 from negobs.geometry.imu import ImuReading, imu_from_accel
 
@@ -43,24 +43,6 @@ class Frame:
     imu: ImuReading | None = None
     problems: list[str] = field(default_factory=list)
     dropped: bool = False  # the source lost this frame: nothing was seen
-
-
-@functools.lru_cache(maxsize=4)
-def _align_map(depth_intr: Intrinsics, color_intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
-    rays = pixel_rays(color_intr).reshape(-1, 3)
-    uv = project_points(depth_intr, rays).reshape(color_intr.height, color_intr.width, 2)
-    return np.rint(uv[..., 0]).astype(np.float32), np.rint(uv[..., 1]).astype(np.float32)
-
-
-def align_to_color(depth: np.ndarray, depth_intr: Intrinsics, color_intr: Intrinsics
-                   ) -> np.ndarray:
-    """Depth resampled onto the colour pixels, for a depth and a colour camera that share
-    their optical centre and axes (nearest depth pixel; outside the depth view = 0)."""
-    import cv2
-
-    mu, mv = _align_map(depth_intr, color_intr)
-    return cv2.remap(depth.astype(np.float32), mu, mv, cv2.INTER_NEAREST,
-                     borderMode=cv2.BORDER_CONSTANT, borderValue=0.0).astype(np.float64)
 
 
 def _fixed_imu(pitch: float | None, roll: float) -> ImuReading | None:
@@ -180,7 +162,7 @@ class FolderSource:
         from negobs.camera.frames import load_color, load_depth
 
         prev: int | None = None
-        for line, n, t, imu, problems in self.rows:
+        for _line, n, t, imu, problems in self.rows:
             if prev is not None and n > prev + 1:
                 for k in range(prev + 1, n):
                     msg = f"frame {k} dropped (frames.csv jumps from {prev} to {n})"

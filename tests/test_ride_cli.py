@@ -1,0 +1,193 @@
+"""`negobs ride` end to end on a small synthetic ride folder, a .bag, and bad input."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from negobs.cli import main
+from negobs.synth.ride import RideConfig, write_ride
+
+SMALL = RideConfig(speed_mps=2.0, fps=10.0, flat_m=1.0, approach_m=(2.6, 0.6),
+                   segments=("flat", "curb"), color_size=(320, 240), depth_size=(424, 240))
+
+
+@pytest.fixture(scope="module")
+def ride_folder(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("ride") / "ride"
+    write_ride(out, SMALL)
+    return out
+
+
+def _timeline(out: Path) -> list[dict]:
+    return [json.loads(line) for line in (out / "timeline.jsonl").read_text().splitlines()]
+
+
+def test_ride_a_folder_and_evaluate_it(ride_folder: Path, tmp_path: Path) -> None:
+    import cv2
+
+    out = tmp_path / "run"
+    assert main(["ride", str(ride_folder), "--out", str(out), "--quiet"]) == 0
+    truth = json.loads((ride_folder / "truth.json").read_text())
+    rows = _timeline(out)
+    assert [r["frame"] for r in rows] == [f["frame"] for f in truth["frames"]]
+    for r in rows:
+        assert r["decision"] in ("GO", "WARN", "STOP", "cannot_assess")
+        assert {"incline", "edge", "hazards", "detector"} <= set(r["channels"])
+        assert r["latency_ms"]["total"] > 0 and "edge" in r["latency_ms"]
+    # the curb: STOP when it is within 1 m, warned before
+    near = [r for r, f in zip(rows, truth["frames"], strict=True)
+            if f["obstacle_distance_m"] is not None and f["obstacle_distance_m"] <= 0.8]
+    assert near and all(r["decision"] in ("WARN", "STOP") for r in near)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"] == len(rows) and summary["stages"]["edge"]["fps"] > 0
+    assert "| edge |" in (out / "summary.md").read_text()
+    video = cv2.VideoCapture(str(out / "ride.mp4"))
+    n = 0
+    while video.read()[0]:
+        n += 1
+    assert n == len(rows)
+    ev = tmp_path / "eval"
+    assert main(["ride", "evaluate", str(ride_folder), "--ride", str(out), "--out", str(ev)]) == 0
+    metrics = json.loads((ev / "metrics.json").read_text())
+    assert metrics["late_warnings"] == 0
+    assert metrics["obstacles"][0]["first_warning_m"] >= 1.0
+    assert (ev / "timeline.png").stat().st_size > 0
+
+
+def _copy(src: Path, dst: Path) -> Path:
+    shutil.copytree(src, dst)
+    return dst
+
+
+def _rewrite_frames(folder: Path, edit) -> None:
+    path = folder / "frames.csv"
+    rows = list(csv.reader(path.open()))
+    rows = edit(rows)
+    with path.open("w", newline="") as fh:
+        csv.writer(fh).writerows(rows)
+
+
+def test_bad_frames_are_cannot_assess_and_all_listed(ride_folder: Path, tmp_path: Path,
+                                                     capsys) -> None:
+    import cv2
+
+    bad = _copy(ride_folder, tmp_path / "bad")
+    # frame 3 dropped, frames 6 and 5 swapped, frame 8's depth the wrong size
+    _rewrite_frames(bad, lambda r: [r[0], *r[1:4], *r[5:6], r[7], r[6], *r[8:]])
+    cv2.imwrite(str(bad / "depth" / "000008.png"), np.zeros((10, 10), np.uint16) + 1000)
+    out = tmp_path / "run"
+    assert main(["ride", str(bad), "--out", str(out), "--quiet", "--no-video"]) == 3
+    err = capsys.readouterr().err
+    assert "frame 3 dropped" in err and "out of order" in err and "000008.png" in err
+    rows = {r["frame"]: r for r in _timeline(out)}
+    for n in (3, 5, 8):
+        assert rows[n]["decision"] != "GO" and rows[n]["raw_decision"] == "cannot_assess"
+        assert rows[n]["problems"]
+    assert json.loads((out / "summary.json").read_text())["frames_with_problems"] >= 3
+
+
+def test_folder_without_depth_or_imu_is_refused(ride_folder: Path, tmp_path: Path,
+                                                capsys) -> None:
+    nodepth = _copy(ride_folder, tmp_path / "nodepth")
+    shutil.rmtree(nodepth / "depth")
+    (nodepth / "intrinsics.json").write_text("{not json")
+    assert main(["ride", str(nodepth), "--out", str(tmp_path / "o")]) == 3
+    err = capsys.readouterr().err
+    assert "recording without depth" in err and "intrinsics.json" in err  # both listed
+    noimu = _copy(ride_folder, tmp_path / "noimu")
+    _rewrite_frames(noimu, lambda r: [row[:2] for row in r])
+    assert main(["ride", str(noimu), "--out", str(tmp_path / "o")]) == 3
+    assert "--pitch" in capsys.readouterr().err
+    assert main(["ride", str(noimu), "--out", str(tmp_path / "o2"), "--pitch", "30",
+                 "--quiet", "--no-video", "--max-frames", "2"]) == 0
+    assert len(_timeline(tmp_path / "o2")) == 2
+
+
+def test_a_model_that_does_not_fit_is_refused(ride_folder: Path, tmp_path: Path,
+                                              capsys) -> None:
+    broken = tmp_path / "m.onnx"
+    broken.write_bytes(b"not a model")
+    assert main(["ride", str(ride_folder), "--model", str(broken), "--out",
+                 str(tmp_path / "o")]) == 4
+    assert "m.onnx" in capsys.readouterr().err
+
+
+def _record_bag(path: Path, color: np.ndarray, depth_mm: np.ndarray, intr, frames: int) -> Path:
+    """A RealSense recording of the given frames, made with pyrealsense2's software device."""
+    rs = pytest.importorskip("pyrealsense2")
+    h, w = depth_mm.shape
+    dev = rs.software_device()
+    sensors, profiles = [], []
+    for i, (name, kind, fmt, bpp) in enumerate(
+            [("Depth", rs.stream.depth, rs.format.z16, 2),
+             ("Color", rs.stream.color, rs.format.rgb8, 3)]):
+        sensor = dev.add_sensor(name)
+        vs = rs.video_stream()
+        vs.type, vs.index, vs.uid, vs.width, vs.height = kind, 0, i, w, h
+        vs.fps, vs.bpp, vs.fmt = 30, bpp, fmt
+        ri = rs.intrinsics()
+        ri.width, ri.height, ri.fx, ri.fy, ri.ppx, ri.ppy = w, h, intr.fx, intr.fy, intr.ppx, \
+            intr.ppy
+        ri.model, ri.coeffs = rs.distortion.none, [0.0] * 5
+        vs.intrinsics = ri
+        profiles.append(sensor.add_video_stream(vs))
+        sensors.append(sensor)
+    sensors[0].add_read_only_option(rs.option.depth_units, 0.001)
+    ext = rs.extrinsics()
+    ext.rotation, ext.translation = [1, 0, 0, 0, 1, 0, 0, 0, 1], [0, 0, 0]
+    profiles[0].register_extrinsics_to(profiles[1], ext)
+    dev.create_matcher(rs.matchers.default)
+    recorder = rs.recorder(str(path), dev)
+    sync = rs.syncer()
+    for sensor, profile in zip(sensors, profiles, strict=True):
+        sensor.open(profile)
+        sensor.start(sync)
+    for k in range(frames):
+        for sensor, profile, px, bpp in zip(sensors, profiles, (depth_mm, color), (2, 3),
+                                            strict=True):
+            f = rs.software_video_frame()
+            f.pixels, f.bpp, f.stride, f.timestamp = np.ascontiguousarray(px), bpp, w * bpp, \
+                k * 100.0
+            f.domain, f.frame_number = rs.timestamp_domain.hardware_clock, k
+            f.profile = profile.as_video_stream_profile()
+            if bpp == 2:
+                f.depth_units = 0.001
+            sensor.on_video_frame(f)
+    for sensor in sensors:
+        sensor.stop()
+        sensor.close()
+    del recorder
+    return path
+
+
+def test_ride_a_realsense_recording(tmp_path: Path, capsys) -> None:
+    pytest.importorskip("pyrealsense2")
+    from negobs.camera.intrinsics import Intrinsics
+    from negobs.geometry.imu import ImuReading
+    from negobs.synth.ride import _world, raycast
+
+    intr = Intrinsics(424, 240, 212.0, 212.0, 212.0, 120.0)
+    depth = raycast(intr, ImuReading(30.0), _world("flat", 0.0, SMALL, {}))
+    depth_mm = np.round(depth * 1000).astype(np.uint16)
+    color = np.full((240, 424, 3), 110, np.uint8)
+    try:
+        bag = _record_bag(tmp_path / "rec.db3", color, depth_mm, intr, 4)
+    except RuntimeError as exc:  # older librealsense records ROS1 .bag files
+        if "extension" not in str(exc):
+            raise
+        bag = _record_bag(tmp_path / "rec.bag", color, depth_mm, intr, 4)
+    # no IMU stream in this recording: refused unless the mount's pitch is given
+    assert main(["ride", str(bag), "--out", str(tmp_path / "o")]) == 3
+    assert "no IMU" in capsys.readouterr().err
+    out = tmp_path / "run"
+    assert main(["ride", str(bag), "--out", str(out), "--pitch", "30", "--quiet"]) == 0
+    rows = _timeline(out)
+    assert len(rows) >= 3
+    # flat ground in view: GO, bounded by the ground seen
+    assert rows[-1]["decision"] == "GO" and rows[-1]["allowed_m"] > 0.5

@@ -1,0 +1,75 @@
+"""Decisions and hysteresis of `negobs ride` (negobs.ride.decide)."""
+
+from __future__ import annotations
+
+import pytest
+
+from negobs.errors import InputError
+from negobs.ride.decide import CANNOT, GO, STOP, WARN, Hysteresis, RideParams, raw_decision
+
+P = RideParams()
+
+
+def _chan(distance=None, limit=None, unknown=None):
+    c = {"obstacles": [], "limits": [], "unknowns": []}
+    if distance is not None:
+        c["obstacles"].append({"kind": "pothole", "channel": "t", "distance_m": distance})
+    if limit is not None:
+        c["limits"].append({"distance_m": limit, "why": "ground seen"})
+    if unknown:
+        c["unknowns"].append(unknown)
+    return {"t": c}
+
+
+def test_raw_decision_levels() -> None:
+    assert raw_decision(_chan(0.9), P)["decision"] == STOP
+    assert raw_decision(_chan(1.5), P)["decision"] == WARN
+    go = raw_decision(_chan(3.0, limit=2.5), P)
+    assert go["decision"] == GO and go["allowed_m"] == pytest.approx(2.0)  # 3.0 - 1 m
+    assert raw_decision(_chan(limit=1.2), P)["allowed_m"] == pytest.approx(1.2)
+    # unknown is never GO; and a channel that says nothing is not a GO either
+    assert raw_decision(_chan(limit=3.0, unknown="no ground"), P)["decision"] == CANNOT
+    assert raw_decision({}, P)["decision"] == CANNOT
+    # a near obstacle still warns when another channel cannot assess
+    r = raw_decision(_chan(1.5, unknown="no ground"), P)
+    assert r["decision"] == WARN and "no ground" in r["reason"]
+
+
+def _run(seq: list[str], p: RideParams = P) -> list[str]:
+    h = Hysteresis(p)
+    make = {GO: _chan(limit=3.0), WARN: _chan(1.5), STOP: _chan(0.5),
+            CANNOT: _chan(unknown="no depth")}
+    return [h.update(raw_decision(make[d], p))["decision"] for d in seq]
+
+
+def test_one_noisy_frame_neither_raises_nor_clears() -> None:
+    assert _run([GO, WARN, GO, GO]) == [GO, GO, GO, GO]
+    shown = _run([WARN, WARN, GO, WARN, WARN])
+    assert shown[1] == WARN and shown[2] == WARN  # one GO does not clear it
+    # clearing needs clear_n (3) GO of the last clear_m (4)
+    assert _run([WARN, WARN, GO, GO, GO]) == [GO, WARN, WARN, WARN, GO]
+
+
+def test_a_single_alarm_frame_bounds_the_go_distance() -> None:
+    h = Hysteresis(P)
+    h.update(raw_decision(_chan(limit=3.0), P))
+    shown = h.update(raw_decision(_chan(1.5), P))
+    assert shown["decision"] == GO and shown["allowed_m"] == pytest.approx(0.5)
+
+
+def test_cannot_assess_never_counts_as_go() -> None:
+    # WARN raised, then unknown frames: the warning is held, never cleared by them
+    assert _run([WARN, WARN, CANNOT, CANNOT, CANNOT, CANNOT]) == [GO, WARN] + [WARN] * 4
+    # after unknown frames a GO needs clear_n GO frames first
+    assert _run([CANNOT, GO, GO, GO]) == [CANNOT, CANNOT, CANNOT, GO]
+    assert _run([STOP, STOP, GO]) == [GO, STOP, STOP]
+
+
+def test_params_are_validated() -> None:
+    with pytest.raises(InputError, match="raise_n"):
+        RideParams.from_dict({"raise_n": 4, "raise_m": 3})
+    with pytest.raises(InputError, match="ride.bogus"):
+        RideParams.from_dict({"bogus": 1})
+    with pytest.raises(InputError, match="ride.warn_m"):
+        RideParams.from_dict({"warn_m": "far"})
+    assert RideParams.from_dict({"raise_n": 1, "raise_m": 1}).raise_n == 1
