@@ -295,3 +295,34 @@ stages:
           cache: false
       - eval/geometry/edge_error.png:
           cache: false
+  ride:
+    # the whole perception loop on a synthetic ride with exact truth (docs/ride.md)
+    cmd: negobs synth ride --out data/ride
+      && negobs ride data/ride --model export/tinyyolo.onnx --out eval/ride/run --quiet
+      && negobs ride evaluate data/ride --ride eval/ride/run --out eval/ride
+    deps:
+      - export/tinyyolo.onnx
+      - src/negobs/ride
+      - src/negobs/synth/ride.py
+      - src/negobs/synth/depth_scenes.py
+      - src/negobs/synth/depth_noise.py
+      - src/negobs/hazards
+      - src/negobs/geometry
+      - src/negobs/localize
+      - src/negobs/camera
+      - src/negobs/runtime
+    params:
+      - seed
+      - ride
+      - hazards
+      - geometry
+      - localize
+    outs:
+      - data/ride
+      - eval/ride/run
+    metrics:
+      - eval/ride/metrics.json:
+          cache: false
+    plots:
+      - eval/ride/timeline.png:
+          cache: false

@@ -309,6 +309,7 @@ ride:
   max_speed_mps: 1.7        # a reused finding is moved this much nearer per second of age
   max_age_frames: 1
   detector_threads: 0       # onnxruntime intra-op threads (0 = all cores)
+  stages: [detector, hazards, incline, edge]   # drop incline/edge for speed (docs/ride.md)
   synth:                    # negobs synth ride
     speed_mps: 1.0
     fps: 10.0                # frames per second of the recording (10 cm per frame)

@@ -9,7 +9,7 @@ cd "$(dirname "$0")/.."
 BIN=.venv/bin
 status=0
 for script in bench_ingest bench_labels bench_synth bench_runtime bench_localize \
-              bench_geometry bench_peer; do
+              bench_geometry bench_ride bench_peer; do
   echo
   echo "=== benchmarks/$script.py"
   if ! "$BIN/python" "benchmarks/$script.py"; then

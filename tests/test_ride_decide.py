@@ -73,3 +73,25 @@ def test_params_are_validated() -> None:
     with pytest.raises(InputError, match="ride.warn_m"):
         RideParams.from_dict({"warn_m": "far"})
     assert RideParams.from_dict({"raise_n": 1, "raise_m": 1}).raise_n == 1
+
+
+def test_the_ride_loop_is_deployable() -> None:
+    """negobs.ride imports neither torch nor negobs.training nor negobs.synth."""
+    import subprocess
+    import sys
+
+    code = ("import sys; import negobs.ride.cli, negobs.ride.loop, negobs.ride.sources, "
+            "negobs.ride.evaluate, negobs.ride.annotate, negobs.ride.hazards; "
+            "from negobs.ride.cli import load_stages; from pathlib import Path; "
+            "load_stages(Path('params.yaml'), None, 'default'); "
+            "bad = [m for m in sys.modules if m == 'torch' or m.startswith(('torch.', "
+            "'negobs.training', 'negobs.synth'))]; print(bad); sys.exit(1 if bad else 0)")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert run.returncode == 0, run.stdout + run.stderr
+
+
+def test_ride_stages_param() -> None:
+    assert RideParams.from_dict({"stages": ["detector", "hazards"]}).stages == (
+        "detector", "hazards")
+    with pytest.raises(InputError, match="ride.stages"):
+        RideParams.from_dict({"stages": ["radar"]})

@@ -46,6 +46,7 @@ class RideParams:
     max_speed_mps: float = 1.7  # a reused (skipped-stage) finding moves nearer this fast
     max_age_frames: int = 1  # a finding is reused at most this many frames
     detector_threads: int = 0  # onnxruntime intra-op threads (0 = all cores)
+    stages: tuple[str, ...] = ("detector", "hazards", "incline", "edge")  # what runs
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None) -> RideParams:
@@ -58,6 +59,12 @@ class RideParams:
             if key not in known:
                 raise InputError(f"unknown key (known: {', '.join(known)})", field=f"ride.{key}")
             want = type(getattr(cls(), key))
+            if want is tuple:
+                if not isinstance(value, list) or not set(value) <= set(cls().stages):
+                    raise InputError(f"must be a list of {', '.join(cls().stages)}, got "
+                                     f"{value!r}", field=f"ride.{key}")
+                kwargs[key] = tuple(value)
+                continue
             if want is str:
                 if not isinstance(value, str):
                     raise InputError(f"must be text, got {value!r}", field=f"ride.{key}")

@@ -87,7 +87,7 @@ def process_frame(frame: Frame, stages: Stages, st: LoopState, budget_on: bool,
     if frame.problems or frame.color is None:
         chans = ch.frame_problem_channels(frame.problems or ["no frame data"])
     else:
-        if stages.detector is not None:
+        if stages.detector is not None and "detector" in p.stages:
             t0 = time.perf_counter()
             dets = stages.detector.detect(frame.color,
                                           conf_threshold=stages.localize.conf_threshold)
@@ -97,16 +97,21 @@ def process_frame(frame: Frame, stages: Stages, st: LoopState, budget_on: bool,
             chans["detector"] = ch.pothole_channel(loc, frame.imu)
             lat["localize"] = _ms(t0)
         else:
-            chans["detector"] = {"obstacles": [], "unknowns": [], "off": "no --model given"}
-        if stages.hazards is not None:
+            chans["detector"] = {"obstacles": [], "unknowns": [],
+                                 "off": "no --model given" if stages.detector is None
+                                 else "not in ride.stages"}
+        if stages.hazards is not None and "hazards" in p.stages:
             t0 = time.perf_counter()
             chans["hazards"], heavy["hazards"] = stages.hazards(frame)
             lat["hazards"] = _ms(t0)
         else:
             chans["hazards"] = {"obstacles": [], "unknowns": [],
-                                "off": stages.hazards_missing or "not available"}
+                                "off": stages.hazards_missing or "not in ride.stages"}
         over = budget_on and st.ema_ms > 1000.0 / p.target_fps
         for name, run in (("incline", assess_incline), ("edge", assess_edge)):
+            if name not in p.stages:
+                chans[name] = {"obstacles": [], "unknowns": [], "off": "not in ride.stages"}
+                continue
             if over and frame.index % 2 != ALTERNATE[name]:
                 chans[name] = _reused(name, frame, st, p)
                 skipped.append(name)
@@ -187,7 +192,8 @@ def summarize(rows: list[dict[str, Any]], wall_s: float, source: str, problems: 
         "detector": "on" if stages.detector is not None else "off (no --model)",
         "hazards": "on" if stages.hazards is not None else
                    f"not available: {stages.hazards_missing}",
-        "params": stages.ride.__dict__,
+        "params": {k: list(v) if isinstance(v, tuple) else v
+                   for k, v in stages.ride.__dict__.items()},
         "problems": problems,
     }
 
