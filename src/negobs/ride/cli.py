@@ -113,9 +113,7 @@ def evaluate_cmd(
     plot_timeline(truth, ride, metrics, out / "timeline.png")
     for ob in metrics["obstacles"]:
         first = ob["first_warning_m"]
-        seen = ob["first_seen_m"]
-        typer.echo(f"  {ob['id']:<12} {ob['kind']:<8} first seen at "
-                   f"{'never' if seen is None else f'{seen:.2f} m'}, first warning at "
+        typer.echo(f"  {ob['id']:<12} {ob['kind']:<8} first warning at "
                    f"{'never' if first is None else f'{first:.2f} m'}"
                    f"{'  LATE' if ob['late'] else ''}")
     typer.echo(f"late warnings {metrics['late_warnings']} of {len(metrics['obstacles'])}; "

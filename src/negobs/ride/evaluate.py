@@ -60,19 +60,16 @@ def evaluate_ride(truth_dir: Path, ride: Path, p: RideParams) -> dict[str, Any]:
     per: list[dict[str, Any]] = []
     for ob in truth["obstacles"]:
         frames = [f for f in truth["frames"] if f["obstacle"] == ob["id"]]
-        first = seen = None
+        first = None
         unsafe_go = 0
         for f in frames:
             d, row = f["obstacle_distance_m"], rows[f["frame"]]
-            if seen is None and row.get("obstacle") is not None:
-                seen = d
             if first is None and row["decision"] in ALARMS and d <= window:
                 first = d
             if (row["decision"] == "GO" and row["allowed_m"] is not None
                     and row["allowed_m"] > d - p.stop_m + GO_TOLERANCE_M):
                 unsafe_go += 1
         per.append({"id": ob["id"], "kind": ob["kind"], "first_warning_m": first,
-                    "first_seen_m": seen,
                     "late": first is None or first < p.stop_m, "unsafe_go_frames": unsafe_go,
                     "closest_m": min(f["obstacle_distance_m"] for f in frames)})
     false_events, false_frames, prev_alarm = 0, 0, False
