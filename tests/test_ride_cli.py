@@ -191,3 +191,31 @@ def test_ride_a_realsense_recording(tmp_path: Path, capsys) -> None:
     assert len(rows) >= 3
     # flat ground in view: GO, bounded by the ground seen
     assert rows[-1]["decision"] == "GO" and rows[-1]["allowed_m"] > 0.5
+
+
+def test_budget_policy_alternates_incline_and_edge(ride_folder: Path, tmp_path: Path) -> None:
+    import yaml
+
+    params = yaml.safe_load(Path("params.yaml").read_text())
+    params["ride"]["target_fps"] = 10000.0  # no frame keeps up: the policy must kick in
+    pfile = tmp_path / "params.yaml"
+    pfile.write_text(yaml.safe_dump(params))
+    out = tmp_path / "run"
+    assert main(["ride", str(ride_folder), "--out", str(out), "--quiet", "--no-video",
+                 "--budget", "always", "--params", str(pfile), "--max-frames", "6"]) == 0
+    rows = _timeline(out)
+    assert rows[0]["skipped"] == []  # nothing measured yet
+    for r in rows[1:]:
+        assert r["skipped"] == (["incline"] if r["frame"] % 2 == 0 else ["edge"])
+        name = r["skipped"][0]
+        assert name not in r["latency_ms"] and r["channels"][name]["skipped"] is True
+        assert r["channels"][name]["reused_from_frame"] == r["frame"] - 1
+    # a reused limit is shortened by max_speed x its age
+    prev, cur = rows[2], rows[3]  # frame 3 reuses frame 2's edge result
+    lim_prev = prev["channels"]["edge"]["limits"] + prev["channels"]["edge"]["obstacles"]
+    lim_cur = cur["channels"]["edge"]["limits"] + cur["channels"]["edge"]["obstacles"]
+    shift = 1.7 * (cur["t"] - prev["t"])
+    assert lim_cur[0]["distance_m"] == pytest.approx(max(lim_prev[0]["distance_m"] - shift, 0),
+                                                     abs=2e-3)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["skipped_for_budget"] == {"edge": 3, "incline": 2}  # frames 1-5
