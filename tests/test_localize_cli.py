@@ -287,48 +287,11 @@ def test_localize_one_frame_with_a_model(scenes: Path, tmp_path: Path) -> None:
 
 def _record(path: Path, frames: int = 3) -> Path:
     """Record a tiny RealSense recording (64x48 depth 1.5 m + colour) with a software device."""
-    rs = pytest.importorskip("pyrealsense2")
+    from realsense_recording import record
+
     w, h = 64, 48
-    dev = rs.software_device()
-    sensors, profiles = [], []
-    for i, (name, kind, fmt, bpp) in enumerate(
-        [("Depth", rs.stream.depth, rs.format.z16, 2), ("Color", rs.stream.color,
-                                                         rs.format.rgb8, 3)]):
-        sensor = dev.add_sensor(name)
-        vs = rs.video_stream()
-        vs.type, vs.index, vs.uid, vs.width, vs.height = kind, 0, i, w, h
-        vs.fps, vs.bpp, vs.fmt = 30, bpp, fmt
-        intr = rs.intrinsics()
-        intr.width, intr.height, intr.fx, intr.fy, intr.ppx, intr.ppy = w, h, 50, 50, 32, 24
-        intr.model, intr.coeffs = rs.distortion.none, [0.0] * 5
-        vs.intrinsics = intr
-        profiles.append(sensor.add_video_stream(vs))
-        sensors.append(sensor)
-    sensors[0].add_read_only_option(rs.option.depth_units, 0.001)
-    ext = rs.extrinsics()
-    ext.rotation, ext.translation = [1, 0, 0, 0, 1, 0, 0, 0, 1], [0, 0, 0]
-    profiles[0].register_extrinsics_to(profiles[1], ext)
-    dev.create_matcher(rs.matchers.default)
-    recorder = rs.recorder(str(path), dev)
-    sync = rs.syncer()
-    for sensor, profile in zip(sensors, profiles, strict=True):
-        sensor.open(profile)
-        sensor.start(sync)
-    pixels = [np.full((h, w), 1500, np.uint16), np.full((h, w, 3), 100, np.uint8)]
-    for k in range(frames):
-        for sensor, profile, px, bpp in zip(sensors, profiles, pixels, (2, 3), strict=True):
-            f = rs.software_video_frame()
-            f.pixels, f.bpp, f.stride, f.timestamp = px, bpp, w * bpp, k * 33.0
-            f.domain, f.frame_number = rs.timestamp_domain.hardware_clock, k
-            f.profile = profile.as_video_stream_profile()
-            if bpp == 2:
-                f.depth_units = 0.001
-            sensor.on_video_frame(f)
-    for sensor in sensors:
-        sensor.stop()
-        sensor.close()
-    del recorder
-    return path
+    return record(path, np.full((h, w), 1500, np.uint16), np.full((h, w, 3), 100, np.uint8),
+                  fx=50, fy=50, ppx=32, ppy=24, frames=frames)
 
 
 def test_localize_a_realsense_recording(tmp_path: Path) -> None:

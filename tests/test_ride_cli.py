@@ -119,61 +119,21 @@ def test_a_model_that_does_not_fit_is_refused(ride_folder: Path, tmp_path: Path,
 
 
 def _record_bag(path: Path, color: np.ndarray, depth_mm: np.ndarray, intr, frames: int) -> Path:
-    """A RealSense recording of the given frames, made with pyrealsense2's software device."""
-    rs = pytest.importorskip("pyrealsense2")
-    h, w = depth_mm.shape
-    dev = rs.software_device()
-    sensors, profiles = [], []
-    for i, (name, kind, fmt, bpp) in enumerate(
-            [("Depth", rs.stream.depth, rs.format.z16, 2),
-             ("Color", rs.stream.color, rs.format.rgb8, 3)]):
-        sensor = dev.add_sensor(name)
-        vs = rs.video_stream()
-        vs.type, vs.index, vs.uid, vs.width, vs.height = kind, 0, i, w, h
-        vs.fps, vs.bpp, vs.fmt = 30, bpp, fmt
-        ri = rs.intrinsics()
-        ri.width, ri.height, ri.fx, ri.fy, ri.ppx, ri.ppy = w, h, intr.fx, intr.fy, intr.ppx, \
-            intr.ppy
-        ri.model, ri.coeffs = rs.distortion.none, [0.0] * 5
-        vs.intrinsics = ri
-        profiles.append(sensor.add_video_stream(vs))
-        sensors.append(sensor)
-    sensors[0].add_read_only_option(rs.option.depth_units, 0.001)
-    ext = rs.extrinsics()
-    ext.rotation, ext.translation = [1, 0, 0, 0, 1, 0, 0, 0, 1], [0, 0, 0]
-    profiles[0].register_extrinsics_to(profiles[1], ext)
-    dev.create_matcher(rs.matchers.default)
-    recorder = rs.recorder(str(path), dev)
-    sync = rs.syncer()
-    for sensor, profile in zip(sensors, profiles, strict=True):
-        sensor.open(profile)
-        sensor.start(sync)
-    for k in range(frames):
-        for sensor, profile, px, bpp in zip(sensors, profiles, (depth_mm, color), (2, 3),
-                                            strict=True):
-            f = rs.software_video_frame()
-            f.pixels, f.bpp, f.stride, f.timestamp = np.ascontiguousarray(px), bpp, w * bpp, \
-                k * 100.0
-            f.domain, f.frame_number = rs.timestamp_domain.hardware_clock, k
-            f.profile = profile.as_video_stream_profile()
-            if bpp == 2:
-                f.depth_units = 0.001
-            sensor.on_video_frame(f)
-    for sensor in sensors:
-        sensor.stop()
-        sensor.close()
-    del recorder
-    return path
+    from realsense_recording import record
+
+    return record(path, depth_mm, color, fx=intr.fx, fy=intr.fy, ppx=intr.ppx, ppy=intr.ppy,
+                  frames=frames, dt_ms=100.0)
 
 
 def test_ride_a_realsense_recording(tmp_path: Path, capsys) -> None:
     pytest.importorskip("pyrealsense2")
     from negobs.camera.intrinsics import Intrinsics
     from negobs.geometry.imu import ImuReading
-    from negobs.synth.ride import _world, raycast
+    from negobs.synth.depth_scenes import raycast_depth
+    from negobs.synth.ride import _world
 
     intr = Intrinsics(424, 240, 212.0, 212.0, 212.0, 120.0)
-    depth = raycast(intr, ImuReading(30.0), _world("flat", 0.0, SMALL, {}))
+    depth = raycast_depth(intr, ImuReading(30.0), _world("flat", 0.0, SMALL, {}))
     depth_mm = np.round(depth * 1000).astype(np.uint16)
     color = np.full((240, 424, 3), 110, np.uint8)
     try:

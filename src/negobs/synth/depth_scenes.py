@@ -36,7 +36,11 @@ def _side(x: float, yz: list[tuple[float, float]]) -> np.ndarray:
 
 
 def raycast_depth(intr: Intrinsics, imu: ImuReading, polygons: list[np.ndarray]) -> np.ndarray:
-    """Exact depth (m, 0 = no hit) of a camera at the origin with attitude ``imu``."""
+    """Exact depth (m, 0 = no hit) of a camera at the origin with attitude ``imu``.
+
+    A parallelogram (every ``_quad``) is tested with two dot products per ray; other
+    polygons with a cross product per edge.
+    """
     rays = cached_rays(intr).reshape(-1, 3) @ camera_to_level(imu).T
     best = np.full(len(rays), np.inf)
     for poly in polygons:
@@ -49,11 +53,18 @@ def raycast_depth(intr: Intrinsics, imu: ImuReading, polygons: list[np.ndarray])
         if len(cand) == 0:
             continue
         p = rays[cand] * t[cand, None]
-        inside = np.ones(len(cand), dtype=bool)
         k = len(poly)
-        for i in range(k):
-            a, b = poly[i], poly[(i + 1) % k]
-            inside &= (np.cross(b - a, p - a) @ n) >= -1e-9
+        if k == 4 and np.allclose(poly[0] + poly[2], poly[1] + poly[3]):
+            e1, e2 = poly[1] - poly[0], poly[3] - poly[0]
+            gram = np.array([[e1 @ e1, e1 @ e2], [e1 @ e2, e2 @ e2]])
+            q = p - poly[0]
+            st = np.linalg.solve(gram, np.stack([q @ e1, q @ e2]))
+            inside = (st >= -1e-9).all(0) & (st <= 1 + 1e-9).all(0)
+        else:
+            inside = np.ones(len(cand), dtype=bool)
+            for i in range(k):
+                a, b = poly[i], poly[(i + 1) % k]
+                inside &= (np.cross(b - a, p - a) @ n) >= -1e-9
         best[cand[inside]] = t[cand[inside]]
     best[~np.isfinite(best)] = 0.0
     return best.reshape(intr.height, intr.width)

@@ -32,7 +32,7 @@ from negobs.errors import InputError
 from negobs.geometry.cloud import cached_rays
 from negobs.geometry.imu import ImuReading, camera_to_level
 from negobs.synth.depth_noise import apply_d435i_noise
-from negobs.synth.depth_scenes import _quad, edge_polygons, ramp_polygons
+from negobs.synth.depth_scenes import _quad, edge_polygons, ramp_polygons, raycast_depth
 
 SEGMENTS = ("flat", "pothole", "ramp", "curb", "pothole")
 
@@ -137,55 +137,6 @@ def _spec(kind: str, rng: np.random.Generator) -> dict[str, Any]:
     return {}
 
 
-def raycast(intr: Intrinsics, imu: ImuReading, polygons: list[np.ndarray]) -> np.ndarray:
-    """:func:`negobs.synth.depth_scenes.raycast_depth` with a parallelogram fast path (a few
-    dot products per ray instead of a cross product per edge): the ride renders hundreds of
-    frames. Other polygons go through the general test."""
-    rays = cached_rays(intr).reshape(-1, 3) @ camera_to_level(imu).T
-    best = np.full(len(rays), np.inf)
-    for poly in polygons:
-        if len(poly) == 4 and np.allclose(poly[0] + poly[2], poly[1] + poly[3]):
-            e1, e2 = poly[1] - poly[0], poly[3] - poly[0]
-            n = np.cross(e1, e2)
-            n /= np.linalg.norm(n)
-            denom = rays @ n
-            with np.errstate(divide="ignore", invalid="ignore"):
-                t = (poly[0] @ n) / denom
-            ok = (np.abs(denom) > 1e-12) & (t > 1e-6) & (t < best)
-            cand = np.nonzero(ok)[0]
-            q = rays[cand] * t[cand, None] - poly[0]
-            g = np.array([[e1 @ e1, e1 @ e2], [e1 @ e2, e2 @ e2]])
-            st = np.linalg.solve(g, np.stack([q @ e1, q @ e2]))
-            inside = (st >= -1e-9).all(0) & (st <= 1 + 1e-9).all(0)
-            best[cand[inside]] = t[cand[inside]]
-        else:
-            d = raycast_depth_rays(rays, [poly])
-            hit = (d > 0) & (d < best)
-            best[hit] = d[hit]
-    best[~np.isfinite(best)] = 0.0
-    return best.reshape(intr.height, intr.width)
-
-
-def raycast_depth_rays(rays: np.ndarray, polygons: list[np.ndarray]) -> np.ndarray:
-    """Distance along each (level-frame) ray to the nearest polygon (0 = none), general test."""
-    best = np.full(len(rays), np.inf)
-    for poly in polygons:
-        n = np.cross(poly[1] - poly[0], poly[2] - poly[0])
-        n /= np.linalg.norm(n)
-        denom = rays @ n
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = (poly[0] @ n) / denom
-        cand = np.nonzero((np.abs(denom) > 1e-12) & (t > 1e-6) & (t < best))[0]
-        p = rays[cand] * t[cand, None]
-        inside = np.ones(len(cand), dtype=bool)
-        for i in range(len(poly)):
-            a, b = poly[i], poly[(i + 1) % len(poly)]
-            inside &= (np.cross(b - a, p - a) @ n) >= -1e-9
-        best[cand[inside]] = t[cand[inside]]
-    best[~np.isfinite(best)] = 0.0
-    return best
-
-
 def _hits(intr: Intrinsics, imu: ImuReading, depth: np.ndarray) -> np.ndarray:
     """Level-frame hit points ``[H, W, 3]`` of an exact depth frame (camera Z)."""
     rays = cached_rays(intr) @ camera_to_level(imu).T
@@ -233,7 +184,7 @@ def ride_frames(cfg: RideConfig):
             roll = float(rng.normal(0, cfg.shake_deg))
             true_imu = ImuReading(pitch, roll)
             polys = _world(kind, distance if distance is not None else 0.0, cfg, spec)
-            d_exact = raycast(dintr, true_imu, polys)
+            d_exact = raycast_depth(dintr, true_imu, polys)
             c_exact = align_to_color(d_exact, dintr, cintr)
             color = render_color(texture, tex_res, odo + travelled, cintr, true_imu, c_exact,
                                  cfg.height_m)
