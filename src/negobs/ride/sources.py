@@ -266,7 +266,8 @@ class RealSenseSource:
             pipeline, config = rs.pipeline(), rs.config()
             config.enable_stream(rs.stream.color, 640, 480, rs.format.rgb8, 30)
             config.enable_stream(rs.stream.depth, 848, 480, rs.format.z16, 30)
-            config.enable_stream(rs.stream.accel)
+            if self.fixed_imu is None:  # a camera without IMU: --pitch gives the mount
+                config.enable_stream(rs.stream.accel)
             try:
                 profile = pipeline.start(config)
             except RuntimeError as exc:
