@@ -75,6 +75,14 @@ def localize_cmd(
         help="Warn when a point of interest has no valid depth (localize.warn_on_invalid).",
     ),
     max_frames: int = typer.Option(None, "--max-frames", min=1, help="Frames of a .bag to use."),
+    pitch: float = typer.Option(
+        None, "--pitch", help="IMU pitch in degrees (nose down positive): also run the depth "
+        "channel (hazard map) and fuse it with the detector's warning.",
+    ),
+    roll: float = typer.Option(0.0, "--roll", help="IMU roll in degrees (with --pitch)."),
+    camera_height: float = typer.Option(
+        None, "--camera-height", help="Camera height above the ground in metres "
+        "(hazards.camera_height_m)."),
 ) -> None:
     """Localise potholes in one RGB-D frame and decide whether to warn (exit 0 either way)."""
     if ctx.invoked_subcommand is not None:
@@ -110,7 +118,14 @@ def localize_cmd(
     from negobs.localize.annotate import annotate
     from negobs.localize.pipeline import localize_files
 
-    result, image = localize_files(color, depth, intrinsics, model=model, labels=labels, cfg=cfg)
+    hp = imu = None
+    if pitch is not None:
+        from negobs.hazards import hazard_params
+
+        hp = hazard_params(camera_height_m=camera_height)
+        imu = {"pitch_deg": pitch, "roll_deg": roll}
+    result, image = localize_files(color, depth, intrinsics, model=model, labels=labels,
+                                   cfg=cfg, imu=imu, hazards=hp)
     atomic_write_json(json_out, result)
     image_out = image_out or json_out.with_suffix(".png")
     with atomic_path(image_out) as tmp:
@@ -121,6 +136,9 @@ def localize_cmd(
         flag = "WARN" if det["warning"] else "ok  "
         typer.echo(f"{flag} box {det['box']} conf {det['confidence']:.2f} nearest B/C/D {near}"
                    f"{'' if det['valid'] else ' (invalid)'}: {det['reason']}")
+    if "depth" in result:
+        typer.echo(f"depth channel: {'WARN' if result['depth']['warning'] else 'ok'}: "
+                   f"{result['depth']['reason']}; fired: {', '.join(result['channels']) or '-'}")
     verdict = "WARNING" if result["warning"] else "no warning"
     typer.echo(f"{len(result['detections'])} detections, {verdict} -> {json_out}, {image_out}")
 
@@ -136,7 +154,12 @@ def evaluate_cmd(
     out: Path = typer.Option(Path("eval/localize"), "--out", "-o",
                              help="Output folder (replaced as a whole)."),
     fail_on_late: bool = typer.Option(
-        False, "--fail-on-late", help="Exit 1 when the given-boxes run has a late warning."
+        False, "--fail-on-late",
+        help="Exit 1 when the fused warning (detector or depth) is late in any run."
+    ),
+    depth_channel: bool = typer.Option(
+        True, "--depth-channel/--no-depth-channel",
+        help="Also run the depth channel (hazard map, params.yaml hazards:) and the fusion.",
     ),
 ) -> None:
     """Per-point errors, the error plot and the 1 m decision (early/late) over a scene folder.
@@ -146,6 +169,7 @@ def evaluate_cmd(
     """
     from negobs.io import atomic_dir, atomic_write_json
     from negobs.localize.evaluate import (
+        channels_text,
         decision_table_text,
         error_series,
         evaluate_scenes,
@@ -153,13 +177,19 @@ def evaluate_cmd(
     )
 
     cfg = _config()
-    runs: dict[str, Any] = {"given_boxes": evaluate_scenes(scenes, cfg)}
+    hp = None
+    if depth_channel:
+        from negobs.hazards import hazard_params
+
+        hp = hazard_params()
+    cache: dict[str, Any] = {}
+    runs: dict[str, Any] = {"given_boxes": evaluate_scenes(scenes, cfg, None, hp, cache)}
     skipped = None
     if model is not None:
         if model.exists():
             from negobs.runtime.detector import OnnxDetector
 
-            runs["end_to_end"] = evaluate_scenes(scenes, cfg, OnnxDetector(model))
+            runs["end_to_end"] = evaluate_scenes(scenes, cfg, OnnxDetector(model), hp, cache)
         else:
             skipped = f"model {model} not found: end-to-end evaluation skipped"
             typer.secho(skipped, fg=typer.colors.YELLOW, err=True)
@@ -192,9 +222,22 @@ def evaluate_cmd(
         typer.echo(f"  (warns at nearest B/C/D <= {cfg.threshold_m:.2f} m = "
                    f"{cfg.warn_distance_m} + margin {cfg.margin_m}; late with no detection: "
                    f"{m['decision']['late_missed']})")
+        if m.get("channels"):
+            typer.echo("  1 m warning per channel (detector = the thesis's rule alone; depth = "
+                       "hazard map alone; fused = either):")
+            typer.echo(channels_text(m["channels"]))
+            late = m["channels"]["fused"]["late_scenes"]
+            if late:
+                typer.echo(f"  fused LATE: {', '.join(late)}")
     typer.echo(f"-> {out}/metrics.json")
-    if fail_on_late and metrics["given_boxes"]["decision"]["late"]:
-        raise typer.Exit(1)
+    if fail_on_late:
+        late_runs = [name for name, m in metrics.items() if isinstance(m, dict) and (
+            (m["channels"] or {}).get("fused", m["decision"]) if m.get("channels")
+            else m["decision"])["late"]]
+        if late_runs:
+            typer.secho(f"late warnings ({'fused' if depth_channel else 'detector'}) in: "
+                        f"{', '.join(late_runs)}", fg=typer.colors.RED, err=True)
+            raise typer.Exit(1)
 
 
 @localize_app.command("reproduce")
