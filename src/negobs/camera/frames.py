@@ -149,6 +149,15 @@ def open_recording(rs: Any, path: Path) -> Iterator[tuple[Any, Any]]:
         pipeline.stop()
 
 
+def frameset_accel(rs: Any, frames: Any) -> tuple[float, float, float] | None:
+    """The accelerometer reading (m/s^2, camera frame) of a pyrealsense2 frameset, if any."""
+    motion = frames.first_or_default(rs.stream.accel)
+    if not motion:
+        return None
+    d = motion.as_motion_frame().get_motion_data()
+    return (d.x, d.y, d.z)
+
+
 def recording_intrinsics(frame: Any, depth_scale: float) -> Intrinsics:
     """The :class:`Intrinsics` of a pyrealsense2 video frame's stream."""
     i = frame.profile.as_video_stream_profile().intrinsics

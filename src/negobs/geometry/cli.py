@@ -33,7 +33,7 @@ def _read_bag(path: Path, frame: int):
         ) from None
     import numpy as np
 
-    from negobs.camera.frames import open_recording, recording_intrinsics
+    from negobs.camera.frames import frameset_accel, open_recording, recording_intrinsics
     from negobs.geometry.imu import imu_from_accel
 
     with open_recording(rs, path) as (pipeline, device):
@@ -43,10 +43,7 @@ def _read_bag(path: Path, frame: int):
             ok, frames = pipeline.try_wait_for_frames(2000)
             if not ok:
                 raise InputError(f"the recording has no depth frame {frame}", path=path)
-            motion = frames.first_or_default(rs.stream.accel)
-            if motion:
-                d = motion.as_motion_frame().get_motion_data()
-                accel = (d.x, d.y, d.z)
+            accel = frameset_accel(rs, frames) or accel
             depth = frames.get_depth_frame()
             if not depth:
                 continue

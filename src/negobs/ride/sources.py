@@ -280,7 +280,7 @@ class RealSenseSource:
         return live()
 
     def frames(self) -> Iterator[Frame]:
-        from negobs.camera.frames import recording_intrinsics
+        from negobs.camera.frames import frameset_accel, recording_intrinsics
 
         rs = self.rs
         with self._pipeline() as (pipeline, device):
@@ -298,10 +298,7 @@ class RealSenseSource:
                         yield Frame(-1, last_t or 0.0, problems=[msg], dropped=True)
                         continue
                     break
-                motion = frames.first_or_default(rs.stream.accel)
-                if motion:
-                    d = motion.as_motion_frame().get_motion_data()
-                    accel = (d.x, d.y, d.z)
+                accel = frameset_accel(rs, frames) or accel
                 depth_f = frames.get_depth_frame()
                 if not depth_f:
                     continue
