@@ -53,6 +53,7 @@ STAGE_CLIS = (
     "negobs.runtime.cli",
     "negobs.localize.cli",
     "negobs.geometry.cli",
+    "negobs.ride.cli",
     "negobs.synth.cli",
     "negobs.release.cli",
 )
