@@ -456,6 +456,17 @@ stages:
       - export/tinyyolo.onnx
       - src/negobs/ride
       - src/negobs/synth/ride.py
+      - src/negobs/cli.py
+      - src/negobs/errors.py
+      - src/negobs/imageio.py
+      - src/negobs/io.py
+      - src/negobs/labels/problems.py
+      - src/negobs/labels/types.py
+      - src/negobs/labels/voc.py
+      - src/negobs/labels/yolo.py
+      - src/negobs/params.py
+      - src/negobs/synth/cli.py
+      - src/negobs/synth/render.py
       - src/negobs/synth/depth_scenes.py
       - src/negobs/synth/depth_noise.py
       - src/negobs/geometry/hazards

@@ -40,7 +40,8 @@ def callback_of(args: list[str]):
     """The Python function a ``negobs`` argument list runs (subcommands followed)."""
     command = typer.main.get_command(app)
     for word in args:
-        sub = getattr(command, "commands", {}).get(word)
+        commands = getattr(command, "commands", {})
+        sub = commands.get(word, commands.get(getattr(command, "default_command", None)))
         if sub is None:
             break
         command = sub

@@ -98,6 +98,7 @@ def _typed_sections():
     from negobs.geometry.hazards import HazardParams
     from negobs.labels.cli import LabelsParams
     from negobs.params import check
+    from negobs.ride.decide import RideParams
     from negobs.synth.depth_scenes import SceneGrid
     from negobs.synth.photos import SynthConfig
     from negobs.synth.rgbd import SceneConfig
@@ -116,6 +117,7 @@ def _typed_sections():
         "geometry": lambda: (incline_params("thesis"), edge_params("thesis"),
                              build(SceneGrid, p["geometry"]["scenes"], "geometry.scenes")),
         "hazards": lambda: HazardParams.from_dict(p["hazards"]),
+        "ride": lambda: RideParams.from_dict(p["ride"]),
     }
 
 

@@ -13,9 +13,11 @@ from negobs.errors import InputError
 class _RideGroup(TyperGroup):
     """``negobs ride SOURCE ...`` runs the loop; ``negobs ride evaluate ...`` the evaluation."""
 
+    default_command = "run"  # what a SOURCE argument runs (tests/test_dvc_deps.py follows it)
+
     def parse_args(self, ctx, args):  # type: ignore[no-untyped-def]
         if args and args[0] not in self.commands and args[0] not in ("--help", "-h"):
-            args = ["run", *args]
+            args = [self.default_command, *args]
         return super().parse_args(ctx, args)
 
 

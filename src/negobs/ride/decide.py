@@ -22,13 +22,17 @@ never count as GO.
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, fields
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, Literal
 
 from negobs.errors import InputError
+from negobs.params import between, build
 
 GO, WARN, STOP, CANNOT = "GO", "WARN", "STOP", "cannot_assess"
 ALARMS = (WARN, STOP)
+
+
+Stage = Literal["detector", "hazards", "incline", "edge"]
 
 
 @dataclass(frozen=True)
@@ -41,46 +45,25 @@ class RideParams:
     raise_m: int = 3
     clear_n: int = 3  # clear it on clear_n GO of the last clear_m frames
     clear_m: int = 4
-    target_fps: float = 15.0  # the budget: stages are skipped when the loop is slower
-    budget: str = "live"  # live | always | off: when the skipping policy applies
+    target_fps: float = between(15.0, lo=0.1)  # budget: stages skipped when the loop is slower
+    budget: Literal["live", "always", "off"] = "live"  # when the skipping policy applies
     max_speed_mps: float = 1.7  # a reused (skipped-stage) finding moves nearer this fast
     max_age_frames: int = 1  # a finding is reused at most this many frames
     detector_threads: int = 0  # onnxruntime intra-op threads (0 = all cores)
-    stages: tuple[str, ...] = ("detector", "hazards", "incline", "edge")  # what runs
+    stages: tuple[Stage, ...] = ("detector", "hazards", "incline", "edge")  # what runs
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None) -> RideParams:
+        """From ``ride:`` (its ``synth``/``evaluate`` subsections belong to those commands)."""
         data = dict(data or {})
         data.pop("synth", None)
         data.pop("evaluate", None)
-        known = {f.name: f for f in fields(cls)}
-        kwargs: dict[str, Any] = {}
-        for key, value in data.items():
-            if key not in known:
-                raise InputError(f"unknown key (known: {', '.join(known)})", field=f"ride.{key}")
-            want = type(getattr(cls(), key))
-            if want is tuple:
-                if not isinstance(value, list) or not set(value) <= set(cls().stages):
-                    raise InputError(f"must be a list of {', '.join(cls().stages)}, got "
-                                     f"{value!r}", field=f"ride.{key}")
-                kwargs[key] = tuple(value)
-                continue
-            if want is str:
-                if not isinstance(value, str):
-                    raise InputError(f"must be text, got {value!r}", field=f"ride.{key}")
-            elif isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise InputError(f"must be a number, got {value!r}", field=f"ride.{key}")
-            kwargs[key] = want(value)
-        p = cls(**kwargs)
+        p = build(cls, data, "ride")
         if not 1 <= p.raise_n <= p.raise_m or not 1 <= p.clear_n <= p.clear_m:
             raise InputError("need 1 <= raise_n <= raise_m and 1 <= clear_n <= clear_m",
                              field="ride.raise_n")
         if not 0 < p.stop_m <= p.warn_m:
             raise InputError("need 0 < stop_m <= warn_m", field="ride.warn_m")
-        if p.budget not in ("live", "always", "off"):
-            raise InputError("must be live, always or off", field="ride.budget")
-        if p.target_fps <= 0:
-            raise InputError("must be > 0", field="ride.target_fps")
         return p
 
 

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from negobs.errors import InputError
-from negobs.params import DEFAULT_PARAMS, section
+from negobs.params import DEFAULT_PARAMS, build, section
 
 
 @dataclass(frozen=True)
@@ -67,23 +67,7 @@ class HazardParams:
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None) -> HazardParams:
         """From a ``hazards:`` mapping; unknown keys and wrong types are refused by name."""
-        data = data or {}
-        if not isinstance(data, dict):
-            raise InputError(f"must be a mapping, got {data!r}", field="hazards")
-        base = cls()
-        known = {f.name for f in fields(cls)}
-        values: dict[str, Any] = {}
-        for key, value in data.items():
-            if key not in known:
-                raise InputError(f"unknown key '{key}' (known: {', '.join(sorted(known))})",
-                                 field=f"hazards.{key}")
-            want = type(getattr(base, key))
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise InputError(f"must be a number, got {value!r}", field=f"hazards.{key}")
-            if want is int and value != int(value):
-                raise InputError(f"must be an integer, got {value!r}", field=f"hazards.{key}")
-            values[key] = want(value)
-        return replace(base, **values)
+        return build(cls, data, "hazards")
 
 
 def hazard_params(path: str | Path = DEFAULT_PARAMS, **overrides: Any) -> HazardParams:
