@@ -128,6 +128,50 @@ def _assess_edge(depth_m: np.ndarray, intr: Intrinsics, imu: ImuReading,
                      points=len(cloud), **base)
     planes = segment_planes(filtered_cloud(cloud.points, params.cloud), params.planes)
     common = {"planes_found": len(planes), "points": len(cloud), **base}
+    found = _walkable_ground(cloud, planes, params, common)
+    if isinstance(found, EdgeResult):
+        return found
+    ground_plane, ground, corridor = found
+    seen, rays_lv, pred, pred_in = _visible_ground(cloud, intr, ground_plane, params)
+    pts = cloud.points
+    half = params.corridor_half_width_m
+    nstrips = max(1, int(round(2 * half / params.strip_m)))
+    edges_x = np.linspace(-half, half, nstrips + 1)
+    strip_of = np.clip(np.searchsorted(edges_x, pts[corridor, 0]) - 1, 0, nstrips - 1)
+    strip_pred = np.clip(np.searchsorted(edges_x, pred[pred_in, 0]) - 1, 0, nstrips - 1)
+    pys = pred[pred_in, 1]
+    best = _nearest_ground_end(pts[corridor, 1], strip_of, pys, strip_pred, nstrips, params)
+    if best is None:
+        return _stop("the corridor ahead is outside the field of view", **common)
+    far, lim, k = best
+    edge_found = far < lim - params.edge_gap_m
+    kind = None
+    if edge_found:
+        beyond = (strip_pred == k) & (pys > far + 0.02) & (pys <= far + 0.3)
+        idx = np.nonzero(seen)[0][np.nonzero(pred_in)[0][beyond]]
+        kind = _beyond_edge_kind(depth_m, cloud.stride, idx, rays_lv, ground_plane, params)
+    info = dict(
+        edge_found=edge_found, edge_kind=kind, edge_distance_m=round(far, 4),
+        edge_range_m=round(math.hypot(far, params.camera_height_m), 4),
+        **_thesis_quantities(cloud, ground, msd),
+        ground_plane={"normal": [round(v, 6) for v in ground_plane.normal],
+                      "offset": round(ground_plane.offset, 6),
+                      "tilt_deg": round(ground_plane.tilt_deg, 4)},
+        ground_pixels=cloud.pixels[ground],
+        ground_points=pts[ground][:: max(1, int(ground.sum() // 20000))],
+        other_points=pts[~ground][:: max(1, int((~ground).sum() // 20000))], **common,
+    )
+    what = f"edge ({kind}) at {far:.2f} m" if edge_found else f"no edge; ground seen to {far:.2f} m"
+    travel = far - params.margin_m
+    if travel <= 0:
+        return EdgeResult(NOT_TRAVERSABLE, f"{what}: within the {params.margin_m:g} m margin",
+                          "STOP", **info)
+    return EdgeResult(TRAVERSABLE, f"{what}: {travel:.2f} m may be driven", f"GO {travel:.2f} m",
+                      traversable_distance_m=round(travel, 4), **info)
+
+
+def _walkable_ground(cloud, planes: list, params: EdgeParams, common: dict):
+    """(ground plane, ground mask, corridor mask) of the walkable ground ahead, or a STOP."""
     ground_ids = [
         i for i, pl in enumerate(planes)
         if pl.tilt_deg <= params.max_ground_tilt_deg
@@ -141,7 +185,6 @@ def _assess_edge(depth_m: np.ndarray, intr: Intrinsics, imu: ImuReading,
                      f"(planes: {found})", **common)
     planes, regions = refine_planes(cloud.points, planes, params.planes)
     g = max(ground_ids, key=lambda i: int((regions.labels == i).sum()))
-    ground_plane = planes[g]
     pts = cloud.points
     in_corridor = np.abs(pts[:, 0]) <= params.corridor_half_width_m
     own = regions.labels == g
@@ -157,26 +200,29 @@ def _assess_edge(depth_m: np.ndarray, intr: Intrinsics, imu: ImuReading,
     corridor = ground & in_corridor
     if corridor.sum() < params.min_ground_points // 4:
         return _stop("no walkable ground in the chair's corridor ahead", **common)
+    return planes[g], ground, corridor
 
-    # where could ground still be seen? the ground plane hit by every (strided) pixel ray
+
+def _visible_ground(cloud, intr: Intrinsics, ground_plane, params: EdgeParams):
+    """Where ground could still be seen: the ground plane hit by every (strided) pixel ray.
+
+    Returns (seen mask over rays, level-frame rays, predicted points, in-corridor mask).
+    """
     s = cloud.stride
     rays = cached_rays(intr)[::s, ::s].reshape(-1, 3)
     rays_lv = rays @ cloud.to_level.T
-    n = np.asarray(ground_plane.normal)
-    denom = rays_lv @ n
+    denom = rays_lv @ np.asarray(ground_plane.normal)
     with np.errstate(divide="ignore", invalid="ignore"):
         t = -ground_plane.offset / denom
     seen = (denom < 0) & (t >= params.cloud.depth_min_m) & (t <= params.cloud.depth_max_m)
     pred = rays_lv[seen] * t[seen, None]
     pred_in = np.abs(pred[:, 0]) <= params.corridor_half_width_m
+    return seen, rays_lv, pred, pred_in
 
-    half = params.corridor_half_width_m
-    nstrips = max(1, int(round(2 * half / params.strip_m)))
-    edges_x = np.linspace(-half, half, nstrips + 1)
-    strip_of = np.clip(np.searchsorted(edges_x, pts[corridor, 0]) - 1, 0, nstrips - 1)
-    strip_pred = np.clip(np.searchsorted(edges_x, pred[pred_in, 0]) - 1, 0, nstrips - 1)
-    ys = pts[corridor, 1]
-    pys = pred[pred_in, 1]
+
+def _nearest_ground_end(ys: np.ndarray, strip_of: np.ndarray, pys: np.ndarray,
+                        strip_pred: np.ndarray, nstrips: int, params: EdgeParams):
+    """(far, visible limit, strip) of the corridor strip whose ground ends nearest, or None."""
     ground_near = float(ys.min())
     best = None
     for k in range(nstrips):
@@ -192,48 +238,32 @@ def _assess_edge(depth_m: np.ndarray, intr: Intrinsics, imu: ImuReading,
             far = ground_near
         if best is None or far < best[0]:
             best = (far, lim, k)
-    if best is None:
-        return _stop("the corridor ahead is outside the field of view", **common)
-    far, lim, k = best
-    edge_found = far < lim - params.edge_gap_m
-    # what lies beyond the end of the ground in that strip
-    kind = None
-    if edge_found:
-        beyond = (strip_pred == k) & (pys > far + 0.02) & (pys <= far + 0.3)
-        idx = np.nonzero(seen)[0][np.nonzero(pred_in)[0][beyond]]
-        if len(idx):
-            d_all = np.asarray(depth_m, dtype=np.float64)[::s, ::s].reshape(-1)
-            dm = np.nan_to_num(d_all[idx], nan=0.0)
-            measured = rays_lv[idx] * dm[:, None]
-            height = measured @ n + ground_plane.offset
-            votes = {"no_data": int((dm <= 0).sum()),
-                     "drop": int(((dm > 0) & (height < -params.drop_m)).sum()),
-                     "rise": int(((dm > 0) & (height > params.drop_m)).sum())}
-            kind = max(votes, key=votes.get)
-    # the thesis's quantities (Eq. 6.2, 6.3 and conditions (i)-(iv))
-    gpts = pts[ground]
+    return best
+
+
+def _beyond_edge_kind(depth_m: np.ndarray, s: int, idx: np.ndarray, rays_lv: np.ndarray,
+                      ground_plane, params: EdgeParams) -> str | None:
+    """What lies beyond the end of the ground (rays ``idx``): no_data, drop or rise."""
+    if not len(idx):
+        return None
+    d_all = np.asarray(depth_m, dtype=np.float64)[::s, ::s].reshape(-1)
+    dm = np.nan_to_num(d_all[idx], nan=0.0)
+    measured = rays_lv[idx] * dm[:, None]
+    height = measured @ np.asarray(ground_plane.normal) + ground_plane.offset
+    votes = {"no_data": int((dm <= 0).sum()),
+             "drop": int(((dm > 0) & (height < -params.drop_m)).sum()),
+             "rise": int(((dm > 0) & (height > params.drop_m)).sum())}
+    return max(votes, key=votes.get)
+
+
+def _thesis_quantities(cloud, ground: np.ndarray, msd: float) -> dict:
+    """The thesis's quantities (Eq. 6.2, 6.3 and conditions (i)-(iv)) of the ground points."""
+    gpts = cloud.points[ground]
     centroid = gpts.mean(axis=0)
     cam = gpts @ cloud.to_level  # level -> camera frame
     a_pt = np.array([cam[:, 0].max(), (cam[:, 1].min() + cam[:, 1].max()) / 2, cam[:, 2].min()])
     dc, da = float(np.linalg.norm(centroid)), float(np.linalg.norm(a_pt))
     zmin, zmax = float(cam[:, 2].min()), float(cam[:, 2].max())
-    thesis_ok = dc > msd and msd > 1 and zmin < 1.97 and zmax > 1
-    h = params.camera_height_m
-    travel = far - params.margin_m
-    sub = max(1, int(ground.sum() // 20000))
-    info = dict(
-        edge_found=edge_found, edge_kind=kind, edge_distance_m=round(far, 4),
-        edge_range_m=round(math.hypot(far, h), 4), dc_m=round(dc, 4), da_m=round(da, 4),
-        z_min_m=round(zmin, 4), z_max_m=round(zmax, 4), thesis_rule_traversable=thesis_ok,
-        ground_plane={"normal": [round(v, 6) for v in ground_plane.normal],
-                      "offset": round(ground_plane.offset, 6),
-                      "tilt_deg": round(ground_plane.tilt_deg, 4)},
-        ground_pixels=cloud.pixels[ground], ground_points=gpts[::sub],
-        other_points=pts[~ground][:: max(1, int((~ground).sum() // 20000))], **common,
-    )
-    what = f"edge ({kind}) at {far:.2f} m" if edge_found else f"no edge; ground seen to {far:.2f} m"
-    if travel <= 0:
-        return EdgeResult(NOT_TRAVERSABLE, f"{what}: within the {params.margin_m:g} m margin",
-                          "STOP", **info)
-    return EdgeResult(TRAVERSABLE, f"{what}: {travel:.2f} m may be driven", f"GO {travel:.2f} m",
-                      traversable_distance_m=round(travel, 4), **info)
+    return dict(dc_m=round(dc, 4), da_m=round(da, 4), z_min_m=round(zmin, 4),
+                z_max_m=round(zmax, 4),
+                thesis_rule_traversable=dc > msd and msd > 1 and zmin < 1.97 and zmax > 1)

@@ -253,16 +253,7 @@ def assess_incline(depth_m: np.ndarray, intr: Intrinsics, imu: ImuReading,
                              points=len(cloud), **base)
     p = math.radians(pre)
     expected_ground = np.array([0.0, math.sin(p), math.cos(p)])
-    ground_cos = math.cos(math.radians(params.ground_angle_tol_deg))
-    candidates, grounds = [], []
-    for i, plane in enumerate(planes):
-        is_ground = (abs(plane.distance_to_camera - params.camera_height_m)
-                     <= params.ground_distance_tol_m
-                     and abs(np.asarray(plane.normal) @ expected_ground) >= ground_cos)
-        if is_ground:
-            grounds.append(i)
-        elif params.min_incline_deg <= plane.tilt_deg <= params.max_incline_deg:
-            candidates.append(i)
+    candidates, grounds = _ground_and_inclines(planes, expected_ground, params)
     common = {"planes_found": len(planes), "points": len(cloud), **base}
     if not candidates:
         tilts = ", ".join(f"{pl.tilt_deg:.1f}" for pl in planes)
@@ -273,45 +264,19 @@ def assess_incline(depth_m: np.ndarray, intr: Intrinsics, imu: ImuReading,
         chair = planes[max(grounds, key=lambda i: planes[i].support)]
     else:  # the ground the IMU expects under the chair
         chair = Plane(tuple(expected_ground), params.camera_height_m, 0)
-    best, best_mask, best_area = None, None, 0.0
-    steepest = 0.0  # of the other inclined planes large enough to matter
-    detached = 0
-    for i in candidates:
-        mask = largest_component(regions, i)
-        area = regions.area_m2(mask)
-        if area >= params.min_area_m2:
-            steepest = max(steepest, planes[i].tilt_deg)
-        # the chair drives onto a ramp from its ground: the ramp's near end meets it
-        if abs(_near_end_height(cloud.points[mask], planes[i], chair)) > params.adjacent_tol_m:
-            detached += 1
-            continue
-        if area > best_area:
-            best, best_mask, best_area = i, mask, area
+    best, best_mask, best_area, steepest, detached = _pick_ramp(
+        cloud, planes, regions, candidates, chair, params)
     if best is None and detached:
         return InclineResult(CANNOT_ASSESS, "no inclined plane starts at the ground the chair "
                              f"stands on ({detached} detached)", **common)
     if best is None or best_area < params.min_area_m2:
         return InclineResult(CANNOT_ASSESS, f"inclined plane too small to assess "
                              f"({best_area:.2f} m^2 < {params.min_area_m2:g} m^2)", **common)
-    # the slope from the ramp's interior (its border mixes with walls and the ground)
-    core = _core(cloud.points, best_mask, planes[best], params.fit_margin_m)
-    if _slope_length(cloud.points[core], planes[best]) < params.min_slope_length_m:
-        core = best_mask  # too thin a core: a strip across the slope fixes no slope
-    length = _slope_length(cloud.points[core], planes[best])
-    if length < params.min_slope_length_m:
-        return InclineResult(CANNOT_ASSESS, f"the inclined plane is seen over {length:.2f} m "
-                             f"along its slope, too short to measure it", **common)
-    plane = fit_plane_trimmed(cloud.points[core], planes[best].support)[0]
-    res = np.abs(plane.signed_distance(cloud.points[best_mask]))
-    ramp = best_mask.copy()
-    ramp[np.nonzero(best_mask)[0][res > 3 * params.planes.assign_tol_m]] = False
+    surface = _ramp_surface(cloud, best_mask, planes[best], params, common)
+    if isinstance(surface, InclineResult):
+        return surface
+    plane, ramp = surface
     angle = plane.tilt_deg
-    # a real surface is a contiguous patch of pixels; scattered points that happen to
-    # average onto a plane are not
-    contiguity = pixel_contiguity(cloud, ramp)
-    if contiguity < params.min_contiguity:
-        return InclineResult(CANNOT_ASSESS, f"the inclined plane is not a surface: only "
-                             f"{contiguity:.0%} of its pixels have a neighbour on it", **common)
     render = {"ramp_pixels": cloud.pixels[ramp], "ramp_points": cloud.points[ramp],
               "other_points": cloud.points[~ramp][:: max(1, int((~ramp).sum() // 20000))]}
     plane_d = {"normal": [round(v, 6) for v in plane.normal], "offset": round(plane.offset, 6),
@@ -338,3 +303,66 @@ def assess_incline(depth_m: np.ndarray, intr: Intrinsics, imu: ImuReading,
         near_end_m=round(w["near_end"], 4), plane=plane_d, width_ends=w["ends"],
         **common, **render,
     )
+
+
+def _ground_and_inclines(planes: list, expected_ground: np.ndarray,
+                         params: InclineParams) -> tuple[list[int], list[int]]:
+    """(inclined candidate ids, ground ids) among ``planes``."""
+    ground_cos = math.cos(math.radians(params.ground_angle_tol_deg))
+    candidates, grounds = [], []
+    for i, plane in enumerate(planes):
+        is_ground = (abs(plane.distance_to_camera - params.camera_height_m)
+                     <= params.ground_distance_tol_m
+                     and abs(np.asarray(plane.normal) @ expected_ground) >= ground_cos)
+        if is_ground:
+            grounds.append(i)
+        elif params.min_incline_deg <= plane.tilt_deg <= params.max_incline_deg:
+            candidates.append(i)
+    return candidates, grounds
+
+
+def _pick_ramp(cloud, planes: list, regions, candidates: list[int], chair: Plane,
+               params: InclineParams):
+    """The largest inclined plane whose near end meets the chair's ground.
+
+    Returns (id or None, its mask, its area, steepest other large incline, detached count).
+    """
+    best, best_mask, best_area = None, None, 0.0
+    steepest = 0.0  # of the other inclined planes large enough to matter
+    detached = 0
+    for i in candidates:
+        mask = largest_component(regions, i)
+        area = regions.area_m2(mask)
+        if area >= params.min_area_m2:
+            steepest = max(steepest, planes[i].tilt_deg)
+        # the chair drives onto a ramp from its ground: the ramp's near end meets it
+        if abs(_near_end_height(cloud.points[mask], planes[i], chair)) > params.adjacent_tol_m:
+            detached += 1
+            continue
+        if area > best_area:
+            best, best_mask, best_area = i, mask, area
+    return best, best_mask, best_area, steepest, detached
+
+
+def _ramp_surface(cloud, best_mask: np.ndarray, seg_plane: Plane, params: InclineParams,
+                  common: dict):
+    """(refitted plane, ramp mask) of the chosen incline, or a CANNOT_ASSESS result."""
+    # the slope from the ramp's interior (its border mixes with walls and the ground)
+    core = _core(cloud.points, best_mask, seg_plane, params.fit_margin_m)
+    if _slope_length(cloud.points[core], seg_plane) < params.min_slope_length_m:
+        core = best_mask  # too thin a core: a strip across the slope fixes no slope
+    length = _slope_length(cloud.points[core], seg_plane)
+    if length < params.min_slope_length_m:
+        return InclineResult(CANNOT_ASSESS, f"the inclined plane is seen over {length:.2f} m "
+                             f"along its slope, too short to measure it", **common)
+    plane = fit_plane_trimmed(cloud.points[core], seg_plane.support)[0]
+    res = np.abs(plane.signed_distance(cloud.points[best_mask]))
+    ramp = best_mask.copy()
+    ramp[np.nonzero(best_mask)[0][res > 3 * params.planes.assign_tol_m]] = False
+    # a real surface is a contiguous patch of pixels; scattered points that happen to
+    # average onto a plane are not
+    contiguity = pixel_contiguity(cloud, ramp)
+    if contiguity < params.min_contiguity:
+        return InclineResult(CANNOT_ASSESS, f"the inclined plane is not a surface: only "
+                             f"{contiguity:.0%} of its pixels have a neighbour on it", **common)
+    return plane, ramp
