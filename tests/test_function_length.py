@@ -21,7 +21,7 @@ def _excused(node: ast.FunctionDef | ast.AsyncFunctionDef) -> bool:
 
 
 def long_functions(root: Path, max_lines: int = MAX_LINES) -> list[str]:
-    """Every unexcused function under ``root`` longer than ``max_lines``, as file:line:name (n lines)."""
+    """Unexcused functions under ``root`` over ``max_lines`` lines, as file:line:name (n lines)."""
     found = []
     for path in sorted(root.rglob("*.py")):
         tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))

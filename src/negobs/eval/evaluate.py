@@ -79,12 +79,7 @@ def evaluate(
     """Evaluate ``checkpoint`` on ``split``; returns (and writes) the metrics."""
     import torch
 
-    from negobs.metrics import (
-        evaluate_detections,
-        plot_pr_curve,
-        precision_recall_curve,
-        to_coco_results,
-    )
+    from negobs.metrics import evaluate_detections
     from negobs.training.checkpoint import load_checkpoint
     from negobs.training.dataset import load_samples
     from negobs.training.predict import predict_samples
@@ -134,13 +129,7 @@ def evaluate(
         "nms_iou": float(cfg["nms_iou"]),
         **metrics,
     }
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(out / "metrics.json", result)
-    curves = {f"{name}, AP{round(t * 100)}": precision_recall_curve(gt, preds, t)
-              for t in (0.5, 0.7)}
-    plot_pr_curve(curves, out / "pr_curve.png", title=f"{name}: {split.name}")
-    image_ids = _coco_image_ids(split, [s.annotation.image for s in samples])
-    atomic_write_json(out / "predictions.json", to_coco_results(preds, image_ids))
+    _write_reports(out, result, gt, preds, samples, split)
     coco = result["coco"]
     c25 = result.get("conf25", {})
     log(f"{name} on {split.stem} ({split}): AP {_pct(coco['ap'])} AP50 {_pct(coco['ap50'])} "
@@ -148,6 +137,21 @@ def evaluate(
         f"at IoU {cfg['iou_threshold']:.2f}, conf 0.25: TP {c25.get('tp')} FP {c25.get('fp')} "
         f"FN {c25.get('fn')} -> {out}/metrics.json")
     return result
+
+
+def _write_reports(out: Path, result: dict[str, Any], gt: list, preds: list, samples: list,
+                   split: Path) -> None:
+    """metrics.json, pr_curve.png (AP50 and AP70 curves) and COCO predictions.json in ``out``."""
+    from negobs.metrics import plot_pr_curve, precision_recall_curve, to_coco_results
+
+    name = result["model"]
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(out / "metrics.json", result)
+    curves = {f"{name}, AP{round(t * 100)}": precision_recall_curve(gt, preds, t)
+              for t in (0.5, 0.7)}
+    plot_pr_curve(curves, out / "pr_curve.png", title=f"{name}: {split.name}")
+    image_ids = _coco_image_ids(split, [s.annotation.image for s in samples])
+    atomic_write_json(out / "predictions.json", to_coco_results(preds, image_ids))
 
 
 def _pct(x: float | None) -> str:

@@ -148,9 +148,7 @@ def parity_report(
     """
     detector = detector.eval()
     ort_det = OnnxDetector(onnx_path)
-    raw_session = None
-    if raw_proto is not None:
-        raw_session = _session_from_proto(raw_proto)
+    raw_session = _session_from_proto(raw_proto) if raw_proto is not None else None
     raw_names = list(ort_det.meta.outputs.get("raw") or [])
     names = list(image_names) if image_names is not None else [str(i) for i in range(len(images))]
     max_raw, max_dec = 0.0, 0.0
@@ -166,12 +164,8 @@ def parity_report(
         chunk = images[start : start + batch_size]
         chunk_names = names[start : start + len(chunk)]
         batch, _ = ort_det.preprocess(chunk)
-        t_dec, t_raw = _torch_outputs(detector, batch)
-        o_dec, o_raw = _onnx_outputs(ort_det, raw_session, raw_names, batch)
-        if len(o_raw) != len(t_raw):
-            raise AssertionError(f"{len(o_raw)} raw ONNX outputs vs {len(t_raw)} torch outputs")
-        for t, o in zip(t_raw, o_raw, strict=True):
-            max_raw = max(max_raw, float(np.abs(t - o).max()))
+        t_dec, o_dec, raw_diff = _batch_outputs(detector, ort_det, raw_session, raw_names, batch)
+        max_raw = max(max_raw, raw_diff)
         max_dec = max(max_dec, float(np.abs(t_dec - o_dec).max()))
         graph = (
             ort_det.detect_input_space(batch, conf_threshold, iou_threshold)
@@ -210,6 +204,19 @@ def parity_report(
         report["at_evaluation_threshold"] = _finish(extra)
     report["passed"] = bool(n > 0 and max_raw <= raw_tolerance and not mismatched)
     return report
+
+
+def _batch_outputs(detector: nn.Module, ort_det: OnnxDetector, raw_session, raw_names: list,
+                   batch: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Torch and ONNX decoded outputs of ``batch`` and the largest raw-output difference."""
+    t_dec, t_raw = _torch_outputs(detector, batch)
+    o_dec, o_raw = _onnx_outputs(ort_det, raw_session, raw_names, batch)
+    if len(o_raw) != len(t_raw):
+        raise AssertionError(f"{len(o_raw)} raw ONNX outputs vs {len(t_raw)} torch outputs")
+    raw_diff = 0.0
+    for t, o in zip(t_raw, o_raw, strict=True):
+        raw_diff = max(raw_diff, float(np.abs(t - o).max()))
+    return t_dec, o_dec, raw_diff
 
 
 def _session_from_proto(proto: onnx.ModelProto):

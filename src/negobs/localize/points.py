@@ -143,51 +143,16 @@ def localize_detection(
     h, w = depth_m.shape
     x0, y0, x1, y1 = (float(c) for c in box)
     problems: list[str] = []
-    measurable = True
     record: dict[str, Any] = {
         "box": [_r(c) if math.isfinite(c) else None for c in (x0, y0, x1, y1)],
         "confidence": _r(confidence) if math.isfinite(confidence) else None,
     }
-    if not all(math.isfinite(c) for c in (x0, y0, x1, y1)) or x1 <= x0 or y1 <= y0:
-        problems.append("box is empty or not finite")
-        measurable = False
-        cx0 = cy0 = cx1 = cy1 = 0.0
+    clipped = _clip_box((x0, y0, x1, y1), w, h, problems)
+    if clipped is None:
+        points = {name: {"pixel": None, "xyz": None, "distance": None, "valid": False}
+                  for name in POINT_NAMES}
     else:
-        cx0, cy0 = max(x0, 0.0), max(y0, 0.0)
-        cx1, cy1 = min(x1, float(w)), min(y1, float(h))
-        if cx1 <= cx0 or cy1 <= cy0:
-            problems.append(f"box lies outside the {w}x{h} frame")
-            measurable = False
-        elif (cx0, cy0, cx1, cy1) != (x0, y0, x1, y1):
-            problems.append(f"box extends beyond the {w}x{h} frame (clipped; corners out of view)")
-    points: dict[str, dict[str, Any]] = {}
-    if not measurable:
-        for name in POINT_NAMES:
-            points[name] = {"pixel": None, "xyz": None, "distance": None, "valid": False}
-    else:
-        pixels = point_pixels((cx0, cy0, cx1, cy1))
-        windows = _windows(pixels, cfg.window_px)
-        depths = window_depths(depth_m, windows, cfg)
-        missing = [name for name in POINT_NAMES if depths[name] is None]
-        names = [n for n in POINT_NAMES if depths[n] is not None]
-        xyz = {}
-        if names:
-            uv = np.array([pixels[n] for n in names], dtype=np.float64)
-            pts = deproject_pixels(intr, uv[:, 0], uv[:, 1], np.array([depths[n] for n in names]))
-            xyz = dict(zip(names, pts, strict=True))
-        for name in POINT_NAMES:
-            u, v = pixels[name]
-            if name in xyz:
-                p = xyz[name]
-                points[name] = {"pixel": [u, v], "xyz": [_r(c) for c in p],
-                                "distance": _r(np.linalg.norm(p)), "valid": True}
-            else:
-                points[name] = {"pixel": [u, v], "xyz": None, "distance": None, "valid": False}
-        if missing:
-            problems.append(
-                f"no valid depth at {', '.join(missing)} (fewer than {cfg.min_valid_px} valid "
-                f"pixels in the {cfg.window_px}x{cfg.window_px} window)"
-            )
+        points = _measure_points(depth_m, intr, clipped, cfg, problems)
     record["points"] = points
     bcd = [points[n]["distance"] for n in DECISION_POINTS]
     known = [d for d in bcd if d is not None]
@@ -212,6 +177,57 @@ def localize_detection(
     record["warning"] = bool(warning)
     record["reason"] = reason
     return record
+
+
+def _clip_box(box: tuple[float, float, float, float], w: int, h: int,
+              problems: list[str]) -> tuple[float, float, float, float] | None:
+    """``box`` clipped to the ``w`` x ``h`` frame, or None when nothing of it can be measured.
+
+    Appends what is wrong with the box to ``problems``.
+    """
+    x0, y0, x1, y1 = box
+    if not all(math.isfinite(c) for c in box) or x1 <= x0 or y1 <= y0:
+        problems.append("box is empty or not finite")
+        return None
+    cx0, cy0 = max(x0, 0.0), max(y0, 0.0)
+    cx1, cy1 = min(x1, float(w)), min(y1, float(h))
+    if cx1 <= cx0 or cy1 <= cy0:
+        problems.append(f"box lies outside the {w}x{h} frame")
+        return None
+    if (cx0, cy0, cx1, cy1) != box:
+        problems.append(f"box extends beyond the {w}x{h} frame (clipped; corners out of view)")
+    return cx0, cy0, cx1, cy1
+
+
+def _measure_points(depth_m: np.ndarray, intr: Intrinsics,
+                    box: tuple[float, float, float, float], cfg: LocalizeConfig,
+                    problems: list[str]) -> dict[str, dict[str, Any]]:
+    """Pixel, xyz and distance of A-E in ``box``; points without valid depth go to ``problems``."""
+    pixels = point_pixels(box)
+    windows = _windows(pixels, cfg.window_px)
+    depths = window_depths(depth_m, windows, cfg)
+    missing = [name for name in POINT_NAMES if depths[name] is None]
+    names = [n for n in POINT_NAMES if depths[n] is not None]
+    xyz = {}
+    if names:
+        uv = np.array([pixels[n] for n in names], dtype=np.float64)
+        pts = deproject_pixels(intr, uv[:, 0], uv[:, 1], np.array([depths[n] for n in names]))
+        xyz = dict(zip(names, pts, strict=True))
+    points: dict[str, dict[str, Any]] = {}
+    for name in POINT_NAMES:
+        u, v = pixels[name]
+        if name in xyz:
+            p = xyz[name]
+            points[name] = {"pixel": [u, v], "xyz": [_r(c) for c in p],
+                            "distance": _r(np.linalg.norm(p)), "valid": True}
+        else:
+            points[name] = {"pixel": [u, v], "xyz": None, "distance": None, "valid": False}
+    if missing:
+        problems.append(
+            f"no valid depth at {', '.join(missing)} (fewer than {cfg.min_valid_px} valid "
+            f"pixels in the {cfg.window_px}x{cfg.window_px} window)"
+        )
+    return points
 
 
 def localize_frame(
