@@ -117,7 +117,6 @@ def localize_cmd(
     if ctx.invoked_subcommand is not None:
         return
     from negobs.errors import UsageError
-    from negobs.io import atomic_path, atomic_write_json
 
     if all(v is None for v in (color, depth, intrinsics, model, labels, bag, json_out)):
         typer.echo(ctx.get_help())
@@ -138,8 +137,18 @@ def localize_cmd(
                               ("--intrinsics", intrinsics)) if v is None]
     if missing:
         raise UsageError(f"missing {', '.join(missing)}")
+    _localize_frame(color, depth, intrinsics, model, labels, cfg, json_out, image_out,
+                    pitch=pitch, roll=roll, camera_height=camera_height)
+
+
+def _localize_frame(color: Path, depth: Path, intrinsics: Path, model: Path | None,
+                    labels: Path | None, cfg: Any, json_out: Path, image_out: Path | None, *,
+                    pitch: float | None, roll: float, camera_height: float | None) -> None:
+    """``negobs localize --color/--depth/--intrinsics``: one frame's JSON and annotated image."""
     import cv2
 
+    from negobs.errors import UsageError
+    from negobs.io import atomic_path, atomic_write_json
     from negobs.localize.annotate import annotate
     from negobs.localize.pipeline import localize_files
 
@@ -184,13 +193,7 @@ def evaluate_cmd(
     end (detector, then localisation). Writes metrics.json, cases_*.json, errors_*.png.
     """
     from negobs.io import atomic_dir, atomic_write_json
-    from negobs.localize.evaluate import (
-        channels_text,
-        decision_table_text,
-        error_series,
-        evaluate_scenes,
-        plot_errors,
-    )
+    from negobs.localize.evaluate import error_series, evaluate_scenes, plot_errors
 
     cfg = _config()
     hp = None
@@ -218,6 +221,20 @@ def evaluate_cmd(
             atomic_write_json(tmp / f"cases_{name}.json", run["cases"])
             plot_errors(error_series(run["cases"]), tmp / f"errors_{name}.png",
                         f"Localisation error per point ({name.replace('_', ' ')})")
+    _echo_metrics(metrics, cfg)
+    typer.echo(f"-> {out}/metrics.json")
+    if fail_on_late:
+        late_runs = _late_runs(metrics)
+        if late_runs:
+            typer.secho(f"late warnings ({'fused' if depth_channel else 'detector'}) in: "
+                        f"{', '.join(late_runs)}", fg=typer.colors.RED, err=True)
+            raise typer.Exit(1)
+
+
+def _echo_metrics(metrics: dict[str, Any], cfg: Any) -> None:
+    """Per run: the per-point error table, the 1 m decision table and the channels."""
+    from negobs.localize.evaluate import channels_text, decision_table_text
+
     for name, m in metrics.items():
         if not isinstance(m, dict):
             continue
@@ -245,15 +262,13 @@ def evaluate_cmd(
             late = m["channels"]["fused"]["late_scenes"]
             if late:
                 typer.echo(f"  fused LATE: {', '.join(late)}")
-    typer.echo(f"-> {out}/metrics.json")
-    if fail_on_late:
-        late_runs = [name for name, m in metrics.items() if isinstance(m, dict) and (
-            (m["channels"] or {}).get("fused", m["decision"]) if m.get("channels")
-            else m["decision"])["late"]]
-        if late_runs:
-            typer.secho(f"late warnings ({'fused' if depth_channel else 'detector'}) in: "
-                        f"{', '.join(late_runs)}", fg=typer.colors.RED, err=True)
-            raise typer.Exit(1)
+
+
+def _late_runs(metrics: dict[str, Any]) -> list[str]:
+    """Runs whose fused warning (the detector's, without the depth channel) is late anywhere."""
+    return [name for name, m in metrics.items() if isinstance(m, dict) and (
+        (m["channels"] or {}).get("fused", m["decision"]) if m.get("channels")
+        else m["decision"])["late"]]
 
 
 @localize_app.command("reproduce")

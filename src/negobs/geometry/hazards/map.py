@@ -280,26 +280,18 @@ def build_hazard_map(depth_m: np.ndarray, intrinsics: Intrinsics, imu: ImuReadin
     n0, n1, n2 = plane.normal
     height = n0 * px + n1 * py + n2 * pz + plane.offset  # above the ground, metres
 
-    c, lat, rng_m = params.cell_m, params.lateral_m, params.range_m
-    nx, ny = int(math.ceil(2 * lat / c)), int(math.ceil(rng_m / c))
+    nx, ny = _grid_shape(params)
     size = nx * ny  # bin `size` collects everything off the grid
-
-    def cell_index(x: np.ndarray, y: np.ndarray, ok: np.ndarray) -> np.ndarray:
-        ix = np.floor((x + lat) * (1.0 / c)).astype(np.int64)
-        iy = np.floor(y * (1.0 / c)).astype(np.int64)
-        ok = ok & (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
-        return np.where(ok, iy * nx + ix, size)
-
     # where every ray meets the ground plane: the cells the frame could see
     denom = n0 * lx + n1 * ly + n2 * lz
     with np.errstate(divide="ignore", invalid="ignore"):
         t = -plane.offset / np.where(denom < -1e-9, denom, -1e-30)
     reach = (t >= params.depth_min_m) & (t <= params.depth_max_m)
     t = np.where(reach, t, 0.0)
-    pred_cell = cell_index(lx * t, ly * t, reach)
+    pred_cell = _cell_index(lx * t, ly * t, reach, params)
     expected = np.bincount(pred_cell, minlength=size + 1)[:size]
     # what the valid readings measured, per cell (where they really landed)
-    meas_cell = cell_index(px, py, valid)
+    meas_cell = _cell_index(px, py, valid, params)
     count = np.bincount(meas_cell, minlength=size + 1)[:size]
     hsum = np.bincount(meas_cell, height, minlength=size + 1)[:size]
     sigma_pt = depth_rms_m(z, focal_px=intrinsics.fx, baseline_m=params.stereo_baseline_m,
@@ -308,21 +300,7 @@ def build_hazard_map(depth_m: np.ndarray, intrinsics: Intrinsics, imu: ImuReadin
     with np.errstate(invalid="ignore", divide="ignore"):
         mean = hsum / count
         sem = np.sqrt(var_sum) / count + params.height_sigma_floor_m
-    in_view = expected >= params.min_expected
-    kinds = np.full(size, UNSEEN, dtype=np.uint8)
-    kinds[in_view] = GROUND
-    unknown = in_view & (count < params.min_valid_fraction * expected)
-    measured = (count > 0) & ~unknown
-    low = measured & (mean < -np.maximum(params.depression_m, params.noise_sigmas * sem))
-    # hysteresis: cells half as low that touch a low cell (a pothole's rim) join it
-    rim = measured & ~low & (mean < -params.rim_fraction * np.maximum(
-        params.depression_m, params.noise_sigmas * sem))
-    high = measured & (mean > np.maximum(params.raised_m, params.noise_sigmas * sem))
-    # measured cells out of view (e.g. the floor of a hole beyond the ground's view) count too
-    kinds[measured & ~in_view] = GROUND
-    kinds[unknown] = UNKNOWN
-    kinds[low] = DEPRESSION
-    kinds[high] = RAISED
+    kinds, rim = _classify_cells(expected, count, mean, sem, params)
     kinds = kinds.reshape(ny, nx)
     mean = mean.reshape(ny, nx)
     labels, hazards = _hazards(kinds, mean, rim.reshape(ny, nx), plane, params)
@@ -340,17 +318,59 @@ def build_hazard_map(depth_m: np.ndarray, intrinsics: Intrinsics, imu: ImuReadin
     cross = (pix[near], tn * np.sqrt(lx[near] ** 2 + ly[near] ** 2 + lz[near] ** 2),
              ly[near] * tn)
     hazards = _with_pixels(hazards, image_labels, s, shape, cross)
-    hmap = HazardMap(OK, "", params, hazards, kinds, mean, labels, image_labels, shape, s,
-                     plane, valid_fraction=frac)
-    hmap.seen_to_m = _seen_to(kinds, params)
+    return _finish_map(HazardMap(OK, "", params, hazards, kinds, mean, labels, image_labels,
+                                 shape, s, plane, valid_fraction=frac))
+
+
+def _finish_map(hmap: HazardMap) -> HazardMap:
+    """``hmap`` with how far ground is in view and its reason (or why it cannot assess)."""
+    hmap.seen_to_m = _seen_to(hmap.cells, hmap.params)
     if hmap.seen_to_m is None:
         hmap.status = CANNOT_ASSESS
         hmap.reason = "the chair's corridor ahead is outside the field of view"
     else:
-        n_h = len(hazards)
+        n_h = len(hmap.hazards)
         hmap.reason = (f"{n_h} hazard{'s' if n_h != 1 else ''}; ground in view to "
                        f"{hmap.seen_to_m:.2f} m")
     return hmap
+
+
+def _grid_shape(params: HazardParams) -> tuple[int, int]:
+    """(columns, rows) of the hazard grid."""
+    c = params.cell_m
+    return int(math.ceil(2 * params.lateral_m / c)), int(math.ceil(params.range_m / c))
+
+
+def _cell_index(x: np.ndarray, y: np.ndarray, ok: np.ndarray,
+                params: HazardParams) -> np.ndarray:
+    """Flat grid cell of every level-frame (x, y); ``nx * ny`` (off the grid) where not ok."""
+    c, lat = params.cell_m, params.lateral_m
+    nx, ny = _grid_shape(params)
+    ix = np.floor((x + lat) * (1.0 / c)).astype(np.int64)
+    iy = np.floor(y * (1.0 / c)).astype(np.int64)
+    ok = ok & (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
+    return np.where(ok, iy * nx + ix, nx * ny)
+
+
+def _classify_cells(expected: np.ndarray, count: np.ndarray, mean: np.ndarray,
+                    sem: np.ndarray, params: HazardParams) -> tuple[np.ndarray, np.ndarray]:
+    """(kind of every flat cell, rim mask) from expected/measured counts and mean heights."""
+    in_view = expected >= params.min_expected
+    kinds = np.full(expected.size, UNSEEN, dtype=np.uint8)
+    kinds[in_view] = GROUND
+    unknown = in_view & (count < params.min_valid_fraction * expected)
+    measured = (count > 0) & ~unknown
+    low = measured & (mean < -np.maximum(params.depression_m, params.noise_sigmas * sem))
+    # hysteresis: cells half as low that touch a low cell (a pothole's rim) join it
+    rim = measured & ~low & (mean < -params.rim_fraction * np.maximum(
+        params.depression_m, params.noise_sigmas * sem))
+    high = measured & (mean > np.maximum(params.raised_m, params.noise_sigmas * sem))
+    # measured cells out of view (e.g. the floor of a hole beyond the ground's view) count too
+    kinds[measured & ~in_view] = GROUND
+    kinds[unknown] = UNKNOWN
+    kinds[low] = DEPRESSION
+    kinds[high] = RAISED
+    return kinds, rim
 
 
 def corridor_columns(params: HazardParams) -> np.ndarray:
