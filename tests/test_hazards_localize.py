@@ -4,6 +4,7 @@ the detector misses (a detector that finds nothing here), with 0 late warnings."
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -29,6 +30,9 @@ def scenes(tmp_path_factory):
     out = tmp_path_factory.mktemp("rgbd") / "scenes"
     write_scenes(out, SceneConfig(count=14, seed=3))
     return out
+
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def test_fused_warning_has_no_late_even_when_the_detector_misses_all(scenes) -> None:
@@ -74,7 +78,8 @@ def test_depth_channel_without_imu_cannot_assess_and_warns() -> None:
 
 
 def test_cli_reports_channels_and_fails_on_fused_late(scenes, tmp_path, monkeypatch) -> None:
-    monkeypatch.chdir(tmp_path)
+    monkeypatch.chdir(tmp_path)  # an evaluation runs in a project: it needs its params file
+    (tmp_path / "params.yaml").write_text((REPO / "params.yaml").read_text())
     r = CliRunner().invoke(app, ["localize", "evaluate", str(scenes), "--out", "ev",
                                  "--fail-on-late"])
     assert r.exit_code == 0, r.output

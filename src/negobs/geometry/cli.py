@@ -143,9 +143,10 @@ def edge_cmd(
     from negobs.geometry.hazards import hazard_params
     from negobs.params import wants_defaults
 
-    params = edge_params(preset, params_file, defaults=wants_defaults(params_file))
+    defaults = wants_defaults(params_file)
+    params = edge_params(preset, params_file, defaults=defaults)
     depth_m, intr, imu = _inputs(depth, intrinsics, pitch, roll, yaw, frame)
-    r = assess_edge(depth_m, intr, imu, params, hazard_params(params_file))
+    r = assess_edge(depth_m, intr, imu, params, hazard_params(params_file, defaults=defaults))
     edge = "n/a" if r.edge_distance_m is None else (
         f"{r.edge_distance_m:.3f} m ahead ({r.edge_kind})" if r.edge_found
         else f"none seen (ground seen to {r.edge_distance_m:.3f} m)")

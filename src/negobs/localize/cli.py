@@ -155,8 +155,10 @@ def _localize_frame(color: Path, depth: Path, intrinsics: Path, model: Path | No
     hp = imu = None
     if pitch is not None:
         from negobs.geometry.hazards import hazard_params
+        from negobs.params import DEFAULT_PARAMS
 
-        hp = hazard_params(camera_height_m=camera_height)
+        hp = hazard_params(camera_height_m=camera_height,
+                           defaults=not DEFAULT_PARAMS.exists())
         imu = {"pitch_deg": pitch, "roll_deg": roll}
     result, image = localize_files(color, depth, intrinsics, model=model, labels=labels,
                                    cfg=cfg, imu=imu, hazards=hp)

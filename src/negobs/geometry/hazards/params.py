@@ -70,8 +70,10 @@ class HazardParams:
         return build(cls, data, "hazards")
 
 
-def hazard_params(path: str | Path = DEFAULT_PARAMS, **overrides: Any) -> HazardParams:
-    """``hazards:`` of the params file (defaults where a key is absent), then ``overrides``."""
-    data = dict(section("hazards", path))
+def hazard_params(path: str | Path = DEFAULT_PARAMS, *, defaults: bool = False,
+                  **overrides: Any) -> HazardParams:
+    """``hazards:`` of the params file (defaults where a key is absent), then ``overrides``;
+    ``defaults``: the built-in values when there is no params file (the deployed commands)."""
+    data = dict(section("hazards", path, defaults=defaults))
     data.update({k: v for k, v in overrides.items() if v is not None})
     return HazardParams.from_dict(data)
