@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import io
 import os
+import struct
 import warnings
+import zlib
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
@@ -138,11 +140,169 @@ def _displayed(img: Image.Image) -> tuple[int, int]:
     return w, h
 
 
+#: How much of a file the header fast path reads: a JPEG's markers before its first scan
+#: (EXIF with thumbnail included) fit in 64 KiB; beyond, PIL reads it.
+_HEADER_BYTES = 65536
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+#: (bit depth, colour type) pairs the PNG standard allows.
+_PNG_DEPTHS = {0: {1, 2, 4, 8, 16}, 2: {8, 16}, 3: {1, 2, 4, 8}, 4: {8, 16}, 6: {8, 16}}
+#: PNG chunks before the first IDAT whose presence cannot change the displayed size.
+_PNG_PLAIN = {b"PLTE": None, b"sRGB": 1, b"gAMA": 4, b"pHYs": 9, b"cHRM": 32, b"sBIT": None,
+              b"bKGD": None, b"tRNS": None}
+#: PNG chunks that may carry an orientation (EXIF or XMP): PIL reads those.
+_PNG_METADATA = {b"eXIf", b"tEXt", b"zTXt", b"iTXt"}
+#: TIFF field types and their sizes (the ones PIL reads in an EXIF IFD).
+_TIFF_TYPE_SIZES = {1: 1, 2: 1, 3: 2, 4: 4, 5: 8, 6: 1, 7: 1, 8: 2, 9: 4, 10: 8, 11: 4, 12: 8,
+                    13: 4}
+
+
+def _exif_orientation_bytes(s: bytes) -> int | None:
+    """Orientation from an APP1 ``Exif\\0\\0`` segment, as PIL's ``getexif`` gives it; None
+    for anything unusual (PIL then decides)."""
+    tiff = s[6:]
+    if len(tiff) < 8:
+        return None
+    order = tiff[:4]
+    if order == b"II*\0":
+        e = "<"
+    elif order == b"MM\0*":
+        e = ">"
+    else:
+        return None
+    (ifd,) = struct.unpack_from(e + "I", tiff, 4)
+    if ifd < 8 or ifd + 2 > len(tiff):
+        return None
+    (count,) = struct.unpack_from(e + "H", tiff, ifd)
+    if ifd + 2 + 12 * count + 4 > len(tiff):
+        return None
+    orientation: int | None = 1
+    seen = False
+    for k in range(count):
+        tag, typ, n, value = struct.unpack_from(e + "HHII", tiff, ifd + 2 + 12 * k)
+        size = _TIFF_TYPE_SIZES.get(typ)
+        if size is None or (size * n > 4 and value + size * n > len(tiff)):
+            return None
+        if tag == EXIF_ORIENTATION:
+            if seen or typ != 3 or n != 1:
+                return None
+            seen = True
+            (v,) = struct.unpack_from(e + "H", tiff, ifd + 2 + 12 * k + 8)
+            orientation = v if 1 <= v <= 8 else 1
+    return orientation if seen else None  # no tag: PIL may read one from XMP
+
+
+def _jpeg_size(data: bytes) -> tuple[int, int] | None:
+    """Displayed size from a JPEG's markers before its first scan; None when unsure."""
+    pos, size, orientation, exif = 2, None, 1, False
+    end = len(data)
+    while pos + 4 <= end:
+        if data[pos] != 0xFF:
+            return None
+        marker = data[pos + 1]
+        (length,) = struct.unpack_from(">H", data, pos + 2)
+        if length < 2 or pos + 2 + length > end:
+            return None
+        s = data[pos + 4:pos + 2 + length]
+        pos += 2 + length
+        if marker == 0xDA:  # start of scan: PIL stops here too
+            if size is None:
+                return None
+            w, h = size
+            return (h, w) if orientation in _SWAPPING_ORIENTATIONS else (w, h)
+        if marker in (0xC0, 0xC1, 0xC2):
+            if size is not None or len(s) < 6 or s[0] != 8 or s[5] not in (1, 3, 4) \
+                    or len(s) != 6 + 3 * s[5]:
+                return None
+            h, w = struct.unpack_from(">HH", s, 1)
+            if w == 0 or h == 0 or w * h > MAX_PIXELS:
+                return None
+            size = (w, h)
+        elif marker == 0xDB:
+            while s:
+                qt = 1 + (64 if s[0] // 16 == 0 else 128)
+                if len(s) < qt:
+                    return None
+                s = s[qt:]
+        elif marker == 0xE1 and s.startswith(b"Exif\0\0"):
+            found = _exif_orientation_bytes(s)
+            if exif or found is None:
+                return None
+            exif, orientation = True, found
+        elif marker == 0xE1 and s.startswith(b"http://ns.adobe.com/xap/1.0/\x00"):
+            return None  # XMP may carry the orientation
+        elif ((marker == 0xE2 and (s.startswith(b"MPF\0")
+                                   or (s.startswith(b"ICC_PROFILE\0") and len(s) < 14)))
+              or (marker == 0xEE and s.startswith(b"Adobe") and len(s) < 7)):
+            return None  # MPO, or an ICC / Adobe segment PIL cannot parse
+        elif not (0xE0 <= marker <= 0xEF or marker in (0xC4, 0xDD, 0xFE)):
+            return None
+    return None
+
+
+def _png_size(f, data: bytes) -> tuple[int, int] | None:
+    """Size from a PNG's IHDR when no chunk can carry an orientation; None when unsure."""
+    if len(data) < 33 or data[12:16] != b"IHDR" or data[8:12] != b"\0\0\0\r":
+        return None
+    w, h, depth, colour, compression, filt, interlace = struct.unpack_from(">IIBBBBB", data, 16)
+    if (depth not in _PNG_DEPTHS.get(colour, ()) or compression or filt or interlace > 1
+            or w == 0 or h == 0 or w * h > MAX_PIXELS):
+        return None
+    pos, idat = 8, False
+    size = os.fstat(f.fileno()).st_size
+    while True:  # every chunk header to IEND (CRCs checked up to the first IDAT, as PIL)
+        if pos + 12 > size:
+            return None
+        if pos + 8 <= len(data):
+            head = data[pos:pos + 8]
+        else:
+            f.seek(pos)
+            head = f.read(8)
+        length, cid = struct.unpack(">I4s", head)
+        if not (cid.isascii() and cid.isalpha()) or pos + 12 + length > size:
+            return None
+        if cid in _PNG_METADATA:
+            return None
+        if cid == b"IEND":
+            return (w, h) if idat else None
+        if cid == b"IDAT":
+            idat = True
+        elif not idat:
+            if (pos == 8) != (cid == b"IHDR") or pos + 12 + length > len(data):
+                return None
+            if cid != b"IHDR" and (cid not in _PNG_PLAIN
+                                   or _PNG_PLAIN[cid] not in (None, length)):
+                return None
+            (crc,) = struct.unpack_from(">I", data, pos + 8 + length)
+            if zlib.crc32(data[pos + 4:pos + 8 + length]) != crc:
+                return None
+        pos += 12 + length
+
+
+def header_size(path: str | Path) -> tuple[int, int] | None:
+    """Displayed ``(w, h)`` of a plain JPEG or PNG read from its header bytes, exactly as
+    ``displayed_size`` gives it; None for anything else or anything unusual (then PIL
+    decides, with every check of ``open_untrusted``)."""
+    try:
+        with open(path, "rb") as f:
+            data = f.read(_HEADER_BYTES)
+            if data[:3] == b"\xff\xd8\xff":
+                return _jpeg_size(data)
+            if data[:8] == _PNG_SIGNATURE:
+                return _png_size(f, data)
+    except (OSError, struct.error):
+        return None
+    return None
+
+
 def displayed_size(path: str | Path) -> tuple[int, int]:
     """``(width, height)`` of the image as displayed, i.e. after EXIF orientation.
 
-    Reads the header only. Labels are always in this frame.
+    Reads the header only. Labels are always in this frame. Plain JPEG and PNG headers are
+    parsed directly (``header_size``); anything else goes through ``open_untrusted``.
     """
+    size = header_size(path)
+    if size is not None:
+        return size
     with open_untrusted(path) as img:
         return _displayed(img)
 
@@ -419,6 +579,7 @@ __all__ = [
     "displayed_size",
     "encode_jpeg",
     "exif_orientation",
+    "header_size",
     "inside_root",
     "load_rgb",
     "open_untrusted",
