@@ -113,3 +113,19 @@ def test_header_bombs_refused(tmp_path: Path) -> None:
         with pytest.raises(ImageError) as info:
             displayed_size(path)
         assert info.value.code == "decompression-bomb"
+
+
+def test_png_chunks_beyond_the_first_read_are_walked(tmp_path: Path) -> None:
+    noise = bytes(range(256)) * 1024  # incompressible enough: IDAT well past 64 KiB
+    big = tmp_path / "big.png"
+    Image.frombytes("L", (512, 384), noise).save(big, "PNG", compress_level=0)
+    assert big.stat().st_size > 150_000
+    assert header_size(big) == pil_size(big) == (512, 384)
+    exif = Image.Exif()
+    exif[0x0112] = 8
+    late = tmp_path / "late-exif.png"
+    data = big.read_bytes()
+    assert exif.tobytes().startswith(b"Exif\0\0")
+    late.write_bytes(data[:-12] + png_chunk(b"eXIf", exif.tobytes()[6:]) + data[-12:])
+    assert header_size(late) is None  # an orientation after the pixels: PIL reads it
+    assert displayed_size(late) == pil_size(late) == (384, 512)

@@ -239,7 +239,7 @@ def _jpeg_size(data: bytes) -> tuple[int, int] | None:
     return None
 
 
-def _png_size(f, data: bytes) -> tuple[int, int] | None:
+def _png_size(fd: int, data: bytes) -> tuple[int, int] | None:
     """Size from a PNG's IHDR when no chunk can carry an orientation; None when unsure."""
     if len(data) < 33 or data[12:16] != b"IHDR" or data[8:12] != b"\0\0\0\r":
         return None
@@ -247,16 +247,16 @@ def _png_size(f, data: bytes) -> tuple[int, int] | None:
     if (depth not in _PNG_DEPTHS.get(colour, ()) or compression or filt or interlace > 1
             or w == 0 or h == 0 or w * h > MAX_PIXELS):
         return None
-    pos, idat = 8, False
-    size = os.fstat(f.fileno()).st_size
+    pos, base, idat = 8, 0, False  # data starts at file offset base
+    size = os.fstat(fd).st_size  # (of what is left from base)
     while True:  # every chunk header to IEND (CRCs checked up to the first IDAT, as PIL)
         if pos + 12 > size:
             return None
-        if pos + 8 <= len(data):
-            head = data[pos:pos + 8]
-        else:
-            f.seek(pos)
-            head = f.read(8)
+        if pos + 8 > len(data):  # past the bytes read: read the next chunk header there
+            base += pos
+            os.lseek(fd, base, os.SEEK_SET)
+            data, pos, size = os.read(fd, 8), 0, size - pos
+        head = data[pos:pos + 8]
         length, cid = struct.unpack(">I4s", head)
         if not (cid.isascii() and cid.isalpha()) or pos + 12 + length > size:
             return None
@@ -283,14 +283,19 @@ def header_size(path: str | Path) -> tuple[int, int] | None:
     ``displayed_size`` gives it; None for anything else or anything unusual (then PIL
     decides, with every check of ``open_untrusted``)."""
     try:
-        with open(path, "rb") as f:
-            data = f.read(_HEADER_BYTES)
-            if data[:3] == b"\xff\xd8\xff":
-                return _jpeg_size(data)
-            if data[:8] == _PNG_SIGNATURE:
-                return _png_size(f, data)
+        fd = os.open(path, os.O_RDONLY)  # (no file object: this runs per label checked)
+    except OSError:
+        return None
+    try:
+        data = os.read(fd, _HEADER_BYTES)
+        if data[:3] == b"\xff\xd8\xff":
+            return _jpeg_size(data)
+        if data[:8] == _PNG_SIGNATURE:
+            return _png_size(fd, data)
     except (OSError, struct.error):
         return None
+    finally:
+        os.close(fd)
     return None
 
 
