@@ -90,7 +90,25 @@ def test_localize_refuses_unknown_keys() -> None:
     assert LocalizeConfig.from_dict({"synth": {"count": 3}}) == LocalizeConfig()
 
 
+@pytest.mark.parametrize(("yaml_text", "where", "what"), [
+    ("split:\n  val_fraction: '0.1'\n", "split.val_fraction", "a number"),
+    ("split:\n  test_fraction: 1.5\n", "split.test_fraction", "in [0.0, 1.0]"),
+    ("split:\n  scene_check: {method: sift}\n", "split.scene_check.method", "one of"),
+    ("split:\n  scene_check: {features: 4}\n", "split.scene_check.features", "in [8"),
+    ("split:\n  scene_check: {bogus: 1}\n", "split.scene_check.bogus", "unknown key"),
+    ("ingest:\n  near_duplicate_phash: 2.5\n", "ingest.near_duplicate_phash", "integer"),
+])
+def test_split_bad_param_is_exit_3_naming_the_key(tmp_path, capsys, yaml_text, where,
+                                                  what) -> None:
+    bad = tmp_path / "p.yaml"
+    bad.write_text(yaml_text)
+    rc = main(["split", "--params", str(bad), "--manifest", str(tmp_path / "none.csv")])
+    err = capsys.readouterr().err
+    assert rc == EXIT_INPUT and f"'{where}'" in err and what in err
+
+
 def _typed_sections():
+    from negobs.data.split import SplitParams
     from negobs.data.stats_cli import StatsParams
     from negobs.eval.evaluate import EvaluateParams
     from negobs.export.stage import ExportParams
@@ -109,6 +127,7 @@ def _typed_sections():
         "synth": lambda: SynthConfig.from_params(p["synth"]),
         "labels": lambda: section_params(LabelsParams, "labels"),
         "stats": lambda: section_params(StatsParams, "stats"),
+        "split": lambda: section_params(SplitParams, "split"),
         "evaluate": lambda: section_params(EvaluateParams, "evaluate"),
         "export": lambda: section_params(ExportParams, "export"),
         "bench": lambda: section_params(BenchParams, "bench"),
@@ -123,7 +142,7 @@ def _typed_sections():
 
 #: Sections whose readers are being rewritten by issues 11 (split, train) and 12 (ingest,
 #: release: their own ``from_section`` today); to convert when those land.
-NOT_YET_TYPED = {"ingest", "split", "train", "release"}
+NOT_YET_TYPED = {"ingest", "train", "release"}
 
 
 def test_every_params_section_is_typed() -> None:

@@ -19,8 +19,11 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
+
+from negobs.params import between
 
 
 def image_hashes(img) -> tuple[str, str]:  # noqa: ANN001 - a PIL image
@@ -115,21 +118,19 @@ def duplicate_groups(n: int, pairs: Sequence[tuple[int, int]]) -> list[int]:
 class SceneCheck:
     """How a hash link between two images is verified (params ``split.scene_check``)."""
 
-    method: str = "orb"          # orb: local features + homography | none: trust the hashes
-    features: int = 1000         # ORB keypoints per image
-    ratio: float = 0.75          # Lowe's ratio test on the two nearest descriptors
-    ransac_px: float = 5.0       # RANSAC reprojection threshold of the homography
-    min_inliers: int = 25        # homography inliers for "the same scene"
+    method: Literal["orb", "none"] = "orb"  # orb: local features + homography | none: hashes
+    features: int = between(1000, lo=8)          # ORB keypoints per image
+    ratio: float = between(0.75, lo=0.0, hi=1.0)  # Lowe's ratio test (0 < ratio < 1)
+    ransac_px: float = between(5.0, lo=0.0)      # RANSAC reprojection threshold
+    min_inliers: int = between(25, lo=4)         # homography inliers for "the same scene"
     same_picture_ncc: float = 0.99  # 64x64 grey thumbnails this correlated: the same picture
                                     # (a re-encode or resize), no features needed
 
     def __post_init__(self) -> None:
-        from negobs.errors import UsageError
-
         if self.method not in ("orb", "none"):
-            raise UsageError(f"split.scene_check.method must be orb or none, got {self.method!r}")
+            raise ValueError(f"split.scene_check.method must be orb or none, got {self.method!r}")
         if self.features < 8 or self.min_inliers < 4 or not 0 < self.ratio < 1:
-            raise UsageError("split.scene_check: features >= 8, min_inliers >= 4, 0 < ratio < 1")
+            raise ValueError("split.scene_check: features >= 8, min_inliers >= 4, 0 < ratio < 1")
 
 
 Features = tuple[np.ndarray, np.ndarray | None]  # keypoint xy (k, 2), ORB descriptors (k, 32)

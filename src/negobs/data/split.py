@@ -30,6 +30,7 @@ from negobs.data.dedupe import SceneCheck
 from negobs.errors import InputError, UsageError
 from negobs.io import atomic_dir, atomic_write_text
 from negobs.labels.types import Annotation
+from negobs.params import between
 
 SPLITS = ("train", "val", "test")
 #: Splits whose list must exist (``test.txt`` is absent in splits written before it existed).
@@ -112,6 +113,16 @@ def assign_splits(groups: Mapping[str, str], val_fraction: float, seed: int,
             cache[group] = assign_split(group, val_fraction, seed, test_fraction)
         out[image_id] = cache[group]
     return out
+
+
+@dataclass(frozen=True)
+class SplitParams:
+    """params.yaml ``split:`` (docs/split.md)."""
+
+    val_fraction: float = between(0.1, lo=0.0, hi=1.0)
+    test_fraction: float = between(0.1, lo=0.0, hi=1.0)
+    seed: int = 0
+    scene_check: SceneCheck = field(default_factory=SceneCheck)
 
 
 def check_fraction(val_fraction: float, test_fraction: float = 0.0) -> None:

@@ -39,16 +39,15 @@ def split_cmd(
     from negobs.data.split import apply_split, check_fraction, load_dataset, write_split
     from negobs.errors import UsageError
 
-    cfg, check, hash_max = _split_params(params)
-    val_fraction = float(cfg.get("val_fraction", 0.1) if val_fraction is None else val_fraction)
-    test_fraction = float(cfg.get("test_fraction", 0.1) if test_fraction is None
-                          else test_fraction)
-    seed = int(cfg.get("seed", 0) if seed is None else seed)
+    cfg, hash_max = _split_params(params)
+    val_fraction = float(cfg.val_fraction if val_fraction is None else val_fraction)
+    test_fraction = float(cfg.test_fraction if test_fraction is None else test_fraction)
+    seed = int(cfg.seed if seed is None else seed)
     check_fraction(val_fraction, test_fraction)
     dataset = load_dataset(manifest, labels, images, classes)
     if not dataset.items:
         raise UsageError(f"no images to split in {manifest}")
-    _verify(dataset, check, hash_max)
+    _verify(dataset, cfg.scene_check, hash_max)
     apply_split(dataset, val_fraction, seed, test_fraction)
     summary = write_split(dataset, out, dataset_yaml)
     for warning in dataset.warnings:
@@ -63,22 +62,17 @@ def split_cmd(
                f"{dataset_yaml}")
 
 
-def _split_params(params: Path) -> tuple[dict, object, tuple[int, int]]:
-    """The split section, its scene check and the ingest stage's hash maxima."""
-    from negobs.data.dedupe import SceneCheck
-    from negobs.errors import UsageError
-    from negobs.params import section
+def _split_params(params: Path) -> tuple:
+    """The split section (its defaults when the params file is absent, as documented) and
+    the ingest stage's near-duplicate hash maxima."""
+    from negobs.data.split import SplitParams
+    from negobs.params import check, section, section_params
 
-    # not yet typed sections: their defaults when the params file is absent
-    cfg = section("split", params, defaults=True)
+    cfg = section_params(SplitParams, "split", params, defaults=True)
     ingest = section("ingest", params, defaults=True)
-    raw = cfg.get("scene_check") or {}
-    try:
-        check = SceneCheck(**raw)
-    except TypeError as exc:
-        raise UsageError(f"params split.scene_check: {exc}") from None
-    return cfg, check, (int(ingest.get("near_duplicate_phash", 10)),
-                        int(ingest.get("near_duplicate_dhash", 10)))
+    hash_max = tuple(check(int, ingest.get(key, 10), f"ingest.{key}", path=params)
+                     for key in ("near_duplicate_phash", "near_duplicate_dhash"))
+    return cfg, hash_max  # type: ignore[return-value]
 
 
 def _verify(dataset: object, check: object, hash_max: tuple[int, int]) -> None:
