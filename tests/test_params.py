@@ -107,7 +107,28 @@ def test_split_bad_param_is_exit_3_naming_the_key(tmp_path, capsys, yaml_text, w
     assert rc == EXIT_INPUT and f"'{where}'" in err and what in err
 
 
+@pytest.mark.parametrize(("yaml_text", "where", "what"), [
+    ("ingest:\n  size: '412'\n", "ingest.size", "an integer"),
+    ("ingest:\n  jpeg_quality: 101\n", "ingest.jpeg_quality", "in [1, 100]"),
+    ("ingest:\n  side: diagonal\n", "ingest.side", "one of"),
+    ("ingest:\n  upscale: 'no'\n", "ingest.upscale", "true or false"),
+    ("ingest:\n  max_decode_mb: 0\n", "ingest.max_decode_mb", "> 0"),
+    ("ingest:\n  colour: 1\n", "ingest.colour", "unknown key"),
+])
+def test_ingest_bad_param_is_exit_3_naming_the_key(tmp_path, capsys, yaml_text, where,
+                                                   what) -> None:
+    bad = tmp_path / "p.yaml"
+    bad.write_text(yaml_text)
+    (tmp_path / "src").mkdir()
+    rc = main(["ingest", str(tmp_path / "src"), "--out", str(tmp_path / "out"),
+               "--params", str(bad)])
+    err = capsys.readouterr().err
+    assert rc == EXIT_INPUT and f"'{where}'" in err and what in err
+    assert not (tmp_path / "out").exists()
+
+
 def _typed_sections():
+    from negobs.data.ingest import IngestParams
     from negobs.data.split import SplitParams
     from negobs.data.stats_cli import StatsParams
     from negobs.eval.evaluate import EvaluateParams
@@ -125,6 +146,7 @@ def _typed_sections():
     return {
         "seed": lambda: check(int, p["seed"], "seed"),
         "synth": lambda: SynthConfig.from_params(p["synth"]),
+        "ingest": lambda: section_params(IngestParams, "ingest"),
         "labels": lambda: section_params(LabelsParams, "labels"),
         "stats": lambda: section_params(StatsParams, "stats"),
         "split": lambda: section_params(SplitParams, "split"),
@@ -142,7 +164,7 @@ def _typed_sections():
 
 #: Sections whose readers are being rewritten by issues 11 (split, train) and 12 (ingest,
 #: release: their own ``from_section`` today); to convert when those land.
-NOT_YET_TYPED = {"ingest", "train", "release"}
+NOT_YET_TYPED = {"train", "release"}
 
 
 def test_every_params_section_is_typed() -> None:

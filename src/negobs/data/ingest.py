@@ -19,7 +19,7 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path, PurePosixPath
-from typing import Any
+from typing import Any, Literal
 
 from negobs.data import ingest_outputs as outputs
 from negobs.data.ingest_rows import (
@@ -53,6 +53,7 @@ from negobs.io import (
 )
 from negobs.labels.problems import Problem
 from negobs.labels.types import Annotation
+from negobs.params import between, build
 
 __all__ = ["BATCH_FILE", "LABEL_SUFFIXES", "IngestParams", "IngestResult", "Scan", "Source",
            "assign_ids", "batch_provenance", "ingest", "merge_classes", "process_one", "scan"]
@@ -68,56 +69,34 @@ PREVIOUS_MANIFEST = ".manifest.previous.csv"
 class IngestParams:
     """The ``ingest:`` section of ``params.yaml`` (see docs/ingest.md)."""
 
-    size: int = 412
-    side: str = "shorter"
+    size: int = between(412, lo=1)
+    side: Literal["shorter", "longer"] = "shorter"
     upscale: bool = False
-    interpolation: str = "lanczos"
-    jpeg_quality: int = 95
-    alpha: str = "white"
-    near_duplicate_phash: int = 10
-    near_duplicate_dhash: int = 10
-    label_errors: str = "refuse"
-    max_pixels: int = MAX_PIXELS
-    max_decode_mb: float = 1024.0
+    interpolation: Literal["lanczos", "bicubic", "bilinear", "hamming", "box",
+                           "nearest"] = "lanczos"  # negobs.imageio.RESAMPLING
+    jpeg_quality: int = between(95, lo=1, hi=100)
+    alpha: Literal["white", "drop"] = "white"
+    near_duplicate_phash: int = between(10, lo=0, hi=64)
+    near_duplicate_dhash: int = between(10, lo=0, hi=64)
+    label_errors: Literal["refuse", "keep"] = "refuse"
+    max_pixels: int = between(MAX_PIXELS, lo=1)
+    max_decode_mb: float = between(1024.0, lo=0.0)  # > 0
     contributor: str = "unknown"
     licence: str = "unknown"
 
+    def __post_init__(self) -> None:
+        if self.interpolation not in RESAMPLING:
+            raise InputError(f"must be one of {', '.join(RESAMPLING)}, got "
+                             f"{self.interpolation!r}", field="ingest.interpolation")
+        if self.max_decode_mb <= 0:
+            raise InputError(f"must be a number > 0, got {self.max_decode_mb!r}",
+                             field="ingest.max_decode_mb")
+
     @classmethod
     def from_section(cls, section: dict[str, Any], where: str = "params.yaml") -> IngestParams:
-        """Validated params; an unknown key or a bad value is an :class:`InputError`."""
-        known = {f for f in cls.__dataclass_fields__}
-        for key in section:
-            if key not in known:
-                raise InputError(f"unknown key (known: {', '.join(sorted(known))})",
-                                 path=where, field=f"ingest.{key}")
-        p = cls(**{k: v for k, v in section.items() if v is not None})
-        checks = [
-            ("size", isinstance(p.size, int) and not isinstance(p.size, bool) and p.size > 0,
-             "a positive integer"),
-            ("side", p.side in ("shorter", "longer"), "'shorter' or 'longer'"),
-            ("upscale", isinstance(p.upscale, bool), "true or false"),
-            ("interpolation", p.interpolation in RESAMPLING, " | ".join(RESAMPLING)),
-            ("jpeg_quality", isinstance(p.jpeg_quality, int) and 1 <= p.jpeg_quality <= 100,
-             "an integer 1..100"),
-            ("alpha", p.alpha in ("white", "drop"), "'white' or 'drop'"),
-            ("near_duplicate_phash", isinstance(p.near_duplicate_phash, int)
-             and 0 <= p.near_duplicate_phash <= 64, "an integer 0..64"),
-            ("near_duplicate_dhash", isinstance(p.near_duplicate_dhash, int)
-             and 0 <= p.near_duplicate_dhash <= 64, "an integer 0..64"),
-            ("label_errors", p.label_errors in ("refuse", "keep"), "'refuse' or 'keep'"),
-            ("max_pixels", isinstance(p.max_pixels, int) and p.max_pixels > 0,
-             "a positive integer"),
-            ("max_decode_mb", isinstance(p.max_decode_mb, (int, float))
-             and not isinstance(p.max_decode_mb, bool) and p.max_decode_mb > 0,
-             "a positive number"),
-            ("contributor", isinstance(p.contributor, str), "a string"),
-            ("licence", isinstance(p.licence, str), "a string"),
-        ]
-        for name, ok, expected in checks:
-            if not ok:
-                raise InputError(f"must be {expected}, got {getattr(p, name)!r}", path=where,
-                                 field=f"ingest.{name}")
-        return p
+        """Validated params (``negobs.params.build``): an unknown key, a wrong type or an
+        out-of-range value is an :class:`InputError` naming ``ingest.<key>``."""
+        return build(cls, section, "ingest", path=where)
 
     @property
     def max_decode_bytes(self) -> int:

@@ -35,9 +35,9 @@ def ingest_cmd(
     5 another ingest is writing to the same folder.
     """
     from negobs.data.ingest import IngestParams, ingest
-    from negobs.params import section
+    from negobs.params import section_params
 
-    params = IngestParams.from_section(section("ingest", params_file), where=str(params_file))
+    params = section_params(IngestParams, "ingest", params_file)
     result = ingest(sources, out, params, contributor=contributor, licence=licence,
                     workers=workers, quiet=quiet)
     if not quiet:

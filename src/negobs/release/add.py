@@ -94,11 +94,11 @@ class AddParams:
 def load_params(root: Path) -> tuple[AddParams, Any, list[str]]:
     """``release:`` params, ingest params (for the queue images and hashes), class names."""
     from negobs.data.ingest import IngestParams
-    from negobs.params import section
+    from negobs.params import section, section_params
 
     path = root / "params.yaml"
     add_params = AddParams.from_section(section("release", path), where=str(path))
-    ingest_params = IngestParams.from_section(section("ingest", path), where=str(path))
+    ingest_params = section_params(IngestParams, "ingest", path)
     classes = section("labels", path).get("classes") or ["pothole"]
     return add_params, ingest_params, [str(c) for c in classes]
 
