@@ -20,6 +20,7 @@ from negobs.errors import InputError
 from negobs.io import sha256_file
 from negobs.labels.voc import read_voc
 from negobs.labels.yolo import read_yolo
+from negobs.params import build
 
 P1 = IngestParams()
 
@@ -309,11 +310,11 @@ def test_parallel_workers_give_the_same_outputs(tmp_path: Path) -> None:
 
 
 def test_params_section_validated() -> None:
-    assert IngestParams.from_section({"size": 320}).size == 320
+    assert build(IngestParams, {"size": 320}, "ingest").size == 320
     with pytest.raises(InputError, match="ingest.side"):
-        IngestParams.from_section({"side": "diagonal"})
+        build(IngestParams, {"side": "diagonal"}, "ingest")
     with pytest.raises(InputError, match="ingest.colour"):
-        IngestParams.from_section({"colour": 1})
+        build(IngestParams, {"colour": 1}, "ingest")
 
 
 def test_cli_exit_codes(tmp_path: Path, capsys) -> None:

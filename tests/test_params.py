@@ -127,6 +127,28 @@ def test_ingest_bad_param_is_exit_3_naming_the_key(tmp_path, capsys, yaml_text, 
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize(("yaml_text", "where", "what"), [
+    ("release:\n  max_file_mb: '50'\n", "release.max_file_mb", "a number"),
+    ("release:\n  max_batch_files: 0\n", "release.max_batch_files", "in [1"),
+    ("release:\n  max_compression_ratio: 0\n", "release.max_compression_ratio", "> 0"),
+    ("release:\n  keep_icc: 1\n", "release.keep_icc", "true or false"),
+    ("release:\n  repro_target: [stats]\n", "release.repro_target", "a string"),
+    ("release:\n  max_files: 5\n", "release.max_files", "unknown key"),
+    ("ingest:\n  interpolation: cubic\n", "ingest.interpolation", "one of"),
+])
+def test_add_bad_param_is_exit_3_naming_the_key(tmp_path, capsys, yaml_text, where,
+                                                what) -> None:
+    root, photos = tmp_path / "project", tmp_path / "photos"
+    root.mkdir()
+    photos.mkdir()
+    (root / "params.yaml").write_text(yaml_text)
+    rc = main(["add", str(photos), "--contributor", "A", "--licence", "CC0-1.0",
+               "--root", str(root), "--no-repro"])
+    err = capsys.readouterr().err
+    assert rc == EXIT_INPUT and f"'{where}'" in err and what in err
+    assert not (root / "data" / "raw").exists()
+
+
 def _typed_sections():
     from negobs.data.ingest import IngestParams
     from negobs.data.split import SplitParams
@@ -137,6 +159,7 @@ def _typed_sections():
     from negobs.geometry.hazards import HazardParams
     from negobs.labels.cli import LabelsParams
     from negobs.params import check
+    from negobs.release.add import AddParams
     from negobs.ride.decide import RideParams
     from negobs.synth.depth_scenes import SceneGrid
     from negobs.synth.photos import SynthConfig
@@ -159,12 +182,12 @@ def _typed_sections():
                              build(SceneGrid, p["geometry"]["scenes"], "geometry.scenes")),
         "hazards": lambda: HazardParams.from_dict(p["hazards"]),
         "ride": lambda: RideParams.from_dict(p["ride"]),
+        "release": lambda: section_params(AddParams, "release"),
     }
 
 
-#: Sections whose readers are being rewritten by issues 11 (split, train) and 12 (ingest,
-#: release: their own ``from_section`` today); to convert when those land.
-NOT_YET_TYPED = {"train", "release"}
+#: Sections not converted yet (``train``: its own reader in negobs.training.train).
+NOT_YET_TYPED = {"train"}
 
 
 def test_every_params_section_is_typed() -> None:

@@ -53,7 +53,7 @@ from negobs.io import (
 )
 from negobs.labels.problems import Problem
 from negobs.labels.types import Annotation
-from negobs.params import between, build
+from negobs.params import between
 
 __all__ = ["BATCH_FILE", "LABEL_SUFFIXES", "IngestParams", "IngestResult", "Scan", "Source",
            "assign_ids", "batch_provenance", "ingest", "merge_classes", "process_one", "scan"]
@@ -91,12 +91,6 @@ class IngestParams:
         if self.max_decode_mb <= 0:
             raise InputError(f"must be a number > 0, got {self.max_decode_mb!r}",
                              field="ingest.max_decode_mb")
-
-    @classmethod
-    def from_section(cls, section: dict[str, Any], where: str = "params.yaml") -> IngestParams:
-        """Validated params (``negobs.params.build``): an unknown key, a wrong type or an
-        out-of-range value is an :class:`InputError` naming ``ingest.<key>``."""
-        return build(cls, section, "ingest", path=where)
 
     @property
     def max_decode_bytes(self) -> int:

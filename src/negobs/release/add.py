@@ -23,6 +23,7 @@ from typing import Any
 from negobs.errors import InputError, RefusedError, UsageError
 from negobs.imageio import ImageError
 from negobs.io import atomic_dir, atomic_write_text, exclusive_lock
+from negobs.params import between
 from negobs.release.batches import (
     BATCH_FILE,
     earlier_names,
@@ -55,32 +56,20 @@ __all__ = ["SPDX_IDS", "AddParams", "AddResult", "BatchRefused", "LabelsResult",
 
 @dataclass(frozen=True)
 class AddParams:
-    """The ``release:`` section of ``params.yaml`` as far as ``negobs add`` uses it."""
+    """The ``release:`` section of ``params.yaml`` (``negobs add`` and ``negobs release``)."""
 
-    max_file_mb: float = 50.0
-    max_batch_files: int = 5000
-    max_batch_mb: float = 4096.0
-    max_compression_ratio: float = 100.0
+    max_file_mb: float = between(50.0, lo=0.0)     # > 0
+    max_batch_files: int = between(5000, lo=1)
+    max_batch_mb: float = between(4096.0, lo=0.0)  # > 0
+    max_compression_ratio: float = between(100.0, lo=0.0)  # > 0
     keep_icc: bool = True
-    repro_target: str = "stats"
+    repro_target: str = "stats"  # "" = every stage
 
-    @classmethod
-    def from_section(cls, section: dict[str, Any], where: str = "params.yaml") -> AddParams:
-        p = cls(**{k: section[k] for k in cls.__dataclass_fields__ if k in section})
-
-        def positive(v: Any) -> bool:
-            return isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0
-
-        for name, ok in (("max_file_mb", positive(p.max_file_mb)),
-                         ("max_batch_files", positive(p.max_batch_files)
-                          and isinstance(p.max_batch_files, int)),
-                         ("max_batch_mb", positive(p.max_batch_mb)),
-                         ("max_compression_ratio", positive(p.max_compression_ratio)),
-                         ("keep_icc", isinstance(p.keep_icc, bool)),
-                         ("repro_target", isinstance(p.repro_target, str))):
-            if not ok:
-                raise InputError("invalid value", path=where, field=f"release.{name}")
-        return p
+    def __post_init__(self) -> None:
+        for name in ("max_file_mb", "max_batch_mb", "max_compression_ratio"):
+            if getattr(self, name) <= 0:
+                raise InputError(f"must be a number > 0, got {getattr(self, name)!r}",
+                                 field=f"release.{name}")
 
     @property
     def max_file_bytes(self) -> int:
@@ -97,7 +86,7 @@ def load_params(root: Path) -> tuple[AddParams, Any, list[str]]:
     from negobs.params import section, section_params
 
     path = root / "params.yaml"
-    add_params = AddParams.from_section(section("release", path), where=str(path))
+    add_params = section_params(AddParams, "release", path)
     ingest_params = section_params(IngestParams, "ingest", path)
     classes = section("labels", path).get("classes") or ["pothole"]
     return add_params, ingest_params, [str(c) for c in classes]

@@ -447,10 +447,11 @@ def _check_can_release(root: Path, version: Version, releases_dir: Path, tag: bo
                            "never replaced; move it away", path=current)
     check_validation_clean(root)
     if check_dvc:
-        from negobs.params import section
+        from negobs.params import section_params
+        from negobs.release.add import AddParams
 
-        stage = section("release", root / "params.yaml").get("repro_target", "stats")
-        check_dvc_committed(root, str(stage) if stage else None)
+        stage = section_params(AddParams, "release", root / "params.yaml").repro_target
+        check_dvc_committed(root, stage or None)
     if push:
         check_remote(root, remote)
     return tag_name
