@@ -149,6 +149,50 @@ def test_add_bad_param_is_exit_3_naming_the_key(tmp_path, capsys, yaml_text, whe
     assert not (root / "data" / "raw").exists()
 
 
+_FAMILY = "train:\n  families:\n    cpu:\n"
+_MODEL = _FAMILY + "      models:\n        resnet:\n"
+
+
+@pytest.mark.parametrize(("yaml_text", "where", "what"), [
+    ("train:\n  family: 3\n", "train.family", "a string"),
+    (_FAMILY + "      batch_size: '8'\n", "train.families.cpu.batch_size", "an integer"),
+    (_FAMILY + "      lr: -0.1\n", "train.families.cpu.lr", "in [0.0"),
+    (_FAMILY + "      optimizer: adam\n", "train.families.cpu.optimizer", "one of"),
+    (_FAMILY + "      augment: {flip: 1.5}\n", "train.families.cpu.augment.flip", "in [0.0"),
+    (_FAMILY + "      augment: {flipp: 0.5}\n", "train.families.cpu.augment.flipp",
+     "unknown key"),
+    (_FAMILY + "      loss: {box_gain: x}\n", "train.families.cpu.loss.box_gain", "a number"),
+    (_FAMILY + "      epoch: 3\n", "train.families.cpu.epoch", "unknown key"),
+    (_MODEL + "          time_budget_minutes: 'soon'\n",
+     "train.families.cpu.models.resnet.time_budget_minutes", "a number"),
+    (_MODEL + "          arch: 3\n", "train.families.cpu.models.resnet.arch", "a mapping"),
+    (_FAMILY + "      models: {resnet50: {}}\n", "train.families.cpu.models.resnet50",
+     "one of"),
+    ("seed: 1.5\n", "seed", "an integer"),
+])
+def test_train_bad_param_is_exit_3_naming_the_key(tmp_path, capsys, yaml_text, where,
+                                                  what) -> None:
+    bad = tmp_path / "p.yaml"
+    bad.write_text(yaml_text)
+    rc = main(["train", "--model", "resnet", "--params", str(bad), "--data-root",
+               str(tmp_path), "--out", str(tmp_path / "out"), "--no-progress"])
+    err = capsys.readouterr().err
+    assert rc == EXIT_INPUT and f"'{where}'" in err and what in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_build_checks_keys_and_values_of_typed_mappings() -> None:
+    @dataclass(frozen=True)
+    class Holder:
+        inners: dict[str, Inner] = field(default_factory=dict)
+
+    got = build(Holder, {"inners": {"a": {"n": 2}}}, "h")
+    assert got.inners == {"a": Inner(n=2)}
+    with pytest.raises(InputError) as info:
+        build(Holder, {"inners": {"a": {"n": 0}}}, "h")
+    assert info.value.field == "h.inners.a.n"
+
+
 def _typed_sections():
     from negobs.data.ingest import IngestParams
     from negobs.data.split import SplitParams
@@ -164,6 +208,7 @@ def _typed_sections():
     from negobs.synth.depth_scenes import SceneGrid
     from negobs.synth.photos import SynthConfig
     from negobs.synth.rgbd import SceneConfig
+    from negobs.training.config import TrainParams
 
     p = load_params()
     return {
@@ -183,15 +228,12 @@ def _typed_sections():
         "hazards": lambda: HazardParams.from_dict(p["hazards"]),
         "ride": lambda: RideParams.from_dict(p["ride"]),
         "release": lambda: section_params(AddParams, "release"),
+        "train": lambda: section_params(TrainParams, "train"),
     }
-
-
-#: Sections not converted yet (``train``: its own reader in negobs.training.train).
-NOT_YET_TYPED = {"train"}
 
 
 def test_every_params_section_is_typed() -> None:
     typed = _typed_sections()
-    assert set(load_params()) == set(typed) | NOT_YET_TYPED
+    assert set(load_params()) == set(typed)
     for build_section in typed.values():
         build_section()

@@ -110,7 +110,10 @@ def _check(hint: Any, value: Any, where: str, path: Any, f: dataclasses.Field | 
     if origin in (typing.Union, types.UnionType):
         if value is None and type(None) in args:
             return None
-        for arg in (a for a in args if a is not type(None)):
+        options = [a for a in args if a is not type(None)]
+        if len(options) == 1:  # X | None: X's own message (its range, its choices)
+            return _check(options[0], value, where, path, f)
+        for arg in options:
             try:
                 return _check(arg, value, where, path, f)
             except InputError:
@@ -135,7 +138,11 @@ def _check(hint: Any, value: Any, where: str, path: Any, f: dataclasses.Field | 
     if origin is dict or hint is dict:
         if not isinstance(value, dict):
             raise bad("a mapping")
-        return value
+        if len(args) != 2:
+            return value
+        for key in value:  # dict[K, V]: every key a K, every value a V
+            _check(args[0], key, f"{where}.{key}", path, None)
+        return {k: _check(args[1], v, f"{where}.{k}", path, None) for k, v in value.items()}
     if hint is Any:
         return value
     if hint is bool:

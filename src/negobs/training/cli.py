@@ -33,17 +33,21 @@ def train_cmd(
                                         "(default <data-root>/data/splits/val.txt)."),
 ) -> None:
     """Train one detector on the train split; writes best.pt, last.pt, summary.json, dvclive/."""
-    from negobs.params import load_params
+    from negobs.params import check, load_params, section_params
+    from negobs.training.config import TrainParams
     from negobs.training.train import train
 
     all_params = load_params(params)
+    section_params(TrainParams, "train", params)  # refuses a bad key by its dotted path
     section = all_params.get("train") or {}
+    if seed is None:
+        seed = check(int, all_params.get("seed", 0), "seed", path=params)
     family = family or section.get("family", "cpu")
     train(
         model, section, family=family, data_root=data_root,
         out_dir=out or Path("training") / model, epochs=epochs,
         time_budget_minutes=time_budget, resume=resume,
-        seed=int(all_params.get("seed", 0)) if seed is None else seed,
+        seed=seed,
         device=device, max_steps=max_steps, train_split=train_split, val_split=val_split,
         log=typer.echo, progress_bar=not no_progress,
     )
