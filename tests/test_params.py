@@ -90,6 +90,19 @@ def test_localize_refuses_unknown_keys() -> None:
     assert LocalizeConfig.from_dict({"synth": {"count": 3}}) == LocalizeConfig()
 
 
+def _params_file(folder, text: str, name: str = "p.yaml"):
+    path = folder / name
+    path.write_text(text)
+    return path
+
+
+def _assert_refused(capsys, argv: list[str], where: str, what: str) -> None:
+    """``negobs ARGV`` exits 3 naming the dotted key ``where`` and saying ``what``."""
+    rc = main(argv)
+    err = capsys.readouterr().err
+    assert rc == EXIT_INPUT and f"'{where}'" in err and what in err, err
+
+
 @pytest.mark.parametrize(("yaml_text", "where", "what"), [
     ("split:\n  val_fraction: '0.1'\n", "split.val_fraction", "a number"),
     ("split:\n  test_fraction: 1.5\n", "split.test_fraction", "in [0.0, 1.0]"),
@@ -100,11 +113,9 @@ def test_localize_refuses_unknown_keys() -> None:
 ])
 def test_split_bad_param_is_exit_3_naming_the_key(tmp_path, capsys, yaml_text, where,
                                                   what) -> None:
-    bad = tmp_path / "p.yaml"
-    bad.write_text(yaml_text)
-    rc = main(["split", "--params", str(bad), "--manifest", str(tmp_path / "none.csv")])
-    err = capsys.readouterr().err
-    assert rc == EXIT_INPUT and f"'{where}'" in err and what in err
+    bad = _params_file(tmp_path, yaml_text)
+    _assert_refused(capsys, ["split", "--params", str(bad), "--manifest",
+                             str(tmp_path / "none.csv")], where, what)
 
 
 @pytest.mark.parametrize(("yaml_text", "where", "what"), [
@@ -117,13 +128,10 @@ def test_split_bad_param_is_exit_3_naming_the_key(tmp_path, capsys, yaml_text, w
 ])
 def test_ingest_bad_param_is_exit_3_naming_the_key(tmp_path, capsys, yaml_text, where,
                                                    what) -> None:
-    bad = tmp_path / "p.yaml"
-    bad.write_text(yaml_text)
+    bad = _params_file(tmp_path, yaml_text)
     (tmp_path / "src").mkdir()
-    rc = main(["ingest", str(tmp_path / "src"), "--out", str(tmp_path / "out"),
-               "--params", str(bad)])
-    err = capsys.readouterr().err
-    assert rc == EXIT_INPUT and f"'{where}'" in err and what in err
+    _assert_refused(capsys, ["ingest", str(tmp_path / "src"), "--out", str(tmp_path / "out"),
+                             "--params", str(bad)], where, what)
     assert not (tmp_path / "out").exists()
 
 
@@ -141,11 +149,9 @@ def test_add_bad_param_is_exit_3_naming_the_key(tmp_path, capsys, yaml_text, whe
     root, photos = tmp_path / "project", tmp_path / "photos"
     root.mkdir()
     photos.mkdir()
-    (root / "params.yaml").write_text(yaml_text)
-    rc = main(["add", str(photos), "--contributor", "A", "--licence", "CC0-1.0",
-               "--root", str(root), "--no-repro"])
-    err = capsys.readouterr().err
-    assert rc == EXIT_INPUT and f"'{where}'" in err and what in err
+    _params_file(root, yaml_text, "params.yaml")
+    _assert_refused(capsys, ["add", str(photos), "--contributor", "A", "--licence", "CC0-1.0",
+                             "--root", str(root), "--no-repro"], where, what)
     assert not (root / "data" / "raw").exists()
 
 
@@ -172,12 +178,10 @@ _MODEL = _FAMILY + "      models:\n        resnet:\n"
 ])
 def test_train_bad_param_is_exit_3_naming_the_key(tmp_path, capsys, yaml_text, where,
                                                   what) -> None:
-    bad = tmp_path / "p.yaml"
-    bad.write_text(yaml_text)
-    rc = main(["train", "--model", "resnet", "--params", str(bad), "--data-root",
-               str(tmp_path), "--out", str(tmp_path / "out"), "--no-progress"])
-    err = capsys.readouterr().err
-    assert rc == EXIT_INPUT and f"'{where}'" in err and what in err
+    bad = _params_file(tmp_path, yaml_text)
+    _assert_refused(capsys, ["train", "--model", "resnet", "--params", str(bad), "--data-root",
+                             str(tmp_path), "--out", str(tmp_path / "out"), "--no-progress"],
+                    where, what)
     assert not (tmp_path / "out").exists()
 
 
