@@ -90,7 +90,116 @@ def test_localize_refuses_unknown_keys() -> None:
     assert LocalizeConfig.from_dict({"synth": {"count": 3}}) == LocalizeConfig()
 
 
+def _params_file(folder, text: str, name: str = "p.yaml"):
+    path = folder / name
+    path.write_text(text)
+    return path
+
+
+def _assert_refused(capsys, argv: list[str], where: str, what: str) -> None:
+    """``negobs ARGV`` exits 3 naming the dotted key ``where`` and saying ``what``."""
+    rc = main(argv)
+    err = capsys.readouterr().err
+    assert rc == EXIT_INPUT and f"'{where}'" in err and what in err, err
+
+
+@pytest.mark.parametrize(("yaml_text", "where", "what"), [
+    ("split:\n  val_fraction: '0.1'\n", "split.val_fraction", "a number"),
+    ("split:\n  test_fraction: 1.5\n", "split.test_fraction", "in [0.0, 1.0]"),
+    ("split:\n  scene_check: {method: sift}\n", "split.scene_check.method", "one of"),
+    ("split:\n  scene_check: {features: 4}\n", "split.scene_check.features", "in [8"),
+    ("split:\n  scene_check: {bogus: 1}\n", "split.scene_check.bogus", "unknown key"),
+    ("ingest:\n  near_duplicate_phash: 2.5\n", "ingest.near_duplicate_phash", "integer"),
+])
+def test_split_bad_param_is_exit_3_naming_the_key(tmp_path, capsys, yaml_text, where,
+                                                  what) -> None:
+    bad = _params_file(tmp_path, yaml_text)
+    _assert_refused(capsys, ["split", "--params", str(bad), "--manifest",
+                             str(tmp_path / "none.csv")], where, what)
+
+
+@pytest.mark.parametrize(("yaml_text", "where", "what"), [
+    ("ingest:\n  size: '412'\n", "ingest.size", "an integer"),
+    ("ingest:\n  jpeg_quality: 101\n", "ingest.jpeg_quality", "in [1, 100]"),
+    ("ingest:\n  side: diagonal\n", "ingest.side", "one of"),
+    ("ingest:\n  upscale: 'no'\n", "ingest.upscale", "true or false"),
+    ("ingest:\n  max_decode_mb: 0\n", "ingest.max_decode_mb", "> 0"),
+    ("ingest:\n  colour: 1\n", "ingest.colour", "unknown key"),
+])
+def test_ingest_bad_param_is_exit_3_naming_the_key(tmp_path, capsys, yaml_text, where,
+                                                   what) -> None:
+    bad = _params_file(tmp_path, yaml_text)
+    (tmp_path / "src").mkdir()
+    _assert_refused(capsys, ["ingest", str(tmp_path / "src"), "--out", str(tmp_path / "out"),
+                             "--params", str(bad)], where, what)
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(("yaml_text", "where", "what"), [
+    ("release:\n  max_file_mb: '50'\n", "release.max_file_mb", "a number"),
+    ("release:\n  max_batch_files: 0\n", "release.max_batch_files", "in [1"),
+    ("release:\n  max_compression_ratio: 0\n", "release.max_compression_ratio", "> 0"),
+    ("release:\n  keep_icc: 1\n", "release.keep_icc", "true or false"),
+    ("release:\n  repro_target: [stats]\n", "release.repro_target", "a string"),
+    ("release:\n  max_files: 5\n", "release.max_files", "unknown key"),
+    ("ingest:\n  interpolation: cubic\n", "ingest.interpolation", "one of"),
+])
+def test_add_bad_param_is_exit_3_naming_the_key(tmp_path, capsys, yaml_text, where,
+                                                what) -> None:
+    root, photos = tmp_path / "project", tmp_path / "photos"
+    root.mkdir()
+    photos.mkdir()
+    _params_file(root, yaml_text, "params.yaml")
+    _assert_refused(capsys, ["add", str(photos), "--contributor", "A", "--licence", "CC0-1.0",
+                             "--root", str(root), "--no-repro"], where, what)
+    assert not (root / "data" / "raw").exists()
+
+
+_FAMILY = "train:\n  families:\n    cpu:\n"
+_MODEL = _FAMILY + "      models:\n        resnet:\n"
+
+
+@pytest.mark.parametrize(("yaml_text", "where", "what"), [
+    ("train:\n  family: 3\n", "train.family", "a string"),
+    (_FAMILY + "      batch_size: '8'\n", "train.families.cpu.batch_size", "an integer"),
+    (_FAMILY + "      lr: -0.1\n", "train.families.cpu.lr", "in [0.0"),
+    (_FAMILY + "      optimizer: adam\n", "train.families.cpu.optimizer", "one of"),
+    (_FAMILY + "      augment: {flip: 1.5}\n", "train.families.cpu.augment.flip", "in [0.0"),
+    (_FAMILY + "      augment: {flipp: 0.5}\n", "train.families.cpu.augment.flipp",
+     "unknown key"),
+    (_FAMILY + "      loss: {box_gain: x}\n", "train.families.cpu.loss.box_gain", "a number"),
+    (_FAMILY + "      epoch: 3\n", "train.families.cpu.epoch", "unknown key"),
+    (_MODEL + "          time_budget_minutes: 'soon'\n",
+     "train.families.cpu.models.resnet.time_budget_minutes", "a number"),
+    (_MODEL + "          arch: 3\n", "train.families.cpu.models.resnet.arch", "a mapping"),
+    (_FAMILY + "      models: {resnet50: {}}\n", "train.families.cpu.models.resnet50",
+     "one of"),
+    ("seed: 1.5\n", "seed", "an integer"),
+])
+def test_train_bad_param_is_exit_3_naming_the_key(tmp_path, capsys, yaml_text, where,
+                                                  what) -> None:
+    bad = _params_file(tmp_path, yaml_text)
+    _assert_refused(capsys, ["train", "--model", "resnet", "--params", str(bad), "--data-root",
+                             str(tmp_path), "--out", str(tmp_path / "out"), "--no-progress"],
+                    where, what)
+    assert not (tmp_path / "out").exists()
+
+
+def test_build_checks_keys_and_values_of_typed_mappings() -> None:
+    @dataclass(frozen=True)
+    class Holder:
+        inners: dict[str, Inner] = field(default_factory=dict)
+
+    got = build(Holder, {"inners": {"a": {"n": 2}}}, "h")
+    assert got.inners == {"a": Inner(n=2)}
+    with pytest.raises(InputError) as info:
+        build(Holder, {"inners": {"a": {"n": 0}}}, "h")
+    assert info.value.field == "h.inners.a.n"
+
+
 def _typed_sections():
+    from negobs.data.ingest import IngestParams
+    from negobs.data.split import SplitParams
     from negobs.data.stats_cli import StatsParams
     from negobs.eval.evaluate import EvaluateParams
     from negobs.export.stage import ExportParams
@@ -98,17 +207,21 @@ def _typed_sections():
     from negobs.geometry.hazards import HazardParams
     from negobs.labels.cli import LabelsParams
     from negobs.params import check
+    from negobs.release.add import AddParams
     from negobs.ride.decide import RideParams
     from negobs.synth.depth_scenes import SceneGrid
     from negobs.synth.photos import SynthConfig
     from negobs.synth.rgbd import SceneConfig
+    from negobs.training.config import TrainParams
 
     p = load_params()
     return {
         "seed": lambda: check(int, p["seed"], "seed"),
         "synth": lambda: SynthConfig.from_params(p["synth"]),
+        "ingest": lambda: section_params(IngestParams, "ingest"),
         "labels": lambda: section_params(LabelsParams, "labels"),
         "stats": lambda: section_params(StatsParams, "stats"),
+        "split": lambda: section_params(SplitParams, "split"),
         "evaluate": lambda: section_params(EvaluateParams, "evaluate"),
         "export": lambda: section_params(ExportParams, "export"),
         "bench": lambda: section_params(BenchParams, "bench"),
@@ -118,16 +231,13 @@ def _typed_sections():
                              build(SceneGrid, p["geometry"]["scenes"], "geometry.scenes")),
         "hazards": lambda: HazardParams.from_dict(p["hazards"]),
         "ride": lambda: RideParams.from_dict(p["ride"]),
+        "release": lambda: section_params(AddParams, "release"),
+        "train": lambda: section_params(TrainParams, "train"),
     }
-
-
-#: Sections whose readers are being rewritten by issues 11 (split, train) and 12 (ingest,
-#: release: their own ``from_section`` today); to convert when those land.
-NOT_YET_TYPED = {"ingest", "split", "train", "release"}
 
 
 def test_every_params_section_is_typed() -> None:
     typed = _typed_sections()
-    assert set(load_params()) == set(typed) | NOT_YET_TYPED
+    assert set(load_params()) == set(typed)
     for build_section in typed.values():
         build_section()
