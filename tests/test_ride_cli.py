@@ -148,7 +148,8 @@ def test_ride_a_realsense_recording(tmp_path: Path, capsys) -> None:
     out = tmp_path / "run"
     assert main(["ride", str(bag), "--out", str(out), "--pitch", "30", "--quiet"]) == 0
     rows = _timeline(out)
-    assert len(rows) >= 3
+    frames = [r["frame"] for r in rows]
+    assert len(rows) == 4 and frames == sorted(set(frames))  # every frame once, in order
     # flat ground in view: GO, bounded by the ground seen
     assert rows[-1]["decision"] == "GO" and rows[-1]["allowed_m"] > 0.5
 
