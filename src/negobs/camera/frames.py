@@ -6,7 +6,6 @@ Every check names the file and the problem; missing depth is kept as 0 (never a 
 from __future__ import annotations
 
 import contextlib
-import datetime
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -146,13 +145,7 @@ def open_recording(rs: Any, path: Path) -> Iterator[tuple[Any, Any]]:
         raise InputError(f"cannot play the recording: {exc}", path=path) from None
     try:
         device = profile.get_device()
-        playback = device.as_playback()
-        # playback starts in real time with pipeline.start: frames that went by before
-        # real time is switched off (a slow or busy computer) would be lost, so go back
-        playback.pause()
-        playback.set_real_time(False)
-        playback.seek(datetime.timedelta(0))
-        playback.resume()
+        device.as_playback().set_real_time(False)
         yield pipeline, device
     finally:
         pipeline.stop()
