@@ -203,7 +203,7 @@ def test_usage_errors(scenes: Path, tmp_path: Path) -> None:
 
 
 def test_bag_without_pyrealsense2_is_a_clear_error(tmp_path: Path, monkeypatch) -> None:
-    from negobs.camera.frames import read_bag_frames
+    from negobs.camera.playback import read_bag_frames
     from negobs.errors import InputError
 
     monkeypatch.setitem(sys.modules, "pyrealsense2", None)  # as if not installed

@@ -5,10 +5,8 @@ Every check names the file and the problem; missing depth is kept as 0 (never a 
 
 from __future__ import annotations
 
-import contextlib
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -129,75 +127,3 @@ def read_boxes(
         raise InputError(f"bad label file: {msg}", path=path, line=line)
     rows = [[b.x0, b.y0, b.x1, b.y1, 1.0, b.cls] for b in ann.boxes]
     return np.array(rows, dtype=np.float64).reshape(-1, 6)
-
-
-@contextlib.contextmanager
-def open_recording(rs: Any, path: Path) -> Iterator[tuple[Any, Any]]:
-    """``(pipeline, device)`` of a RealSense recording played back frame by frame (not real
-    time, no repeat); ``rs`` is the imported ``pyrealsense2``. Stopped on exit."""
-    if not path.is_file():
-        raise InputError("no such .bag file", path=path)
-    pipeline, config = rs.pipeline(), rs.config()
-    rs.config.enable_device_from_file(config, str(path), repeat_playback=False)
-    try:
-        profile = pipeline.start(config)
-    except RuntimeError as exc:
-        raise InputError(f"cannot play the recording: {exc}", path=path) from None
-    try:
-        device = profile.get_device()
-        device.as_playback().set_real_time(False)
-        yield pipeline, device
-    finally:
-        pipeline.stop()
-
-
-def frameset_accel(rs: Any, frames: Any) -> tuple[float, float, float] | None:
-    """The accelerometer reading (m/s^2, camera frame) of a pyrealsense2 frameset, if any."""
-    motion = frames.first_or_default(rs.stream.accel)
-    if not motion:
-        return None
-    d = motion.as_motion_frame().get_motion_data()
-    return (d.x, d.y, d.z)
-
-
-def recording_intrinsics(frame: Any, depth_scale: float) -> Intrinsics:
-    """The :class:`Intrinsics` of a pyrealsense2 video frame's stream."""
-    i = frame.profile.as_video_stream_profile().intrinsics
-    return Intrinsics(i.width, i.height, i.fx, i.fy, i.ppx, i.ppy, str(i.model),
-                      tuple(i.coeffs), depth_scale)
-
-
-def read_bag_frames(path: str | Path, max_frames: int | None = None):
-    """Yield ``(color_rgb, depth_m, Intrinsics)`` from a RealSense ``.bag``, depth aligned to
-    colour, played back frame by frame (not real time). Needs the optional ``pyrealsense2``.
-    """
-    try:
-        import pyrealsense2 as rs  # type: ignore[import-not-found]
-    except ImportError:
-        raise InputError(
-            "reading .bag recordings needs pyrealsense2 (pip install pyrealsense2)", path=path
-        ) from None
-    path = Path(path)
-    with open_recording(rs, path) as (pipeline, device):
-        depth_scale = device.first_depth_sensor().get_depth_scale()
-        align = rs.align(rs.stream.color)
-        n = 0
-        while max_frames is None or n < max_frames:
-            ok, frames = pipeline.try_wait_for_frames(1000)
-            if not ok:
-                break
-            frames = align.process(frames)
-            color, depth = frames.get_color_frame(), frames.get_depth_frame()
-            if not color or not depth:
-                continue
-            intr = recording_intrinsics(color, depth_scale)
-            fmt = str(color.profile.format()).rsplit(".", 1)[-1]
-            if fmt not in ("rgb8", "bgr8"):
-                raise InputError(f"colour stream format {fmt} is not supported (rgb8, bgr8)",
-                                 path=path)
-            rgb = np.asanyarray(color.get_data())
-            if fmt == "bgr8":
-                rgb = rgb[..., ::-1]
-            depth_m = np.asanyarray(depth.get_data()).astype(np.float64) * depth_scale
-            yield np.ascontiguousarray(rgb), depth_m, intr
-            n += 1

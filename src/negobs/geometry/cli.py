@@ -33,7 +33,7 @@ def _read_bag(path: Path, frame: int):
         ) from None
     import numpy as np
 
-    from negobs.camera.frames import frameset_accel, open_recording, recording_intrinsics
+    from negobs.camera.playback import frameset_accel, open_recording, recording_intrinsics
     from negobs.geometry.imu import imu_from_accel
 
     with open_recording(rs, path) as (pipeline, device):

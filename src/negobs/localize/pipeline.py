@@ -52,7 +52,7 @@ def localize_bag(
     max_frames: int | None = None,
 ) -> dict[str, Any]:
     """Localise every frame of a RealSense ``.bag`` (needs pyrealsense2), in order."""
-    from negobs.camera.frames import read_bag_frames
+    from negobs.camera.playback import read_bag_frames
     from negobs.runtime.detector import OnnxDetector
 
     detector = OnnxDetector(model)

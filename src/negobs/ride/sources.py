@@ -238,7 +238,7 @@ class RealSenseSource:
             self._check_streams(path)
 
     def _check_streams(self, path: Path) -> None:
-        from negobs.camera.frames import open_recording
+        from negobs.camera.playback import open_recording
 
         with open_recording(self.rs, path) as (_, device):
             kinds = {str(s.stream_type()).rsplit(".", 1)[-1]
@@ -256,7 +256,7 @@ class RealSenseSource:
     def _pipeline(self):
         rs = self.rs
         if self.path is not None:
-            from negobs.camera.frames import open_recording
+            from negobs.camera.playback import open_recording
 
             return open_recording(rs, self.path)
         import contextlib
@@ -280,7 +280,7 @@ class RealSenseSource:
         return live()
 
     def frames(self) -> Iterator[Frame]:
-        from negobs.camera.frames import frameset_accel, recording_intrinsics
+        from negobs.camera.playback import frameset_accel, recording_intrinsics
 
         rs = self.rs
         with self._pipeline() as (pipeline, device):
