@@ -299,3 +299,14 @@ def test_sideways_portraits_in_every_format_display_upright(tmp_path: Path) -> N
         back = cv2.resize(shown, (photo.image.shape[1], photo.image.shape[0]),
                           interpolation=cv2.INTER_AREA).astype(float)
         assert np.abs(back - photo.image).mean() < 6
+
+
+def test_photos_are_the_same_made_by_one_or_two_processes(tmp_path: Path) -> None:
+    cfg = small_config(count=6)
+    one = synth.generate_photos(tmp_path / "one", cfg, workers=1)
+    two = synth.generate_photos(tmp_path / "two", cfg, workers=2)
+    assert one == two
+    files = sorted(p.name for p in (tmp_path / "one").iterdir())
+    assert files == sorted(p.name for p in (tmp_path / "two").iterdir()) and len(files) > 6
+    for name in files:
+        assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes()

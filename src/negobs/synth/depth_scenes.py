@@ -45,39 +45,77 @@ def _side(x: float, yz: list[tuple[float, float]]) -> np.ndarray:
     return np.array([[x, y, z] for y, z in yz], dtype=np.float64)
 
 
-def raycast_depth(intr: Intrinsics, imu: ImuReading, polygons: list[np.ndarray]) -> np.ndarray:
-    """Exact depth (m, 0 = no hit) of a camera at the origin with attitude ``imu``.
+def _clip_in_front(poly: np.ndarray, near: float) -> np.ndarray:
+    """The part of a camera-frame polygon with Z >= ``near`` (Sutherland-Hodgman)."""
+    out = []
+    for a, b in zip(poly, np.roll(poly, -1, axis=0), strict=True):
+        if a[2] >= near:
+            out.append(a)
+        if (a[2] >= near) != (b[2] >= near):
+            out.append(a + (b - a) * (near - a[2]) / (b[2] - a[2]))
+    return np.array(out).reshape(-1, 3)
 
-    A parallelogram (every ``_quad``) is tested with two dot products per ray; other
-    polygons with a cross product per edge.
-    """
-    rays = cached_rays(intr).reshape(-1, 3) @ camera_to_level(imu).T
-    best = np.full(len(rays), np.inf)
+
+def _pixel_window(intr: Intrinsics, to_level: np.ndarray, poly: np.ndarray
+                  ) -> tuple[slice, slice]:
+    """Rows and columns of the only pixels whose rays can hit ``poly`` (level frame): the
+    bounding box of its projection, 2 px wider; the whole frame for a distorted model."""
+    whole = (slice(0, intr.height), slice(0, intr.width))
+    if any(intr.coeffs):
+        return whole
+    cam = _clip_in_front(poly @ to_level, 1e-3)  # rows: level -> camera is R^T
+    if len(cam) == 0:
+        return (slice(0, 0), slice(0, 0))
+    u = intr.fx * cam[:, 0] / cam[:, 2] + intr.ppx
+    v = intr.fy * cam[:, 1] / cam[:, 2] + intr.ppy
+    c0, c1 = int(np.clip(np.floor(u.min()) - 2, 0, intr.width)), \
+        int(np.clip(np.ceil(u.max()) + 3, 0, intr.width))
+    r0, r1 = int(np.clip(np.floor(v.min()) - 2, 0, intr.height)), \
+        int(np.clip(np.ceil(v.max()) + 3, 0, intr.height))
+    return (slice(r0, r1), slice(c0, c1))
+
+
+def _inside(poly: np.ndarray, n: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Which points ``p`` on the polygon's plane lie inside it. A parallelogram (every
+    ``_quad``) is tested with two dot products per point, others with one cross per edge."""
+    k = len(poly)
+    if k == 4 and np.allclose(poly[0] + poly[2], poly[1] + poly[3]):
+        e1, e2 = poly[1] - poly[0], poly[3] - poly[0]
+        g11, g12, g22 = e1 @ e1, e1 @ e2, e2 @ e2
+        q = p - poly[0]
+        a, b = q @ e1, q @ e2
+        det = g11 * g22 - g12 * g12
+        s, t = (g22 * a - g12 * b) / det, (g11 * b - g12 * a) / det
+        return (s >= -1e-9) & (s <= 1 + 1e-9) & (t >= -1e-9) & (t <= 1 + 1e-9)
+    inside = np.ones(len(p), dtype=bool)
+    for i in range(k):
+        a, b = poly[i], poly[(i + 1) % k]
+        inside &= (np.cross(b - a, p - a) @ n) >= -1e-9
+    return inside
+
+
+def raycast_depth(intr: Intrinsics, imu: ImuReading, polygons: list[np.ndarray]) -> np.ndarray:
+    """Exact depth (m, 0 = no hit) of a camera at the origin with attitude ``imu``; each
+    polygon is tested only against the rays of the pixels it can project to."""
+    to_level = camera_to_level(imu)
+    rays = cached_rays(intr) @ to_level.T
+    best = np.full((intr.height, intr.width), np.inf)
     for poly in polygons:
         n = np.cross(poly[1] - poly[0], poly[2] - poly[0])
         n /= np.linalg.norm(n)
-        denom = rays @ n
+        window = _pixel_window(intr, to_level, poly)
+        sub, b = rays[window], best[window]  # views: writing b writes best
+        denom = sub @ n
         with np.errstate(divide="ignore", invalid="ignore"):
             t = (poly[0] @ n) / denom
-        cand = np.nonzero((np.abs(denom) > 1e-12) & (t > 1e-6) & (t < best))[0]
-        if len(cand) == 0:
+        rows, cols = np.nonzero((np.abs(denom) > 1e-12) & (t > 1e-6) & (t < b))
+        if len(rows) == 0:
             continue
-        p = rays[cand] * t[cand, None]
-        k = len(poly)
-        if k == 4 and np.allclose(poly[0] + poly[2], poly[1] + poly[3]):
-            e1, e2 = poly[1] - poly[0], poly[3] - poly[0]
-            gram = np.array([[e1 @ e1, e1 @ e2], [e1 @ e2, e2 @ e2]])
-            q = p - poly[0]
-            st = np.linalg.solve(gram, np.stack([q @ e1, q @ e2]))
-            inside = (st >= -1e-9).all(0) & (st <= 1 + 1e-9).all(0)
-        else:
-            inside = np.ones(len(cand), dtype=bool)
-            for i in range(k):
-                a, b = poly[i], poly[(i + 1) % k]
-                inside &= (np.cross(b - a, p - a) @ n) >= -1e-9
-        best[cand[inside]] = t[cand[inside]]
+        tc = t[rows, cols]
+        inside = _inside(poly, n, sub[rows, cols] * tc[:, None])
+        b[rows[inside], cols[inside]] = tc[inside]
     best[~np.isfinite(best)] = 0.0
-    return best.reshape(intr.height, intr.width)
+    return best
 
 
 @dataclass
@@ -384,7 +422,7 @@ def write_scenes(out: Path, scenes: list[Scene], intr: Intrinsics, seed: int) ->
         units = np.round(depth / intr.depth_scale)
         if units.max() > 65535:
             raise InputError(f"scene {scene.name}: depth beyond the 16-bit range")
-        Image.fromarray(units.astype(np.uint16)).save(out / f"{scene.name}.png")
+        Image.fromarray(units.astype(np.uint16)).save(out / f"{scene.name}.png", compress_level=1)
         meta = {"name": scene.name, "depth": f"{scene.name}.png",
                 "imu": asdict(scene.imu), "truth": asdict(scene.truth)}
         atomic_write_json(out / f"{scene.name}.json", meta)

@@ -22,10 +22,13 @@ from __future__ import annotations
 import dataclasses
 import datetime as dt
 import io
+import itertools
 import json
 import math
+import os
 import xml.etree.ElementTree as ET
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -698,13 +701,70 @@ def render_original(cfg: SynthConfig, i: int, plan: Plan | None = None,
                          label_potholes(scene, cfg))
 
 
+def _map_originals(out: Path, cfg: SynthConfig, plan: Plan, indices: range, workers: int
+                   ) -> Iterator[list[dict[str, Any]]]:
+    """The records of each original (and its derived files), written to ``out``, in order;
+    ``workers`` processes (0: one per available core). Each photo has its own seed, so the
+    files do not depend on how many processes made them."""
+    n = workers or len(os.sched_getaffinity(0))
+    if n <= 1 or len(indices) < 4:
+        yield from (_write_original(out, cfg, plan, i) for i in indices)
+        return
+    with ProcessPoolExecutor(max_workers=n) as pool:
+        yield from pool.map(_write_original, itertools.repeat(out), itertools.repeat(cfg),
+                            itertools.repeat(plan), indices, chunksize=2)
+
+
+def _write_original(out: Path, cfg: SynthConfig, plan: Plan, i: int) -> list[dict[str, Any]]:
+    """Render original ``i``, write it and the files derived from it; their records."""
+    photo = render_original(cfg, i, plan)
+    meta, scene, kinds, cams = photo.meta, photo.scene, photo.kinds, photo.cameras
+    ground, img, labelled = photo.ground, photo.image, photo.labelled
+    data, size = encode_photo(img, meta)
+    boxes = to_boxes(labelled, img.shape[1], img.shape[0], *size)
+    _write_photo(out, data, meta.name, meta.filename, boxes, *size)
+    records = [_record(meta.filename, "original", None, scene, meta, size, labelled, boxes,
+                       scene.camera)]
+    for k, kind in enumerate(kinds):
+        if kind == "duplicate":
+            name = f"{meta.name}_copy{k or ''}"
+            _write_photo(out, data, name, name + meta.suffix, boxes, *size)
+            records.append(_record(name + meta.suffix, "exact_duplicate", meta.filename,
+                                   scene, meta, size, labelled, boxes, scene.camera))
+        elif kind == "reencoded":
+            rmeta = dataclasses.replace(
+                meta, name=f"IMG-{meta.taken:%Y%m%d}-WA{i:04d}{k}", fmt="jpeg",
+                orientation=1, phone=None, gps=None, quality=cfg.reencoded_quality,
+                long_side=min(cfg.reencoded_long_side, max(cfg.size)))
+            rdata, rsize = encode_photo(img, rmeta)
+            rboxes = to_boxes(labelled, img.shape[1], img.shape[0], *rsize)
+            _write_photo(out, rdata, rmeta.name, rmeta.filename, rboxes, *rsize)
+            records.append(_record(rmeta.filename, "reencoded", meta.filename, scene, rmeta,
+                                   rsize, labelled, rboxes, scene.camera))
+        else:  # reshot: the same ground from a slightly different pose
+            shot = dataclasses.replace(scene, camera=cams[1])
+            simg, _ = render_view(ground, shot)
+            slab = label_potholes(shot, cfg)
+            taken = meta.taken + dt.timedelta(seconds=2 + k)
+            smeta = dataclasses.replace(
+                meta, taken=taken, name=f"{meta.name.split('_')[0]}_{taken:%Y%m%d_%H%M%S}")
+            sdata, ssize = encode_photo(simg, smeta)
+            sboxes = to_boxes(slab, simg.shape[1], simg.shape[0], *ssize)
+            _write_photo(out, sdata, smeta.name, smeta.filename, sboxes, *ssize)
+            records.append(_record(smeta.filename, "reshot", meta.filename, shot, smeta,
+                                   ssize, slab, sboxes, cams[1]))
+    return records
+
+
 def generate_photos(out_dir: str | Path, cfg: SynthConfig,
-                    progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+                    progress: Callable[[int, int], None] | None = None, workers: int = 0
+                    ) -> dict[str, Any]:
     """Write the whole synthetic photo set to ``out_dir`` atomically; return a summary.
 
     ``out_dir`` is replaced whole. To never delete anyone's photos, it must not exist, be an
     empty folder, or be an earlier output of this command (it holds ``scenes.json``);
-    anything else raises :class:`RefusedError`.
+    anything else raises :class:`RefusedError`. ``workers`` processes render the photos
+    (0: one per available core); the files are the same for any number.
     """
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
@@ -719,44 +779,8 @@ def generate_photos(out_dir: str | Path, cfg: SynthConfig,
     records: list[dict[str, Any]] = []
     with atomic_dir(out_dir) as out:
         (out / "classes.txt").write_text("".join(c + "\n" for c in DEFAULT_CLASSES))
-        for i in range(n_orig):
-            photo = render_original(cfg, i, plan)
-            meta, scene, kinds, cams = photo.meta, photo.scene, photo.kinds, photo.cameras
-            ground, img, labelled = photo.ground, photo.image, photo.labelled
-            data, size = encode_photo(img, meta)
-            boxes = to_boxes(labelled, img.shape[1], img.shape[0], *size)
-            _write_photo(out, data, meta.name, meta.filename, boxes, *size)
-            records.append(_record(meta.filename, "original", None, scene, meta, size,
-                                   labelled, boxes, scene.camera))
-            for k, kind in enumerate(kinds):
-                if kind == "duplicate":
-                    name = f"{meta.name}_copy{k or ''}"
-                    _write_photo(out, data, name, name + meta.suffix, boxes, *size)
-                    records.append(_record(name + meta.suffix, "exact_duplicate",
-                                           meta.filename, scene, meta, size, labelled, boxes,
-                                           scene.camera))
-                elif kind == "reencoded":
-                    rmeta = dataclasses.replace(
-                        meta, name=f"IMG-{meta.taken:%Y%m%d}-WA{i:04d}{k}", fmt="jpeg",
-                        orientation=1, phone=None, gps=None, quality=cfg.reencoded_quality,
-                        long_side=min(cfg.reencoded_long_side, max(cfg.size)))
-                    rdata, rsize = encode_photo(img, rmeta)
-                    rboxes = to_boxes(labelled, img.shape[1], img.shape[0], *rsize)
-                    _write_photo(out, rdata, rmeta.name, rmeta.filename, rboxes, *rsize)
-                    records.append(_record(rmeta.filename, "reencoded", meta.filename, scene,
-                                           rmeta, rsize, labelled, rboxes, scene.camera))
-                else:  # reshot: the same ground from a slightly different pose
-                    shot = dataclasses.replace(scene, camera=cams[1])
-                    simg, _ = render_view(ground, shot)
-                    slab = label_potholes(shot, cfg)
-                    taken = meta.taken + dt.timedelta(seconds=2 + k)
-                    smeta = dataclasses.replace(
-                        meta, taken=taken, name=f"{meta.name.split('_')[0]}_{taken:%Y%m%d_%H%M%S}")
-                    sdata, ssize = encode_photo(simg, smeta)
-                    sboxes = to_boxes(slab, simg.shape[1], simg.shape[0], *ssize)
-                    _write_photo(out, sdata, smeta.name, smeta.filename, sboxes, *ssize)
-                    records.append(_record(smeta.filename, "reshot", meta.filename, shot, smeta,
-                                           ssize, slab, sboxes, cams[1]))
+        for recs in _map_originals(out, cfg, plan, range(n_orig), workers):
+            records.extend(recs)
             if progress is not None:
                 progress(len(records), cfg.count)
         summary = {"seed": cfg.seed, "count": len(records),
