@@ -113,17 +113,17 @@ train:
       grad_clip: 10.0
       augment: {flip: 0.5, hsv: 0.5, brightness_contrast: 0.3, scale: [0.75, 1.25],
                 translate: 0.1, affine: 0.7, blur: 0.05, noise: 0.05, mosaic: 0.0}
-      # budget for all three together ~15 min on 2 cores (make demo must stay < ~30 min):
-      # tinyyolo gets the most because it is the thesis's choice and the deployed model.
+      # budget for all three together ~11 min on 2 cores (make demo must stay < ~30 min,
+      # install included): tinyyolo gets the most, the thesis's choice and the deployed model.
       models:
         tinyyolo:
-          time_budget_minutes: 7
+          time_budget_minutes: 5
           arch: {width: 0.5}                     # yolov4-tiny.cfg, channels x 0.5
         resnet:
-          time_budget_minutes: 4
+          time_budget_minutes: 3
           arch: {block: basic, layers: [1, 1, 1, 1], width: 0.5}   # ResNet-10, half width
         densenet:
-          time_budget_minutes: 4
+          time_budget_minutes: 3
           arch: {growth_rate: 12, block_config: [2, 4, 6, 4], num_init_features: 32, bn_size: 4}
     thesis:              # the thesis's networks, for users with a GPU
       input_size: 416
