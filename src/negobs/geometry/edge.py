@@ -32,13 +32,10 @@ import numpy as np
 from negobs.camera.intrinsics import Intrinsics
 from negobs.geometry.cloud import (
     cached_rays,
-    depth_to_level_cloud,
-    filtered_cloud,
     largest_component,
-    refine_planes,
-    segment_planes,
 )
 from negobs.geometry.config import EdgeParams
+from negobs.geometry.frame import FrameGeometry, frame_geometry
 from negobs.geometry.hazards import HazardParams, build_hazard_map, decide_path
 from negobs.geometry.imu import ImuReading
 from negobs.geometry.incline import CANNOT_ASSESS, NOT_TRAVERSABLE, TRAVERSABLE
@@ -90,18 +87,25 @@ def _stop(reason: str, verdict: str = CANNOT_ASSESS, **kw: Any) -> EdgeResult:
 
 
 def assess_edge(depth_m: np.ndarray, intr: Intrinsics, imu: ImuReading,
-                params: EdgeParams | None = None, hazards: HazardParams | None = None
-                ) -> EdgeResult:
+                params: EdgeParams | None = None, hazards: HazardParams | None = None,
+                shared: FrameGeometry | None = None) -> EdgeResult:
     """Find where the walkable ground ends ahead and how far the chair may go, bounded by
     the hazards inside it (``hazards``: the hazard map's parameters; its camera height,
-    margin and pixel stride are this assessor's)."""
+    margin and pixel stride are this assessor's).
+
+    ``shared``: the frame's :class:`~negobs.geometry.frame.FrameGeometry` (cloud and planes
+    shared with the incline assessor); its ``hazard_map``, when the caller built one, is
+    used instead of building another (the decision keeps this assessor's margin)."""
     params = params or EdgeParams()
-    result = _assess_edge(depth_m, intr, imu, params)
+    geo = frame_geometry(depth_m, intr, imu, shared)
+    result = _assess_edge(depth_m, intr, imu, params, geo)
     if result.action == "STOP":
         return result
     hp = replace(hazards or HazardParams(), camera_height_m=params.camera_height_m,
                  margin_m=params.margin_m, pixel_stride=params.cloud.pixel_stride)
-    hmap = build_hazard_map(depth_m, intr, imu, hp)
+    hmap = geo.hazard_map
+    if hmap is None:
+        hmap = build_hazard_map(depth_m, intr, imu, hp)
     decision = decide_path(hmap, hp)
     result.hazard_decision = decision.to_dict()
     result.hazards = [h.to_dict() for h in hmap.hazards]
@@ -118,17 +122,17 @@ def assess_edge(depth_m: np.ndarray, intr: Intrinsics, imu: ImuReading,
 
 
 def _assess_edge(depth_m: np.ndarray, intr: Intrinsics, imu: ImuReading,
-                 params: EdgeParams) -> EdgeResult:
+                 params: EdgeParams, geo: FrameGeometry) -> EdgeResult:
     """The ground plane's end alone (steps 1-5 of the module docstring, no hazard map)."""
     msd = min_safe_distance(params.camera_height_m, imu.pitch_deg)
     base = {"margin_m": params.margin_m, "min_safe_distance_m": round(msd, 6)}
-    cloud = depth_to_level_cloud(depth_m, intr, imu, params.cloud)
+    cloud = geo.level_cloud(params.cloud)
     if len(cloud) < 100:
         return _stop(f"only {len(cloud)} valid points within the passthrough range",
                      points=len(cloud), **base)
-    planes = segment_planes(filtered_cloud(cloud.points, params.cloud), params.planes)
+    planes = geo.planes(params.cloud, params.planes)
     common = {"planes_found": len(planes), "points": len(cloud), **base}
-    found = _walkable_ground(cloud, planes, params, common)
+    found = _walkable_ground(geo, planes, params, common)
     if isinstance(found, EdgeResult):
         return found
     ground_plane, ground, corridor = found
@@ -170,8 +174,9 @@ def _assess_edge(depth_m: np.ndarray, intr: Intrinsics, imu: ImuReading,
                       traversable_distance_m=round(travel, 4), **info)
 
 
-def _walkable_ground(cloud, planes: list, params: EdgeParams, common: dict):
+def _walkable_ground(geo: FrameGeometry, planes: list, params: EdgeParams, common: dict):
     """(ground plane, ground mask, corridor mask) of the walkable ground ahead, or a STOP."""
+    cloud = geo.level_cloud(params.cloud)
     ground_ids = [
         i for i, pl in enumerate(planes)
         if pl.tilt_deg <= params.max_ground_tilt_deg
@@ -183,7 +188,7 @@ def _walkable_ground(cloud, planes: list, params: EdgeParams, common: dict):
                           for p in planes) or "none"
         return _stop(f"no walkable ground plane {params.camera_height_m:g} m below the camera "
                      f"(planes: {found})", **common)
-    planes, regions = refine_planes(cloud.points, planes, params.planes)
+    planes, regions = geo.refined(params.cloud, params.planes)
     g = max(ground_ids, key=lambda i: int((regions.labels == i).sum()))
     pts = cloud.points
     in_corridor = np.abs(pts[:, 0]) <= params.corridor_half_width_m

@@ -29,14 +29,11 @@ from negobs.camera.intrinsics import Intrinsics
 from negobs.geometry.cloud import (
     LevelCloud,
     Plane,
-    depth_to_level_cloud,
-    filtered_cloud,
     fit_plane_trimmed,
     largest_component,
-    refine_planes,
-    segment_planes,
 )
 from negobs.geometry.config import InclineParams
+from negobs.geometry.frame import FrameGeometry, frame_geometry
 from negobs.geometry.imu import ImuReading, pre_inclination_deg
 
 TRAVERSABLE = "traversable"
@@ -235,19 +232,23 @@ def near_end_width(cloud: LevelCloud, ramp: np.ndarray, plane: Plane, params: In
 
 
 def assess_incline(depth_m: np.ndarray, intr: Intrinsics, imu: ImuReading,
-                   params: InclineParams | None = None) -> InclineResult:
-    """Assess the dominant inclined plane of one depth frame (see the module docstring)."""
+                   params: InclineParams | None = None,
+                   shared: FrameGeometry | None = None) -> InclineResult:
+    """Assess the dominant inclined plane of one depth frame (see the module docstring).
+
+    ``shared``: the frame's :class:`~negobs.geometry.frame.FrameGeometry`, whose cloud and
+    planes other assessors of the same frame reuse."""
     params = params or InclineParams()
+    geo = frame_geometry(depth_m, intr, imu, shared)
     pre = pre_inclination_deg(imu, params.mount_tilt_deg)
     limit = params.angle_limit_deg()
     base = {"pre_inclination_deg": round(pre, 4), "angle_limit_deg": round(limit, 4),
             "min_width_m": params.min_width_m}
-    cloud = depth_to_level_cloud(depth_m, intr, imu, params.cloud)
+    cloud = geo.level_cloud(params.cloud)
     if len(cloud) < 100:
         return InclineResult(CANNOT_ASSESS, f"only {len(cloud)} valid points within the "
                              "passthrough range", points=len(cloud), **base)
-    pcd = filtered_cloud(cloud.points, params.cloud)
-    planes = segment_planes(pcd, params.planes)
+    planes = geo.planes(params.cloud, params.planes)
     if not planes:
         return InclineResult(CANNOT_ASSESS, "no plane found in the depth frame",
                              points=len(cloud), **base)
@@ -259,7 +260,7 @@ def assess_incline(depth_m: np.ndarray, intr: Intrinsics, imu: ImuReading,
         tilts = ", ".join(f"{pl.tilt_deg:.1f}" for pl in planes)
         return InclineResult(CANNOT_ASSESS, f"no inclined plane in view (plane tilts: {tilts} "
                              "deg)", **common)
-    planes, regions = refine_planes(cloud.points, planes, params.planes)
+    planes, regions = geo.refined(params.cloud, params.planes)
     if grounds:
         chair = planes[max(grounds, key=lambda i: planes[i].support)]
     else:  # the ground the IMU expects under the chair

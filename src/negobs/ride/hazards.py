@@ -24,8 +24,11 @@ def hazard_stage(params_file: Path) -> tuple[Any, str | None]:
 
     params = hazard_params(params_file)
 
-    def stage(frame) -> tuple[dict[str, Any], dict[str, Any]]:
+    def stage(frame, geo=None) -> tuple[dict[str, Any], dict[str, Any]]:
+        """The channel of ``frame``; its map is kept in ``geo`` (a FrameGeometry) for edge."""
         hmap = build_hazard_map(frame.depth, frame.depth_intr, frame.imu, params)
+        if geo is not None:
+            geo.hazard_map = hmap
         path = decide_path(hmap, params)
         found: dict[str, Any] = {"verdict": path.verdict, "action": path.action,
                                  "reason": path.reason, "obstacles": [], "limits": [],

@@ -77,6 +77,7 @@ def process_frame(frame: Frame, stages: Stages, st: LoopState, budget_on: bool,
                   read_ms: float) -> tuple[dict[str, Any], dict[str, Any]]:
     """The timeline row of one frame and the heavy results (for the video)."""
     from negobs.geometry.edge import assess_edge
+    from negobs.geometry.frame import FrameGeometry
     from negobs.geometry.incline import assess_incline
 
     p = stages.ride
@@ -87,6 +88,8 @@ def process_frame(frame: Frame, stages: Stages, st: LoopState, budget_on: bool,
     if frame.problems or frame.color is None:
         chans = ch.frame_problem_channels(frame.problems or ["no frame data"])
     else:
+        # one level cloud, one set of planes and one hazard map per frame, for every channel
+        geo = FrameGeometry(frame.depth, frame.depth_intr, frame.imu)
         if stages.detector is not None and "detector" in p.stages:
             t0 = time.perf_counter()
             dets = stages.detector.detect(frame.color,
@@ -102,7 +105,7 @@ def process_frame(frame: Frame, stages: Stages, st: LoopState, budget_on: bool,
                                  else "not in ride.stages"}
         if stages.hazards is not None and "hazards" in p.stages:
             t0 = time.perf_counter()
-            chans["hazards"], heavy["hazards"] = stages.hazards(frame)
+            chans["hazards"], heavy["hazards"] = stages.hazards(frame, geo)
             lat["hazards"] = _ms(t0)
         else:
             chans["hazards"] = {"obstacles": [], "unknowns": [],
@@ -119,7 +122,7 @@ def process_frame(frame: Frame, stages: Stages, st: LoopState, budget_on: bool,
                 continue
             t0 = time.perf_counter()
             res = run(frame.depth, frame.depth_intr, frame.imu,
-                      stages.incline if name == "incline" else stages.edge)
+                      stages.incline if name == "incline" else stages.edge, shared=geo)
             found = ch.incline_channel(res) if name == "incline" else ch.edge_channel(res)
             lat[name] = _ms(t0)
             chans[name] = found
