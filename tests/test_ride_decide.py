@@ -95,3 +95,47 @@ def test_ride_stages_param() -> None:
         "detector", "hazards")
     with pytest.raises(InputError, match="ride.stages"):
         RideParams.from_dict({"stages": ["radar"]})
+
+
+def _reused_of(found: dict, age_frames: int, dt_s: float, p: RideParams = P) -> dict:
+    """What the loop reuses of ``found`` (a stage's result) ``age_frames`` frames later."""
+    from negobs.ride.loop import LoopState, _reused
+    from negobs.ride.sources import Frame
+
+    st = LoopState(Hysteresis(p))
+    st.last["edge"] = (10, 1.0, found)
+    return _reused("edge", Frame(10 + age_frames, 1.0 + dt_s), st, p)
+
+
+def test_a_skipped_stage_never_turns_unknown_into_go() -> None:
+    fresh = _chan(limit=2.5)["t"]
+    hazards_unknown = {"obstacles": [], "limits": [], "unknowns": ["no ground plane"]}
+    # within max_age_frames: the reused limit is shortened by max_speed x age ...
+    reused = _reused_of(fresh, 1, 0.1)
+    assert reused["skipped"] and reused["limits"][0]["distance_m"] == pytest.approx(2.5 - 0.17)
+    # ... but it never clears a channel that cannot assess this frame
+    r = raw_decision({"hazards": hazards_unknown, "edge": reused}, P)
+    assert r["decision"] == CANNOT
+    # and is never a GO's only bound
+    r = raw_decision({"edge": reused}, P)
+    assert r["decision"] == CANNOT and "reused" in r["reason"]
+    # a fresh bound makes the GO; the reused (shorter) one still shortens it
+    r = raw_decision({"hazards": _chan(limit=3.0)["t"], "edge": reused}, P)
+    assert r["decision"] == GO and r["allowed_m"] == pytest.approx(2.5 - 0.17)
+    # a reused obstacle keeps (or raises) the warning, moved nearer by its age
+    warn = _reused_of(_chan(1.9)["t"], 1, 0.1)
+    r = raw_decision({"hazards": _chan(limit=3.0)["t"], "edge": warn}, P)
+    assert r["decision"] == WARN and r["obstacle"]["distance_m"] == pytest.approx(1.73)
+    # older than max_age_frames, or never run: that channel says it cannot assess
+    for old in (_reused_of(fresh, P.max_age_frames + 1, 0.2), _never_run()):
+        assert old["unknowns"] and not old["obstacles"] and not old.get("limits")
+        r = raw_decision({"hazards": _chan(limit=3.0)["t"], "edge": old}, P)
+        assert r["decision"] == CANNOT and "skipped for the budget" in r["reason"]
+
+
+def _never_run() -> dict:
+    """What the loop reuses of a stage skipped before it ever ran."""
+    from negobs.ride.loop import LoopState, _reused
+    from negobs.ride.sources import Frame
+
+    return _reused("edge", Frame(3, 0.3), LoopState(Hysteresis(P)), P)

@@ -11,7 +11,9 @@ Y, the channel that saw it), *limits* (how far the path ahead is known to be cle
 * ``cannot_assess``: a channel that must clear the path could not (no depth, no IMU, no
   ground...), and nothing nearer is known: unknown is never GO;
 * ``GO``: with the allowed distance, the smallest of every limit and every obstacle's
-  distance less ``stop_m``.
+  distance less ``stop_m``; at least one of them from a channel that ran on this frame (a
+  stage's result reused from an earlier frame, ``skipped``, may shorten a GO but never be
+  its only bound).
 
 :class:`Hysteresis` turns raw decisions into shown ones: a warning is raised when
 ``raise_n`` of the last ``raise_m`` raw frames are WARN/STOP and cleared back to GO only when
@@ -83,10 +85,17 @@ def raw_decision(channels: dict[str, dict[str, Any]], p: RideParams) -> dict[str
     else:
         decision = GO
     allowed = None
+    # a GO is a claim about this frame: a result reused from an earlier frame (a stage
+    # skipped for the budget) may shorten it, never be its only bound
+    fresh = any(c.get("obstacles") or c.get("limits")
+                for c in channels.values() if not c.get("skipped"))
     if decision == GO:
         cands = [(o["distance_m"] - p.stop_m, f"{o['channel']}: {o['kind']} at "
                   f"{o['distance_m']:.2f} m") for o in obstacles] + limits
-        if cands:
+        if cands and not fresh:
+            decision, reason = CANNOT, ("only results reused from earlier frames bound the "
+                                        "path (stages skipped for the budget)")
+        elif cands:
             allowed, why = min(cands)
             allowed = round(max(allowed, 0.0), 3)
             reason = f"GO {allowed:.2f} m ({why})"
