@@ -4,25 +4,34 @@ on one and on two cores of this machine, and each stage's share of the frame.
 Goal: >= 15 FPS end to end on two cores. The frames are a synthetic ride (a pothole, a ramp
 and a curb approach, `negobs synth ride`), read from a frame folder like a recording. The
 detector is ``export/tinyyolo.onnx`` when `make demo` made it (else the detector channel is
-off, and said so). Besides the full loop, the same process runs the loop with
-``ride.stages = [detector, hazards]`` (the hazard map also sees drops): what the
-chair's computer can run when incline and edge are left out. Cores are restricted with
-``os.sched_setaffinity`` and the onnxruntime thread count. The machine may be shared: the
-numbers are this machine's at the time of the run.
-Run: ``.venv/bin/python benchmarks/bench_ride.py [--frames N]``.
+off, and said so). Each configuration runs in its own process, pinned to its cores with
+``os.sched_setaffinity`` before numpy, Open3D or onnxruntime load, with as many OpenMP and
+onnxruntime threads as cores and one OpenBLAS thread (what `negobs` sets). Configurations:
+
+* ``every frame``: every stage on every frame (``--budget off``, a recording's default);
+* ``budget``: the live camera's policy (``--budget always``, docs/ride.md): incline and
+  edge on alternate frames once the loop is slower than ``ride.target_fps``;
+* ``[detector, hazards]``: ``ride.stages`` without incline and edge.
+
+Wall-clock and CPU time per frame are both printed (the machine may be shared: the load
+average is printed too). Run: ``.venv/bin/python benchmarks/bench_ride.py [--frames N]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import subprocess
+import sys
 import tempfile
 import time
-from dataclasses import replace
 from pathlib import Path
 
 GOAL_FPS = 15.0
 MODEL = Path("export/tinyyolo.onnx")
+CONFIGS = {"every frame": ("off", None), "budget": ("always", None),
+           "[detector, hazards]": ("off", ("detector", "hazards"))}
 
 
 def _ride(folder: Path, frames: int) -> None:
@@ -34,49 +43,80 @@ def _ride(folder: Path, frames: int) -> None:
     write_ride(folder, cfg)
 
 
-def _run(folder: Path, stages, cores: set[int], label: str) -> dict:
+def _child(folder: Path, cores: int, config: str) -> dict:
+    """One configuration, in this (pinned) process; returns its numbers."""
+    from dataclasses import replace
+
+    from negobs.ride.cli import load_stages
     from negobs.ride.loop import run_ride
     from negobs.ride.sources import FolderSource
 
-    os.sched_setaffinity(0, cores)
-    if stages.detector is not None:
+    budget, only = CONFIGS[config]
+    model = MODEL if MODEL.is_file() else None
+    stages = load_stages(Path("params.yaml"), model, "default")
+    if model is not None:
         from negobs.runtime.detector import OnnxDetector
 
-        stages = replace(stages, detector=OnnxDetector(MODEL, threads=len(cores)))
+        stages = replace(stages, detector=OnnxDetector(model, threads=cores))
+    if only:
+        stages = replace(stages, ride=replace(stages.ride, stages=only))
     with tempfile.TemporaryDirectory() as out:
-        start = time.perf_counter()
-        summary = run_ride(FolderSource(folder), stages, Path(out), video=False, progress=False)
-        wall = time.perf_counter() - start
-    fps = summary["frames"] / wall
-    per = summary["stages"]
-    shares = ", ".join(f"{k} {v['share']:.0%}" for k, v in per.items()
+        cpu0, wall0 = time.process_time(), time.perf_counter()
+        summary = run_ride(FolderSource(folder), stages, Path(out), video=False,
+                           progress=False, budget=budget)
+        cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
+    n = summary["frames"]
+    return {"fps": n / wall, "wall_ms": 1000 * wall / n, "cpu_ms": 1000 * cpu / n,
+            "stages": summary["stages"], "skipped": summary["skipped_for_budget"]}
+
+
+def _run(folder: Path, cores: list[int], config: str) -> dict:
+    env = dict(os.environ, OMP_NUM_THREADS=str(len(cores)), OPENBLAS_NUM_THREADS="1",
+               MKL_NUM_THREADS="1")
+    cmd = [sys.executable, __file__, "--child", str(folder), config,
+           ",".join(map(str, cores))]
+    res = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+    if res.returncode != 0:
+        raise SystemExit(f"{config} on {len(cores)} core(s) failed:\n{res.stderr}")
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    shares = ", ".join(f"{k} {v['share']:.0%}" for k, v in out["stages"].items()
                        if k != "total" and "share" in v)
-    print(f"{label:<34} {len(cores)} core(s): {fps:6.2f} frames/s end to end "
-          f"({per['total']['mean_ms']:.0f} ms/frame), {fps / GOAL_FPS:.2f}x the {GOAL_FPS:g} FPS "
-          f"goal; shares: {shares}")
-    return {"fps": fps, "stages": per}
+    print(f"{config:<20} {len(cores)} core(s): {out['fps']:6.2f} frames/s end to end, "
+          f"{out['wall_ms']:5.0f} ms wall + {out['cpu_ms']:5.0f} ms CPU per frame, "
+          f"{out['fps'] / GOAL_FPS:.2f}x the {GOAL_FPS:g} FPS goal; shares: {shares}"
+          + (f"; skipped: {out['skipped']}" if out["skipped"] else ""))
+    return out
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", type=int, default=9)
+    ap.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
     args = ap.parse_args()
-    from negobs.ride.cli import load_stages
-
+    if args.child:
+        folder, config, cores = args.child
+        os.sched_setaffinity(0, {int(c) for c in cores.split(",")})
+        print(json.dumps(_child(Path(folder), len(cores.split(",")), config)))
+        return
     avail = sorted(os.sched_getaffinity(0))
     model = MODEL if MODEL.is_file() else None
+    load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
     print(f"negobs ride: 640x480 colour + 848x480 depth; detector: "
           f"{model or 'off (no export/tinyyolo.onnx: run make demo)'}; cores available: "
-          f"{len(avail)}; the machine may be shared with other work")
-    stages = load_stages(Path("params.yaml"), model, "default")
+          f"{len(avail)}; load average (1, 5, 15 min) before: {load}; the machine may be "
+          f"shared with other work")
+    results = {}
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp) / "ride"
         _ride(folder, args.frames)
-        fast = replace(stages, ride=replace(stages.ride, stages=("detector", "hazards")))
-        for cores in ({avail[0]}, set(avail[:2])):
-            _run(folder, stages, cores, "full loop (detector+hazards+incline+edge)")
-            _run(folder, fast, cores, "ride.stages [detector, hazards]")
-        os.sched_setaffinity(0, set(avail))
+        for n in (1, 2):
+            for config in CONFIGS:
+                results[n, config] = _run(folder, avail[:n], config)
+    print(f"load average after: {', '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    for config in ("budget", "every frame"):
+        fps = results[2, config]["fps"]
+        print(f"goal (>= {GOAL_FPS:g} FPS end to end on 2 cores, {config}): "
+              f"{'met' if fps >= GOAL_FPS else 'NOT met'} ({fps:.2f} FPS)")
 
 
 if __name__ == "__main__":

@@ -21,6 +21,10 @@ for _var, _value in {
     # OpenMP threads sleep instead of spinning while waiting: much faster training on a
     # machine whose cores are shared with other work
     "OMP_WAIT_POLICY": "PASSIVE",
+    # numpy's products in the geometry / ride loop are tall and thin (N points x 3):
+    # OpenBLAS threads cost more than they gain there (measured: the ride loop's geometry
+    # 2.5x slower on a shared 2-core machine, benchmarks/bench_ride.py); set it to override
+    "OPENBLAS_NUM_THREADS": "1",
 }.items():
     os.environ.setdefault(_var, _value)
 
