@@ -20,9 +20,12 @@ from negobs.geometry.config import CloudParams, PlaneParams
 from negobs.geometry.imu import ImuReading, camera_to_level
 
 
-@functools.lru_cache(maxsize=8)
-def cached_rays(intr: Intrinsics) -> np.ndarray:
-    rays = pixel_rays(intr)
+@functools.lru_cache(maxsize=16)
+def cached_rays(intr: Intrinsics, stride: int = 1) -> np.ndarray:
+    """Camera-frame rays (Z = 1) of every ``stride``-th pixel, ``(H', W', 3)``, contiguous and
+    read only (computed once per camera and stride: the ride asks for them every frame)."""
+    rays = pixel_rays(intr) if stride == 1 else np.ascontiguousarray(
+        cached_rays(intr)[::stride, ::stride])
     rays.setflags(write=False)
     return rays
 
@@ -66,7 +69,7 @@ def depth_to_level_cloud(
     depth = check_depth(depth_m, intr)
     s = max(1, int(params.pixel_stride))
     d = depth[::s, ::s]
-    rays = cached_rays(intr)[::s, ::s]
+    rays = cached_rays(intr, s)
     with np.errstate(invalid="ignore"):
         valid = (d > 0) & (d >= params.depth_min_m) & (d <= params.depth_max_m)  # NaN: False
     vv, uu = np.nonzero(valid)

@@ -214,7 +214,7 @@ def _visible_ground(cloud, intr: Intrinsics, ground_plane, params: EdgeParams):
     Returns (seen mask over rays, level-frame rays, predicted points, in-corridor mask).
     """
     s = cloud.stride
-    rays = cached_rays(intr)[::s, ::s].reshape(-1, 3)
+    rays = cached_rays(intr, s).reshape(-1, 3)
     rays_lv = rays @ cloud.to_level.T
     denom = rays_lv @ np.asarray(ground_plane.normal)
     with np.errstate(divide="ignore", invalid="ignore"):

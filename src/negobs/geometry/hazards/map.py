@@ -184,7 +184,7 @@ def cannot_assess(reason: str, params: HazardParams, image_shape: tuple[int, int
 @functools.lru_cache(maxsize=8)
 def _strided_rays(intr: Intrinsics, stride: int) -> tuple[np.ndarray, np.ndarray]:
     """Camera-frame ray X and Y (Z = 1) of every ``stride``-th pixel, flattened."""
-    rays = cached_rays(intr)[::stride, ::stride]
+    rays = cached_rays(intr, stride)
     rx, ry = (np.ascontiguousarray(rays[..., i]).reshape(-1) for i in (0, 1))
     rx.setflags(write=False)
     ry.setflags(write=False)
