@@ -13,6 +13,7 @@ onnxruntime threads as cores and one OpenBLAS thread (what `negobs` sets). Confi
   edge on alternate frames once the loop is slower than ``ride.target_fps``;
 * ``[detector, hazards]``: ``ride.stages`` without incline and edge.
 
+A one-frame run first (untimed) imports Open3D and fills the per-camera caches.
 Wall-clock and CPU time per frame are both printed (the machine may be shared: the load
 average is printed too). Run: ``.venv/bin/python benchmarks/bench_ride.py [--frames N]``.
 """
@@ -61,6 +62,9 @@ def _child(folder: Path, cores: int, config: str) -> dict:
     if only:
         stages = replace(stages, ride=replace(stages.ride, stages=only))
     with tempfile.TemporaryDirectory() as out:
+        # warm-up, untimed: the first frame imports Open3D and fills the per-camera caches
+        run_ride(FolderSource(folder), stages, Path(out), video=False, progress=False,
+                 budget=budget, max_frames=1)
         cpu0, wall0 = time.process_time(), time.perf_counter()
         summary = run_ride(FolderSource(folder), stages, Path(out), video=False,
                            progress=False, budget=budget)

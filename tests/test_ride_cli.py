@@ -167,16 +167,19 @@ def test_budget_policy_alternates_incline_and_edge(ride_folder: Path, tmp_path: 
     rows = _timeline(out)
     assert rows[0]["skipped"] == []  # nothing measured yet
     for r in rows[1:]:
-        assert r["skipped"] == (["incline"] if r["frame"] % 2 == 0 else ["edge"])
-        name = r["skipped"][0]
-        assert name not in r["latency_ms"] and r["channels"][name]["skipped"] is True
-        assert r["channels"][name]["reused_from_frame"] == r["frame"] - 1
+        # both on odd frames (they share the frame's cloud and planes), both reused on even
+        assert r["skipped"] == ([] if r["frame"] % 2 == 1 else ["incline", "edge"])
+        for name in r["skipped"]:
+            assert name not in r["latency_ms"] and r["channels"][name]["skipped"] is True
+            assert r["channels"][name]["reused_from_frame"] == r["frame"] - 1
+        for name in {"incline", "edge"} - set(r["skipped"]):
+            assert name in r["latency_ms"] and "skipped" not in r["channels"][name]
     # a reused limit is shortened by max_speed x its age
-    prev, cur = rows[2], rows[3]  # frame 3 reuses frame 2's edge result
+    prev, cur = rows[1], rows[2]  # frame 2 reuses frame 1's edge result
     lim_prev = prev["channels"]["edge"]["limits"] + prev["channels"]["edge"]["obstacles"]
     lim_cur = cur["channels"]["edge"]["limits"] + cur["channels"]["edge"]["obstacles"]
     shift = 1.7 * (cur["t"] - prev["t"])
     assert lim_cur[0]["distance_m"] == pytest.approx(max(lim_prev[0]["distance_m"] - shift, 0),
                                                      abs=2e-3)
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["skipped_for_budget"] == {"edge": 3, "incline": 2}  # frames 1-5
+    assert summary["skipped_for_budget"] == {"edge": 2, "incline": 2}  # frames 2 and 4

@@ -3,8 +3,9 @@ edge, one decision per frame with hysteresis, and the timeline / video / summary
 
 Budget policy (``ride.budget``, docs/ride.md): when the loop's measured latency (an
 exponential average) exceeds ``1 / target_fps``, the incline and edge stages run on
-alternate frames (edge on even, incline on odd frames) instead of delaying every frame;
-the detector, localisation and hazard map run on every frame. A skipped stage's last
+alternate frames (both on odd frame numbers: they share the frame's level cloud and planes,
+:class:`~negobs.geometry.frame.FrameGeometry`, the bulk of their cost) instead of delaying
+every frame; the detector, localisation and hazard map run on every frame. A skipped stage's last
 finding is reused at most ``max_age_frames`` frames, with every distance shortened by
 ``max_speed_mps`` times its age (the chair may have come that much nearer); older, it is
 unknown. By default the policy applies to a live camera only: a recording is processed
@@ -29,7 +30,9 @@ from negobs.ride.decide import CANNOT, Hysteresis, RideParams, raw_decision
 from negobs.ride.sources import Frame
 
 STAGES = ("read", "detect", "localize", "hazards", "incline", "edge", "decide")
-ALTERNATE = {"edge": 0, "incline": 1}  # frame parity on which each runs when over budget
+# frame parity on which each runs when over budget: the same for both, so that the frames
+# they run on compute the shared cloud and planes once (measured: benchmarks/bench_ride.py)
+ALTERNATE = {"edge": 1, "incline": 1}
 
 
 @dataclass
