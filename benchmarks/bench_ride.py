@@ -3,10 +3,11 @@ on one and on two cores of this machine, and each stage's share of the frame.
 
 Goal: >= 15 FPS end to end on two cores. The frames are a synthetic ride (a pothole, a ramp
 and a curb approach, `negobs synth ride`), read from a frame folder like a recording. The
-detector is ``export/tinyyolo.onnx`` when `make demo` made it (else the detector channel is
-off, and said so). Each configuration runs in its own process, pinned to its cores with
-``os.sched_setaffinity`` before numpy, Open3D or onnxruntime load, with as many OpenMP and
-onnxruntime threads as cores and one OpenBLAS thread (what `negobs` sets). Configurations:
+detector is ``--model`` (default ``export/tinyyolo.onnx``, which `make demo` makes; without
+it the detector channel is off, and said so). Each configuration runs in its own process,
+pinned to its cores with ``os.sched_setaffinity`` before numpy, Open3D or onnxruntime load,
+with as many OpenMP and onnxruntime threads as cores and one OpenBLAS thread (what `negobs`
+sets). Configurations:
 
 * ``every frame``: every stage on every frame (``--budget off``, a recording's default);
 * ``budget``: the live camera's policy (``--budget always``, docs/ride.md): incline and
@@ -44,7 +45,7 @@ def _ride(folder: Path, frames: int) -> None:
     write_ride(folder, cfg)
 
 
-def _child(folder: Path, cores: int, config: str) -> dict:
+def _child(folder: Path, cores: int, config: str, model: Path | None) -> dict:
     """One configuration, in this (pinned) process; returns its numbers."""
     from dataclasses import replace
 
@@ -53,7 +54,6 @@ def _child(folder: Path, cores: int, config: str) -> dict:
     from negobs.ride.sources import FolderSource
 
     budget, only = CONFIGS[config]
-    model = MODEL if MODEL.is_file() else None
     stages = load_stages(Path("params.yaml"), model, "default")
     if model is not None:
         from negobs.runtime.detector import OnnxDetector
@@ -74,11 +74,11 @@ def _child(folder: Path, cores: int, config: str) -> dict:
             "stages": summary["stages"], "skipped": summary["skipped_for_budget"]}
 
 
-def _run(folder: Path, cores: list[int], config: str) -> dict:
+def _run(folder: Path, cores: list[int], config: str, model: Path | None) -> dict:
     env = dict(os.environ, OMP_NUM_THREADS=str(len(cores)), OPENBLAS_NUM_THREADS="1",
                MKL_NUM_THREADS="1")
     cmd = [sys.executable, __file__, "--child", str(folder), config,
-           ",".join(map(str, cores))]
+           ",".join(map(str, cores))] + (["--model", str(model)] if model else [])
     res = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
     if res.returncode != 0:
         raise SystemExit(f"{config} on {len(cores)} core(s) failed:\n{res.stderr}")
@@ -95,18 +95,19 @@ def _run(folder: Path, cores: list[int], config: str) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", type=int, default=9)
+    ap.add_argument("--model", type=Path, default=MODEL, help="ONNX detector")
     ap.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    model = args.model if args.model.is_file() else None
     if args.child:
         folder, config, cores = args.child
         os.sched_setaffinity(0, {int(c) for c in cores.split(",")})
-        print(json.dumps(_child(Path(folder), len(cores.split(",")), config)))
+        print(json.dumps(_child(Path(folder), len(cores.split(",")), config, model)))
         return
     avail = sorted(os.sched_getaffinity(0))
-    model = MODEL if MODEL.is_file() else None
     load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
     print(f"negobs ride: 640x480 colour + 848x480 depth; detector: "
-          f"{model or 'off (no export/tinyyolo.onnx: run make demo)'}; cores available: "
+          f"{model or f'off (no {args.model}: run make demo)'}; cores available: "
           f"{len(avail)}; load average (1, 5, 15 min) before: {load}; the machine may be "
           f"shared with other work")
     results = {}
@@ -115,7 +116,7 @@ def main() -> None:
         _ride(folder, args.frames)
         for n in (1, 2):
             for config in CONFIGS:
-                results[n, config] = _run(folder, avail[:n], config)
+                results[n, config] = _run(folder, avail[:n], config, model)
     print(f"load average after: {', '.join(f'{x:.2f}' for x in os.getloadavg())}")
     for config in ("budget", "every frame"):
         fps = results[2, config]["fps"]
