@@ -6,8 +6,8 @@ and a curb approach, `negobs synth ride`), read from a frame folder like a recor
 detector is ``--model`` (default ``export/tinyyolo.onnx``, which `make demo` makes; without
 it the detector channel is off, and said so). Each configuration runs in its own process,
 pinned to its cores with ``os.sched_setaffinity`` before numpy, Open3D or onnxruntime load,
-with as many OpenMP and onnxruntime threads as cores and one OpenBLAS thread (what `negobs`
-sets). Configurations:
+with as many OpenMP and onnxruntime threads as cores, one OpenBLAS thread and passive
+OpenMP waits (what `negobs` sets). Configurations:
 
 * ``every frame``: every stage on every frame (``--budget off``, a recording's default);
 * ``budget``: the live camera's policy (``--budget always``, docs/ride.md): incline and
@@ -76,7 +76,7 @@ def _child(folder: Path, cores: int, config: str, model: Path | None) -> dict:
 
 def _run(folder: Path, cores: list[int], config: str, model: Path | None) -> dict:
     env = dict(os.environ, OMP_NUM_THREADS=str(len(cores)), OPENBLAS_NUM_THREADS="1",
-               MKL_NUM_THREADS="1")
+               MKL_NUM_THREADS="1", OMP_WAIT_POLICY="PASSIVE")  # as `negobs` sets them
     cmd = [sys.executable, __file__, "--child", str(folder), config,
            ",".join(map(str, cores))] + (["--model", str(model)] if model else [])
     res = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
