@@ -3,8 +3,9 @@ edge, one decision per frame with hysteresis, and the timeline / video / summary
 
 Budget policy (``ride.budget``, docs/ride.md): when the loop's measured latency (an
 exponential average) exceeds ``1 / target_fps``, the incline and edge stages run on
-alternate frames (edge on even, incline on odd frames) instead of delaying every frame;
-the detector, localisation and hazard map run on every frame. A skipped stage's last
+alternate frames (both on odd frame numbers: they share the frame's level cloud and planes,
+:class:`~negobs.geometry.frame.FrameGeometry`, the bulk of their cost) instead of delaying
+every frame; the detector, localisation and hazard map run on every frame. A skipped stage's last
 finding is reused at most ``max_age_frames`` frames, with every distance shortened by
 ``max_speed_mps`` times its age (the chair may have come that much nearer); older, it is
 unknown. By default the policy applies to a live camera only: a recording is processed
@@ -29,7 +30,9 @@ from negobs.ride.decide import CANNOT, Hysteresis, RideParams, raw_decision
 from negobs.ride.sources import Frame
 
 STAGES = ("read", "detect", "localize", "hazards", "incline", "edge", "decide")
-ALTERNATE = {"edge": 0, "incline": 1}  # frame parity on which each runs when over budget
+# frame parity on which each runs when over budget: the same for both, so that the frames
+# they run on compute the shared cloud and planes once (measured: benchmarks/bench_ride.py)
+ALTERNATE = {"edge": 1, "incline": 1}
 
 
 @dataclass
@@ -77,6 +80,7 @@ def process_frame(frame: Frame, stages: Stages, st: LoopState, budget_on: bool,
                   read_ms: float) -> tuple[dict[str, Any], dict[str, Any]]:
     """The timeline row of one frame and the heavy results (for the video)."""
     from negobs.geometry.edge import assess_edge
+    from negobs.geometry.frame import FrameGeometry
     from negobs.geometry.incline import assess_incline
 
     p = stages.ride
@@ -87,6 +91,8 @@ def process_frame(frame: Frame, stages: Stages, st: LoopState, budget_on: bool,
     if frame.problems or frame.color is None:
         chans = ch.frame_problem_channels(frame.problems or ["no frame data"])
     else:
+        # one level cloud, one set of planes and one hazard map per frame, for every channel
+        geo = FrameGeometry(frame.depth, frame.depth_intr, frame.imu)
         if stages.detector is not None and "detector" in p.stages:
             t0 = time.perf_counter()
             dets = stages.detector.detect(frame.color,
@@ -102,7 +108,7 @@ def process_frame(frame: Frame, stages: Stages, st: LoopState, budget_on: bool,
                                  else "not in ride.stages"}
         if stages.hazards is not None and "hazards" in p.stages:
             t0 = time.perf_counter()
-            chans["hazards"], heavy["hazards"] = stages.hazards(frame)
+            chans["hazards"], heavy["hazards"] = stages.hazards(frame, geo)
             lat["hazards"] = _ms(t0)
         else:
             chans["hazards"] = {"obstacles": [], "unknowns": [],
@@ -119,7 +125,7 @@ def process_frame(frame: Frame, stages: Stages, st: LoopState, budget_on: bool,
                 continue
             t0 = time.perf_counter()
             res = run(frame.depth, frame.depth_intr, frame.imu,
-                      stages.incline if name == "incline" else stages.edge)
+                      stages.incline if name == "incline" else stages.edge, shared=geo)
             found = ch.incline_channel(res) if name == "incline" else ch.edge_channel(res)
             lat[name] = _ms(t0)
             chans[name] = found
