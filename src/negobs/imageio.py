@@ -144,6 +144,7 @@ def _displayed(img: Image.Image) -> tuple[int, int]:
 #: (EXIF with thumbnail included) fit in 64 KiB; beyond, PIL reads it.
 _HEADER_BYTES = 65536
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_XMP = b"http://ns.adobe.com/xap/1.0/\x00"
 #: (bit depth, colour type) pairs the PNG standard allows.
 _PNG_DEPTHS = {0: {1, 2, 4, 8, 16}, 2: {8, 16}, 3: {1, 2, 4, 8}, 4: {8, 16}, 6: {8, 16}}
 #: PNG chunks before the first IDAT whose presence cannot change the displayed size.
@@ -192,49 +193,56 @@ def _exif_orientation_bytes(s: bytes) -> int | None:
 
 
 def _jpeg_size(data: bytes) -> tuple[int, int] | None:
-    """Displayed size from a JPEG's markers before its first scan; None when unsure."""
+    """Displayed size from a JPEG's markers before its first scan; None when unsure.
+
+    (Index arithmetic, no per-segment slices: this runs once per label checked.)"""
     pos, size, orientation, exif = 2, None, 1, False
     end = len(data)
     while pos + 4 <= end:
         if data[pos] != 0xFF:
             return None
         marker = data[pos + 1]
-        (length,) = struct.unpack_from(">H", data, pos + 2)
-        if length < 2 or pos + 2 + length > end:
+        length = (data[pos + 2] << 8) | data[pos + 3]
+        start, pos = pos + 4, pos + 2 + length  # the segment's body is data[start:pos]
+        if length < 2 or pos > end:
             return None
-        s = data[pos + 4:pos + 2 + length]
-        pos += 2 + length
-        if marker == 0xDA:  # start of scan: PIL stops here too
+        if marker == 0xC4 or marker == 0xDD or marker == 0xFE:  # (Huffman tables: most)
+            continue
+        if 0xE0 <= marker <= 0xEF:
+            if marker == 0xE1 and data.startswith(b"Exif\0\0", start, pos):
+                found = _exif_orientation_bytes(data[start:pos])
+                if exif or found is None:
+                    return None
+                exif, orientation = True, found
+            elif marker == 0xE1 and data.startswith(_XMP, start, pos):
+                return None  # XMP may carry the orientation
+            elif ((marker == 0xE2 and (data.startswith(b"MPF\0", start, pos)
+                                       or (data.startswith(b"ICC_PROFILE\0", start, pos)
+                                           and pos - start < 14)))
+                  or (marker == 0xEE and data.startswith(b"Adobe", start, pos)
+                      and pos - start < 7)):
+                return None  # MPO, or an ICC / Adobe segment PIL cannot parse
+        elif marker == 0xDB:
+            while start < pos:
+                start += 65 if data[start] < 16 else 129
+                if start > pos:
+                    return None
+        elif marker in (0xC0, 0xC1, 0xC2):
+            n = pos - start
+            if size is not None or n < 6 or data[start] != 8 \
+                    or data[start + 5] not in (1, 3, 4) or n != 6 + 3 * data[start + 5]:
+                return None
+            h = (data[start + 1] << 8) | data[start + 2]
+            w = (data[start + 3] << 8) | data[start + 4]
+            if w == 0 or h == 0 or w * h > MAX_PIXELS:
+                return None
+            size = (w, h)
+        elif marker == 0xDA:  # start of scan: PIL stops here too
             if size is None:
                 return None
             w, h = size
             return (h, w) if orientation in _SWAPPING_ORIENTATIONS else (w, h)
-        if marker in (0xC0, 0xC1, 0xC2):
-            if size is not None or len(s) < 6 or s[0] != 8 or s[5] not in (1, 3, 4) \
-                    or len(s) != 6 + 3 * s[5]:
-                return None
-            h, w = struct.unpack_from(">HH", s, 1)
-            if w == 0 or h == 0 or w * h > MAX_PIXELS:
-                return None
-            size = (w, h)
-        elif marker == 0xDB:
-            while s:
-                qt = 1 + (64 if s[0] // 16 == 0 else 128)
-                if len(s) < qt:
-                    return None
-                s = s[qt:]
-        elif marker == 0xE1 and s.startswith(b"Exif\0\0"):
-            found = _exif_orientation_bytes(s)
-            if exif or found is None:
-                return None
-            exif, orientation = True, found
-        elif marker == 0xE1 and s.startswith(b"http://ns.adobe.com/xap/1.0/\x00"):
-            return None  # XMP may carry the orientation
-        elif ((marker == 0xE2 and (s.startswith(b"MPF\0")
-                                   or (s.startswith(b"ICC_PROFILE\0") and len(s) < 14)))
-              or (marker == 0xEE and s.startswith(b"Adobe") and len(s) < 7)):
-            return None  # MPO, or an ICC / Adobe segment PIL cannot parse
-        elif not (0xE0 <= marker <= 0xEF or marker in (0xC4, 0xDD, 0xFE)):
+        else:
             return None
     return None
 
@@ -278,6 +286,19 @@ def _png_size(fd: int, data: bytes) -> tuple[int, int] | None:
         pos += 12 + length
 
 
+def header_size_fd(fd: int) -> tuple[int, int] | None:
+    """``header_size`` of a file open at its start (one bounded read; None when unsure)."""
+    try:
+        data = os.read(fd, _HEADER_BYTES)
+        if data[:3] == b"\xff\xd8\xff":
+            return _jpeg_size(data)
+        if data[:8] == _PNG_SIGNATURE:
+            return _png_size(fd, data)
+    except (OSError, struct.error):
+        return None
+    return None
+
+
 def header_size(path: str | Path) -> tuple[int, int] | None:
     """Displayed ``(w, h)`` of a plain JPEG or PNG read from its header bytes, exactly as
     ``displayed_size`` gives it; None for anything else or anything unusual (then PIL
@@ -287,16 +308,9 @@ def header_size(path: str | Path) -> tuple[int, int] | None:
     except OSError:
         return None
     try:
-        data = os.read(fd, _HEADER_BYTES)
-        if data[:3] == b"\xff\xd8\xff":
-            return _jpeg_size(data)
-        if data[:8] == _PNG_SIGNATURE:
-            return _png_size(fd, data)
-    except (OSError, struct.error):
-        return None
+        return header_size_fd(fd)
     finally:
         os.close(fd)
-    return None
 
 
 def displayed_size(path: str | Path) -> tuple[int, int]:

@@ -70,19 +70,28 @@ _SIZE_CACHE: dict[tuple[str, int, int], tuple[int, int]] = {}
 
 
 def image_size(path: str | Path) -> tuple[int, int]:
-    """Displayed ``(w, h)`` of an image, cached per (path, mtime, size) in this process."""
-    from negobs.imageio import displayed_size
+    """Displayed ``(w, h)`` of an image, cached per (path, mtime, size) in this process.
+
+    One open: the cache key comes from ``fstat`` of the file whose header is read."""
+    from negobs.imageio import displayed_size, header_size_fd
 
     path = str(path)
     try:
-        st = os.stat(path)
+        fd = os.open(path, os.O_RDONLY)
     except OSError:
         return displayed_size(path)  # raises the proper InputError
-    key = (path, st.st_mtime_ns, st.st_size)
-    size = _SIZE_CACHE.get(key)
+    try:
+        st = os.fstat(fd)
+        key = (path, st.st_mtime_ns, st.st_size)
+        size = _SIZE_CACHE.get(key)
+        if size is not None:
+            return size
+        size = header_size_fd(fd)
+    finally:
+        os.close(fd)
     if size is None:
-        size = displayed_size(path)
-        _SIZE_CACHE[key] = size
+        size = displayed_size(path)  # anything unusual: PIL, with every check
+    _SIZE_CACHE[key] = size
     return size
 
 
