@@ -3,8 +3,13 @@
 Generates N small YOLO files and their images in a temp folder, then times, in one process:
 
 * ``validate_dir(fmt="yolo")`` end to end with every image header read cold (EXIF
-  orientation included; the in-process size cache emptied): **the goal**;
-* the baseline a competent user has: Ultralytics' ``verify_image_label`` (PIL open +
+  orientation included; the in-process size cache emptied), with its default process pool
+  (one worker per core) and in this process only (``workers=1``): **the goal**;
+* the baseline a competent user writes: Ultralytics' label parser (read the file, split the
+  lines, ``np.array(float32)``, shape and range checks) with the image size from PIL's lazy
+  header (``Image.open(path).size`` plus Ultralytics' ``exif_size``), one file after the
+  other in this process: the ratio is against this one;
+* Ultralytics' own ``verify_image_label`` (PIL open +
   ``verify`` + ``exif_size`` + JPEG end check, then the label parsed with ``str.split`` and
   ``np.array(float32)``, 5 columns, normalised, non-negative, class < nc, duplicate rows by
   ``np.unique``), re-implemented faithfully below because ultralytics is not a dependency;
@@ -14,8 +19,8 @@ Generates N small YOLO files and their images in a temp folder, then times, in o
 * ``validate_dir(fmt="yolo", image_sizes=...)``: parsing and checking only (known sizes),
   and end to end with the size cache warm.
 
-Run: ``.venv/bin/python benchmarks/bench_labels.py [N]``. Prints a table and the ratio vs goal;
-exits 0.
+Run: ``.venv/bin/python benchmarks/bench_labels.py [N]``. Prints a table (wall and CPU time,
+CPU of the worker processes included), the ratios and the goal check; exits 0.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from __future__ import annotations
 import io
 import os
 import random
+import resource
 import sys
 import tempfile
 import time
@@ -136,6 +142,30 @@ def verify_image_label(args: tuple[str, str, int]) -> tuple:
         return None, None, None, nm, nf, ne, 1, f"{im_file}: ignoring corrupt image/label: {e}"
 
 
+def lazy_header_baseline(labels: Path, images: Path, num_cls: int = 1) -> int:
+    """Ultralytics' label parser with PIL's lazy header for the size (no ``verify``, no
+    thread pool): what a competent user writes for "check every label against its image"."""
+    bad = 0
+    for im_file in sorted(images.glob("*.jpg")):
+        try:
+            with Image.open(im_file) as im:
+                w, h = _exif_size(im)
+            assert w > 9 and h > 9, f"image size {(w, h)} <10 pixels"
+            with open(labels / f"{im_file.stem}.txt") as f:
+                lb = [x.split() for x in f.read().strip().splitlines() if len(x)]
+            lb = np.array(lb, dtype=np.float32)
+            if len(lb):
+                assert lb.shape[1] == 5, f"labels require 5 columns, {lb.shape[1]} detected"
+                assert lb[:, 1:].max() <= 1, "non-normalized or out of bounds coordinates"
+                assert lb.min() >= 0, "negative label values"
+                assert lb[:, 0].max() < num_cls, "label class exceeds the dataset classes"
+                _, i = np.unique(lb, axis=0, return_index=True)
+                lb = lb[i]
+        except Exception:
+            bad += 1
+    return bad
+
+
 def ultralytics_baseline(labels: Path, images: Path) -> int:
     """What ``YOLODataset.cache_labels`` does: verify every pair in a thread pool."""
     from multiprocessing.pool import ThreadPool
@@ -149,16 +179,42 @@ def ultralytics_baseline(labels: Path, images: Path) -> int:
     return bad
 
 
+def _cpu() -> float:
+    """CPU seconds of this process and of its finished child processes (the workers)."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(
+        resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def timed(fn, *args, **kw):
-    """``((wall s, cpu s), result)``: CPU time is what this process used (the machine may be
-    shared: wall time then includes waiting for a core)."""
-    t, c = time.perf_counter(), time.process_time()
+    """``((wall s, cpu s), result)``: CPU time is what this process and its workers used (the
+    machine may be shared: wall time then includes waiting for a core)."""
+    t, c = time.perf_counter(), _cpu()
     out = fn(*args, **kw)
-    return (time.perf_counter() - t, time.process_time() - c), out
+    return (time.perf_counter() - t, _cpu() - c), out
 
 
 def best(fn, *args, repeat: int = 3, **kw):
     return min((timed(fn, *args, **kw)[0] for _ in range(repeat)), key=lambda tc: tc[0])
+
+
+def _cold(labels: Path, images: Path, n: int, **kw):
+    """``timed`` ``validate_dir`` with the image size cache emptied first."""
+    _SIZE_CACHE.clear()
+    t, report = timed(validate_dir, labels, images, fmt="yolo", **kw)
+    assert report.files_checked == n and report.ok, report.problems[:3]
+    return t
+
+
+def _print(n: int, t_gen: float, runs: list[tuple[str, tuple[float, float]]]) -> None:
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    print(f"YOLO label validation, {n} files ({os.cpu_count()} CPUs visible, load average "
+          f"{load[0]:.1f} {load[1]:.1f} {load[2]:.1f}; data generated in {t_gen:.1f} s)")
+    print(f"{'run':<44} {'wall s':>7} {'files/s':>8} {'cpu s':>7} {'files/cpu-s':>11} "
+          f"{'vs goal':>8}")
+    for name, (wall, cpu) in runs:
+        print(f"{name:<44} {wall:7.3f} {n / wall:8.0f} {cpu:7.3f} {n / cpu:11.0f} "
+              f"{n / wall / GOAL_FILES_PER_S:7.2f}x")
 
 
 def main(argv: list[str]) -> int:
@@ -171,30 +227,26 @@ def main(argv: list[str]) -> int:
         t_known = best(validate_dir, labels, images, fmt="yolo", image_sizes=sizes)
         t_naive, bad = timed(naive, labels, sizes)
         assert bad == 0
+        t_lazy, bad = timed(lazy_header_baseline, labels, images)
+        assert bad == 0
         t_ultra, bad = timed(ultralytics_baseline, labels, images)
         assert bad == 0
-        _SIZE_CACHE.clear()
-        t_cold, report = timed(validate_dir, labels, images, fmt="yolo")
-        assert report.files_checked == n and report.ok, report.problems[:3]
-        del report
+        t_serial = _cold(labels, images, n, workers=1)
+        t_cold = _cold(labels, images, n)
         t_warm = best(validate_dir, labels, images, fmt="yolo")
-    runs = [
+    _print(n, t_gen[0], [
         ("end to end, image headers cold (goal)", t_cold),
-        ("baseline: Ultralytics verify_image_label", t_ultra),
-        ("naive baseline: np.loadtxt, known sizes", t_naive),
+        ("  the same in this process only (workers=1)", t_serial),
+        ("baseline: Ultralytics parser + lazy PIL size", t_lazy),
+        ("Ultralytics verify_image_label (ThreadPool)", t_ultra),
+        ("naive: np.loadtxt, known sizes", t_naive),
         ("parse+check only, known image sizes", t_known),
         ("end to end, size cache warm", t_warm),
-    ]
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"YOLO label validation, {n} files, 1 process ({os.cpu_count()} CPUs visible, "
-          f"load average {load:.1f}; data generated in {t_gen[0]:.1f} s)")
-    print(f"{'run':<40} {'wall s':>7} {'files/s':>8} {'cpu s':>7} {'files/cpu-s':>11} "
-          f"{'vs goal':>8}")
-    for name, (wall, cpu) in runs:
-        print(f"{name:<40} {wall:7.3f} {n / wall:8.0f} {cpu:7.3f} {n / cpu:11.0f} "
-              f"{n / wall / GOAL_FILES_PER_S:7.2f}x")
-    print(f"end to end (cold) vs the Ultralytics baseline, same process: wall "
-          f"{t_ultra[0] / t_cold[0]:.2f}x, CPU {t_ultra[1] / t_cold[1]:.2f}x faster")
+    ])
+    for name, (wall, cpu) in (("Ultralytics parser + lazy PIL size", t_lazy),
+                              ("Ultralytics verify_image_label", t_ultra)):
+        print(f"end to end (cold) vs {name}, same process: wall {wall / t_cold[0]:.2f}x, "
+              f"CPU {cpu / t_cold[1]:.2f}x faster")
     rate, cpu_rate = n / t_cold[0], n / t_cold[1]
     verdict = "meets" if rate >= GOAL_FILES_PER_S else "MISSES"
     print(f"goal {GOAL_FILES_PER_S} files/s end to end with cold image headers: {rate:.0f} "

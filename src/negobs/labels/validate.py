@@ -7,11 +7,18 @@ stem through directory listings: no path read from a label file is ever opened.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import gc
+import itertools
+import multiprocessing
+import multiprocessing.context
+import operator
 import os
+import threading
 from collections import Counter
 from collections.abc import Iterable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -29,6 +36,10 @@ DEFAULT_AGREEMENT_IOU = 0.9
 #: Boxes whose every edge is within this many pixels also agree (VOC's integer precision
 #: makes IoU of tiny boxes meaningless).
 DEFAULT_AGREEMENT_PX = 1.0
+#: Processes that check labels (0: one per CPU core) ...
+DEFAULT_WORKERS = 0
+#: ... once there are this many label stems (fewer: starting workers costs more than it saves).
+DEFAULT_PARALLEL_MIN_FILES = 4000
 
 
 @dataclass
@@ -313,6 +324,109 @@ def _read_labels(files: dict[str, str], size: tuple[int, int] | None, image_name
     return anns, yolo_lines, voc_lines
 
 
+@dataclass(frozen=True)
+class _Checks:
+    """What checking one stem needs besides its files (sent once to each worker)."""
+
+    images_dir: Path
+    image_sizes: Mapping[str, tuple[int, int]] | None
+    names: list[str]
+    agreement_iou: float
+    agreement_px: float
+    yolo_tolerance: float
+    voc_tolerance_px: float
+
+
+def _check_stem(stem: str, files: dict[str, str], found: list[str],
+                c: _Checks) -> tuple[list[Problem], Annotation | None]:
+    """Every problem of one stem's labels, and its canonical annotation when clean."""
+    problems: list[Problem] = []
+    image_name, size = _image_of(stem, files, found, c.images_dir, c.image_sizes, problems)
+    anns, yolo_lines, voc_lines = _read_labels(files, size, image_name, c.names,
+                                               c.yolo_tolerance, c.voc_tolerance_px, problems)
+    clean = size is not None and not any(p.severity == "error" for p in problems)
+    if clean and len(anns) == 2:
+        problems.extend(compare_annotations(
+            anns["yolo"], anns["voc"], yolo_file=files["yolo"], voc_file=files["voc"],
+            min_iou=c.agreement_iou, max_px=c.agreement_px, yolo_lines=yolo_lines,
+            voc_lines=voc_lines))
+        clean = not any(p.severity == "error" for p in problems)
+    return problems, (anns.get("yolo") or anns["voc"]) if clean and anns else None
+
+
+_Item = tuple[str, dict[str, str], list[str]]  # (stem, label files by format, its images)
+_Result = tuple[list[Problem], "Annotation | None"]
+_WORKER_CHECKS: _Checks | None = None
+# Results cross the process boundary as plain tuples: pickling dataclasses costs more than
+# checking the labels.
+_problem_fields = operator.attrgetter(*(f.name for f in dataclasses.fields(Problem)))
+_box_fields = operator.attrgetter(*(f.name for f in dataclasses.fields(Box)))
+
+
+def _pack(result: _Result) -> tuple:
+    problems, ann = result
+    return ([_problem_fields(p) for p in problems], None if ann is None else
+            (ann.image, ann.width, ann.height, [_box_fields(b) for b in ann.boxes]))
+
+
+def _unpack(packed: tuple) -> _Result:
+    problems, ann = packed
+    return ([Problem(*p) for p in problems], None if ann is None else
+            Annotation(ann[0], ann[1], ann[2], [Box(*b) for b in ann[3]]))
+
+
+def _start_worker(checks: _Checks) -> None:
+    global _WORKER_CHECKS
+    _WORKER_CHECKS = checks
+    gc.disable()  # as in the parent (a forked worker inherits it; a spawned one does not)
+
+
+def _check_chunk(chunk: list[_Item]) -> tuple[list[tuple], list]:
+    """Packed results of a worker's chunk, in order, and the image sizes it added to its
+    size cache (for the parent's)."""
+    assert _WORKER_CHECKS is not None
+    before = len(_SIZE_CACHE)
+    results = [_pack(_check_stem(stem, files, found, _WORKER_CHECKS))
+               for stem, files, found in chunk]
+    return results, list(itertools.islice(_SIZE_CACHE.items(), before, None))
+
+
+def worker_count(workers: int) -> int:
+    """``workers``, or with 0 one per CPU core this process may use."""
+    if workers > 0:
+        return workers
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def _pool_context() -> multiprocessing.context.BaseContext:
+    """Fork (workers start in milliseconds, sharing what is imported) when that is safe: a
+    POSIX system and no other thread in this process; else the platform default."""
+    if "fork" in multiprocessing.get_all_start_methods() and threading.active_count() == 1:
+        return multiprocessing.get_context("fork")
+    return multiprocessing.get_context()
+
+
+def _check_all(items: list[_Item], checks: _Checks, workers: int,
+               parallel_min_files: int) -> Iterable[_Result]:
+    """Results of every stem in order: in this process for few files or one worker, else
+    chunks over a process pool (the same function per stem, so the same results)."""
+    n = worker_count(workers)
+    if n <= 1 or len(items) < parallel_min_files:
+        return (_check_stem(stem, files, found, checks) for stem, files, found in items)
+    size = -(-len(items) // (4 * n))  # 4 chunks per worker: a slow chunk delays little
+    chunks = [items[k:k + size] for k in range(0, len(items), size)]
+    results: list[_Result] = []
+    with ProcessPoolExecutor(n, mp_context=_pool_context(), initializer=_start_worker,
+                             initargs=(checks,)) as pool:
+        for chunk_results, sizes in pool.map(_check_chunk, chunks):
+            results.extend(map(_unpack, chunk_results))
+            _SIZE_CACHE.update(sizes)
+    return results
+
+
 @_gc_paused
 def validate_dir(
     labels_dir: str | Path,
@@ -326,11 +440,15 @@ def validate_dir(
     yolo_tolerance: float = DEFAULT_TOLERANCE,
     voc_tolerance_px: float = DEFAULT_TOLERANCE_PX,
     image_sizes: Mapping[str, tuple[int, int]] | None = None,
+    workers: int = DEFAULT_WORKERS,
+    parallel_min_files: int = DEFAULT_PARALLEL_MIN_FILES,
 ) -> Report:
     """Check every label in ``labels_dir`` against the images in ``images_dir``.
 
     ``fmt`` restricts the check to ``yolo`` or ``voc`` (default: both, and they must agree).
-    ``image_sizes`` (stem -> displayed ``(w, h)``) skips reading image headers.
+    ``image_sizes`` (stem -> displayed ``(w, h)``) skips reading image headers. With at least
+    ``parallel_min_files`` label stems the stems are checked by ``workers`` processes (0: one
+    per core); the report is the same, in the same order.
     """
     labels_dir, images_dir = Path(labels_dir), Path(images_dir)
     if fmt is not None and fmt not in FORMATS:
@@ -345,25 +463,15 @@ def validate_dir(
     report.class_names = names
     labels = _list_labels(labels_dir, formats, problems)
     images = list_images(images_dir)
-
-    for stem, files in labels.items():
+    checks = _Checks(images_dir, image_sizes, names, agreement_iou, agreement_px,
+                     yolo_tolerance, voc_tolerance_px)
+    items = [(stem, files, images.get(stem, [])) for stem, files in labels.items()]
+    results = _check_all(items, checks, workers, parallel_min_files)
+    for (stem, files, _), (found, ann) in zip(items, results, strict=True):
         report.files_checked += len(files)
-        start = len(problems)
-        image_name, size = _image_of(stem, files, images.get(stem, []), images_dir,
-                                     image_sizes, problems)
-        anns, yolo_lines, voc_lines = _read_labels(files, size, image_name, names,
-                                                   yolo_tolerance, voc_tolerance_px, problems)
-        yolo_path, voc_path = files.get("yolo"), files.get("voc")
-        clean = size is not None and not any(
-            p.severity == "error" for p in problems[start:])
-        if clean and len(anns) == 2:
-            problems.extend(compare_annotations(
-                anns["yolo"], anns["voc"], yolo_file=yolo_path, voc_file=voc_path,
-                min_iou=agreement_iou, max_px=agreement_px, yolo_lines=yolo_lines,
-                voc_lines=voc_lines))
-            clean = not any(p.severity == "error" for p in problems[start:])
-        if clean and anns:
-            report.annotations[stem] = anns.get("yolo") or anns["voc"]
+        problems.extend(found)
+        if ann is not None:
+            report.annotations[stem] = ann
         else:
             report.invalid[stem] = list(files.values())
 

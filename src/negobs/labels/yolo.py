@@ -173,8 +173,9 @@ def read_yolo_text(path: str | Path) -> tuple[str | None, list[Problem]]:
     if len(data) > MAX_YOLO_BYTES:
         return None, [_problem(file, None, "yolo-too-large",
                                f"larger than {MAX_YOLO_BYTES} bytes: not a label file")]
-    try:
-        return data.decode("utf-8-sig"), []
+    try:  # (utf-8-sig, without its Python-level codec wrapper: error offsets are the same)
+        body = data[3:] if data[:3] == b"\xef\xbb\xbf" else data
+        return body.decode("utf-8"), []
     except UnicodeDecodeError as exc:
         line = data[: exc.start].count(b"\n") + 1
         return None, [_problem(file, line, "yolo-not-text",
