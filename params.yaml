@@ -60,6 +60,11 @@ labels:
   require_labels: false
   # Drop images whose labels have errors (listed in the output) instead of failing.
   skip_invalid: false
+  # From parallel_min_files label stems on, `workers` processes check them (0: one per CPU
+  # core); the report is the same, in the same order. Fewer stems: this process alone.
+  # Measured: `python benchmarks/bench_labels.py` (docs/labels.md).
+  workers: 0
+  parallel_min_files: 4000
 
 split:
   # `negobs split` (docs/split.md). A duplicate group's score, sha256(seed, group key) in
