@@ -146,3 +146,18 @@ def test_few_files_stay_in_this_process(tmp_path: Path, counting_pool) -> None:
 def test_worker_count() -> None:
     assert worker_count(3) == 3
     assert worker_count(0) >= 1
+
+
+def test_pool_started_the_forkserver_way_gives_the_same_report(tmp_path: Path, monkeypatch,
+                                                               counting_pool) -> None:
+    """With another thread running, workers are not forked: they import what they need."""
+    import threading
+
+    labels, images = make_mixed(tmp_path, good=4)
+    serial = validate_dir(labels, images, workers=1)
+    monkeypatch.setattr(threading, "active_count", lambda: 2)
+    assert validate._pool_context().get_start_method() != "fork"
+    _SIZE_CACHE.clear()
+    pooled = validate_dir(labels, images, workers=2, parallel_min_files=1)
+    assert counting_pool.started == 1
+    same_report(serial, pooled)

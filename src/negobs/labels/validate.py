@@ -403,18 +403,21 @@ def worker_count(workers: int) -> int:
 
 def _pool_context() -> multiprocessing.context.BaseContext:
     """Fork (workers start in milliseconds, sharing what is imported) when that is safe: a
-    POSIX system and no other thread in this process; else the platform default."""
-    if "fork" in multiprocessing.get_all_start_methods() and threading.active_count() == 1:
+    POSIX system and no other thread in this process; else forkserver (as ``negobs ingest``),
+    else the platform default."""
+    methods = multiprocessing.get_all_start_methods()
+    if "fork" in methods and threading.active_count() == 1:
         return multiprocessing.get_context("fork")
-    return multiprocessing.get_context()
+    return multiprocessing.get_context("forkserver" if "forkserver" in methods else None)
 
 
 def _check_all(items: list[_Item], checks: _Checks, workers: int,
                parallel_min_files: int) -> Iterable[_Result]:
-    """Results of every stem in order: in this process for few files or one worker, else
-    chunks over a process pool (the same function per stem, so the same results)."""
+    """Results of every stem in order: in this process for few files, one worker or inside a
+    daemonic process (no children allowed), else chunks over a process pool (the same
+    function per stem, so the same results)."""
     n = worker_count(workers)
-    if n <= 1 or len(items) < parallel_min_files:
+    if n <= 1 or len(items) < parallel_min_files or multiprocessing.current_process().daemon:
         return (_check_stem(stem, files, found, checks) for stem, files, found in items)
     size = -(-len(items) // (4 * n))  # 4 chunks per worker: a slow chunk delays little
     chunks = [items[k:k + size] for k in range(0, len(items), size)]
