@@ -62,8 +62,9 @@ labels:
   skip_invalid: false
   # From parallel_min_files label stems on, `workers` processes check them (0: one per CPU
   # core); the report is the same, in the same order. Fewer stems: this process alone.
+  # 1 (this process only): the pool measured slower on the shared 2-core machine.
   # Measured: `python benchmarks/bench_labels.py` (docs/labels.md).
-  workers: 0
+  workers: 1
   parallel_min_files: 4000
 
 split:

@@ -3,8 +3,8 @@
 Generates N small YOLO files and their images in a temp folder, then times, in one process:
 
 * ``validate_dir(fmt="yolo")`` end to end with every image header read cold (EXIF
-  orientation included; the in-process size cache emptied), with its default process pool
-  (one worker per core) and in this process only (``workers=1``): **the goal**;
+  orientation included; the in-process size cache emptied), in this process (``workers=1``,
+  the default) and with a process pool of one worker per core (``workers=0``): **the goal**;
 * the baseline a competent user writes: Ultralytics' label parser (read the file, split the
   lines, ``np.array(float32)``, shape and range checks) with the image size from PIL's lazy
   header (``Image.open(path).size`` plus Ultralytics' ``exif_size``), one file after the
@@ -231,12 +231,12 @@ def main(argv: list[str]) -> int:
         assert bad == 0
         t_ultra, bad = timed(ultralytics_baseline, labels, images)
         assert bad == 0
-        t_serial = _cold(labels, images, n, workers=1)
-        t_cold = _cold(labels, images, n)
+        t_cold = _cold(labels, images, n, workers=1)
+        t_pool = _cold(labels, images, n, workers=0)
         t_warm = best(validate_dir, labels, images, fmt="yolo")
     _print(n, t_gen[0], [
         ("end to end, image headers cold (goal)", t_cold),
-        ("  the same in this process only (workers=1)", t_serial),
+        ("  the same, pool of one worker per core", t_pool),
         ("baseline: Ultralytics parser + lazy PIL size", t_lazy),
         ("Ultralytics verify_image_label (ThreadPool)", t_ultra),
         ("naive: np.loadtxt, known sizes", t_naive),
@@ -247,11 +247,13 @@ def main(argv: list[str]) -> int:
                               ("Ultralytics verify_image_label", t_ultra)):
         print(f"end to end (cold) vs {name}, same process: wall {wall / t_cold[0]:.2f}x, "
               f"CPU {cpu / t_cold[1]:.2f}x faster")
-    rate, cpu_rate = n / t_cold[0], n / t_cold[1]
-    verdict = "meets" if rate >= GOAL_FILES_PER_S else "MISSES"
-    print(f"goal {GOAL_FILES_PER_S} files/s end to end with cold image headers: {rate:.0f} "
-          f"files/s wall ({cpu_rate:.0f} per CPU-second), ratio {rate / GOAL_FILES_PER_S:.2f}"
-          f" -> {verdict} the goal (on a shared machine the wall figure depends on the load)")
+    for name, (wall, cpu) in (("default, one process", t_cold), ("pool", t_pool)):
+        rate = n / wall
+        verdict = "meets" if rate >= GOAL_FILES_PER_S else "MISSES"
+        print(f"goal {GOAL_FILES_PER_S} files/s end to end with cold image headers ({name}): "
+              f"{rate:.0f} files/s wall ({n / cpu:.0f} per CPU-second), ratio "
+              f"{rate / GOAL_FILES_PER_S:.2f} -> {verdict} the goal (on a shared machine the "
+              "wall figure depends on the load)")
     return 0
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from PIL import Image
 
 import negobs.labels.validate as validate
 from negobs.labels.classes import write_classes
@@ -13,8 +12,7 @@ from negobs.labels.types import Annotation, Box
 from negobs.labels.validate import _SIZE_CACHE, validate_dir, worker_count
 from negobs.labels.voc import format_voc
 from negobs.labels.yolo import format_yolo
-
-W, H = 80, 60
+from test_labels_validate import H, W, make_image
 
 #: stem -> YOLO text: each problem the line checker names (two are only warnings / clipped)
 BAD_YOLO = {
@@ -32,16 +30,6 @@ BAD_YOLO = {
 }
 
 
-def _image(path: Path, size=(W, H), orientation: int | None = None) -> None:
-    img = Image.new("RGB", size, (90, 90, 90))
-    if orientation is None:
-        img.save(path)
-    else:
-        exif = Image.Exif()
-        exif[0x0112] = orientation
-        img.save(path, exif=exif)
-
-
 def make_mixed(root: Path, good: int = 40) -> tuple[Path, Path]:
     """Good YOLO+VOC pairs, each kind of bad YOLO file, disagreeing pairs, images that are
     missing, ambiguous, unreadable, rotated or PNG, and an image without a label."""
@@ -51,31 +39,31 @@ def make_mixed(root: Path, good: int = 40) -> tuple[Path, Path]:
     write_classes(["pothole", "curb"], labels / "classes.txt")
     for i in range(good):
         stem = f"good{i:03d}"
-        _image(images / f"{stem}.jpg")
+        make_image(images / f"{stem}.jpg")
         box = Box(5 + i % 30, 4, 50, 40 + i % 15, i % 2, difficult=i % 3 == 0, truncated=i % 5 == 0)
         ann = Annotation(f"{stem}.jpg", W, H, [box, Box(1, 1, 9, 9, 0)] if i % 4 else [])
         (labels / f"{stem}.txt").write_text(format_yolo(ann))
         (labels / f"{stem}.xml").write_text(format_voc(ann, ["pothole", "curb"]))
     for stem, text in BAD_YOLO.items():
-        _image(images / f"{stem}.jpg")
+        make_image(images / f"{stem}.jpg")
         (labels / f"{stem}.txt").write_text(text)
-    _image(images / "disagree.jpg")
+    make_image(images / "disagree.jpg")
     ann = Annotation("disagree.jpg", W, H, [Box(5, 5, 30, 30, 0)])
     (labels / "disagree.txt").write_text(format_yolo(ann))
     moved = Annotation("disagree.jpg", W, H, [Box(40, 20, 70, 50, 1)])
     (labels / "disagree.xml").write_text(format_voc(moved, ["pothole", "curb"]))
     (labels / "noimage.txt").write_text("0 0.5 0.5 0.2 0.2\n")
-    _image(images / "twice.jpg")
-    _image(images / "twice.png")
+    make_image(images / "twice.jpg")
+    make_image(images / "twice.png")
     (labels / "twice.txt").write_text("0 0.5 0.5 0.2 0.2\n")
     (images / "broken.jpg").write_bytes(b"\xff\xd8\xff not a jpeg")
     (labels / "broken.txt").write_text("0 0.5 0.5 0.2 0.2\n")
-    _image(images / "rotated.jpg", (H, W), orientation=6)  # displayed W x H
+    make_image(images / "rotated.jpg", (H, W), orientation=6)  # displayed W x H
     (labels / "rotated.txt").write_text("0 0.9 0.5 0.2 0.2\n")
-    _image(images / "plain.png")
+    make_image(images / "plain.png")
     (labels / "plain.txt").write_text("1 0.5 0.5 0.2 0.2\n")
     (labels / "notes.md").write_text("not a label\n")
-    _image(images / "unlabelled.jpg")
+    make_image(images / "unlabelled.jpg")
     return labels, images
 
 
