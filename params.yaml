@@ -333,6 +333,11 @@ ride:
   max_age_frames: 1
   detector_threads: 0       # onnxruntime intra-op threads (0 = all cores)
   stages: [detector, hazards, incline, edge]   # drop incline/edge for speed (docs/ride.md)
+  geometry:                 # the ride's own settings (ride frames only; null: geometry's/hazards')
+    pixel_stride: null      # geometry.cloud.pixel_stride of incline and edge's level cloud
+    voxel_m: null           # geometry.cloud.voxel_m
+    ransac_iterations: null # geometry.planes.ransac_iterations
+    hazard_pixel_stride: null  # hazards.pixel_stride of the hazard map
   synth:                    # negobs synth ride
     speed_mps: 1.0
     fps: 10.0                # frames per second of the recording (10 cm per frame)

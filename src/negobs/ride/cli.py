@@ -43,9 +43,18 @@ def load_stages(params_file: Path, model: Path | None, preset: str):
         from negobs.runtime.detector import OnnxDetector
 
         detector = OnnxDetector(model, threads=ride.detector_threads)
-    hazards, missing = hazard_stage(params_file)
-    return Stages(ride, loc, incline_params(preset, params_file), edge_params(preset, params_file),
-                  detector, hazards, missing)
+    hazards, missing = hazard_stage(params_file, pixel_stride=ride.geometry.hazard_pixel_stride)
+    incline = _ride_geometry(incline_params(preset, params_file), ride.geometry)
+    edge = _ride_geometry(edge_params(preset, params_file), ride.geometry)
+    return Stages(ride, loc, incline, edge, detector, hazards, missing)
+
+
+def _ride_geometry(params, geo):  # type: ignore[no-untyped-def]
+    """Incline or edge parameters with ``ride.geometry``'s cloud and RANSAC overrides."""
+    from dataclasses import replace
+
+    return replace(params, cloud=replace(params.cloud, **geo.cloud_overrides()),
+                   planes=replace(params.planes, **geo.plane_overrides()))
 
 
 @ride_app.command("run", hidden=True)

@@ -24,7 +24,7 @@ never count as GO.
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from negobs.errors import InputError
@@ -35,6 +35,25 @@ ALARMS = (WARN, STOP)
 
 
 Stage = Literal["detector", "hazards", "incline", "edge"]
+
+
+@dataclass(frozen=True)
+class RideGeometry:
+    """``ride.geometry``: the ride's own cloud, RANSAC and hazard-map settings, for ride
+    frames only (``null``: ``geometry:`` / ``hazards:``'s own value; docs/ride.md)."""
+
+    pixel_stride: int | None = between(None, lo=1)  # geometry.cloud.pixel_stride
+    voxel_m: float | None = between(None, lo=0.0)  # geometry.cloud.voxel_m
+    ransac_iterations: int | None = between(None, lo=1)  # geometry.planes.ransac_iterations
+    hazard_pixel_stride: int | None = between(None, lo=1)  # hazards.pixel_stride
+
+    def cloud_overrides(self) -> dict[str, Any]:
+        return {k: v for k, v in (("pixel_stride", self.pixel_stride),
+                                  ("voxel_m", self.voxel_m)) if v is not None}
+
+    def plane_overrides(self) -> dict[str, Any]:
+        return {} if self.ransac_iterations is None else {
+            "ransac_iterations": self.ransac_iterations}
 
 
 @dataclass(frozen=True)
@@ -53,6 +72,7 @@ class RideParams:
     max_age_frames: int = 1  # a finding is reused at most this many frames
     detector_threads: int = 0  # onnxruntime intra-op threads (0 = all cores)
     stages: tuple[Stage, ...] = ("detector", "hazards", "incline", "edge")  # what runs
+    geometry: RideGeometry = field(default_factory=RideGeometry)  # ride-only geometry
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None) -> RideParams:

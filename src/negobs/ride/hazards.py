@@ -13,8 +13,10 @@ from typing import Any
 import numpy as np
 
 
-def hazard_stage(params_file: Path) -> tuple[Any, str | None]:
-    """``(stage, None)``: the hazard-map stage (the second item: why it is unavailable)."""
+def hazard_stage(params_file: Path, pixel_stride: int | None = None
+                 ) -> tuple[Any, str | None]:
+    """``(stage, None)``: the hazard-map stage (the second item: why it is unavailable);
+    ``pixel_stride`` overrides ``hazards.pixel_stride`` (``ride.geometry``)."""
     from negobs.geometry.hazards import (
         build_hazard_map,
         corridor_hazards,
@@ -22,7 +24,7 @@ def hazard_stage(params_file: Path) -> tuple[Any, str | None]:
         hazard_params,
     )
 
-    params = hazard_params(params_file)
+    params = hazard_params(params_file, pixel_stride=pixel_stride)
 
     def stage(frame, geo=None) -> tuple[dict[str, Any], dict[str, Any]]:
         """The channel of ``frame``; its map is kept in ``geo`` (a FrameGeometry) for edge."""

@@ -14,9 +14,14 @@ frame by frame whatever the speed, so its results do not depend on the machine.
 
 from __future__ import annotations
 
+import contextlib
 import copy
+import dataclasses
 import json
+import queue
+import threading
 import time
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -33,6 +38,7 @@ STAGES = ("read", "detect", "localize", "hazards", "incline", "edge", "decide")
 # frame parity on which each runs when over budget: the same for both, so that the frames
 # they run on compute the shared cloud and planes once (measured: benchmarks/bench_ride.py)
 ALTERNATE = {"edge": 1, "incline": 1}
+PREFETCH = 2  # frames of a recording read ahead in a background thread
 
 
 @dataclass
@@ -199,7 +205,7 @@ def summarize(rows: list[dict[str, Any]], wall_s: float, source: str, problems: 
         "hazards": "on" if stages.hazards is not None else
                    f"not available: {stages.hazards_missing}",
         "params": {k: list(v) if isinstance(v, tuple) else v
-                   for k, v in stages.ride.__dict__.items()},
+                   for k, v in dataclasses.asdict(stages.ride).items()},
         "problems": problems,
     }
 
@@ -229,8 +235,6 @@ def run_ride(source: Any, stages: Stages, out: Path, *, video: bool = True,
              max_frames: int | None = None, progress: bool = True,
              budget: str | None = None) -> dict[str, Any]:
     """Run the loop over ``source``; write ``out``/timeline.jsonl, ride.mp4, summary.json/md."""
-    import contextlib
-
     import cv2
 
     from negobs.io import atomic_path, atomic_write_json, atomic_write_text
@@ -249,7 +253,10 @@ def run_ride(source: Any, stages: Stages, out: Path, *, video: bool = True,
         writer = None
         show = stack.enter_context(_Progress(source, progress, max_frames))
         start = time.perf_counter()
-        frames = iter(source.frames())
+        # a recording's next frame is read while this one is processed (a live camera's
+        # frames come from its own queue)
+        frames = iter(source.frames()) if source.live else stack.enter_context(
+            prefetched(source.frames(), PREFETCH))
         while max_frames is None or len(rows) < max_frames:
             t0 = time.perf_counter()
             try:
@@ -278,6 +285,52 @@ def run_ride(source: Any, stages: Stages, out: Path, *, video: bool = True,
     atomic_write_json(out / "summary.json", summary)
     atomic_write_text(out / "summary.md", summary_markdown(summary))
     return summary
+
+
+@contextlib.contextmanager
+def prefetched(items: Iterable[Any], depth: int) -> Iterator[Iterator[Any]]:
+    """``items`` in order, produced by a background thread at most ``depth`` ahead of the
+    consumer (a bounded queue); the producer's exception is raised in the consumer, and
+    leaving the context early stops the producer."""
+    q: queue.Queue = queue.Queue(maxsize=depth)
+    stop = threading.Event()
+    done = object()
+
+    def put(item: Any) -> bool:
+        while not stop.is_set():
+            try:
+                q.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def produce() -> None:
+        try:
+            for item in items:
+                if not put((None, item)):
+                    return
+        except BaseException as exc:  # handed to the consumer, raised there
+            put((exc, None))
+            return
+        put((None, done))
+
+    def consume() -> Iterator[Any]:
+        while True:
+            exc, item = q.get()
+            if exc is not None:
+                raise exc
+            if item is done:
+                return
+            yield item
+
+    worker = threading.Thread(target=produce, name="negobs-prefetch", daemon=True)
+    worker.start()
+    try:
+        yield consume()
+    finally:
+        stop.set()
+        worker.join()
 
 
 def _open_writer(path: Path, fps: float, img: np.ndarray):
