@@ -211,14 +211,14 @@ geometry:
     depth_max_m: 4.0
     crop_x_m: [-3.0, 3.0]     # passthrough on lateral X (level frame)
     crop_z_m: [-2.0, 2.0]     # passthrough on height Z (level frame)
-    pixel_stride: 2           # every 2nd pixel of an 848x480 frame
-    voxel_m: 0.06             # voxel grid leaf (before the k-NN outlier filter)
+    pixel_stride: 4           # every 2nd pixel of an 848x480 frame
+    voxel_m: 0.08             # voxel grid leaf (before the k-NN outlier filter)
     sor_neighbors: 8
     sor_std_ratio: 2.0
     normal_neighbors: 8
   planes:
     ransac_threshold_m: 0.02
-    ransac_iterations: 300
+    ransac_iterations: 150
     max_planes: 6
     min_plane_points: 40
     normal_max_deg: 30.0
@@ -331,13 +331,14 @@ ride:
   budget: live              # live (camera only) | always | off
   max_speed_mps: 1.7        # a reused finding is moved this much nearer per second of age
   max_age_frames: 1
+  geometry_every: 2         # over budget: incline and edge on every n-th frame (n-1 <= max_age)
   detector_threads: 0       # onnxruntime intra-op threads (0 = all cores)
   stages: [detector, hazards, incline, edge]   # drop incline/edge for speed (docs/ride.md)
   geometry:                 # the ride's own settings (ride frames only; null: geometry's/hazards')
-    pixel_stride: null      # geometry.cloud.pixel_stride of incline and edge's level cloud
-    voxel_m: null           # geometry.cloud.voxel_m
-    ransac_iterations: null # geometry.planes.ransac_iterations
-    hazard_pixel_stride: null  # hazards.pixel_stride of the hazard map
+    pixel_stride: 4      # geometry.cloud.pixel_stride of incline and edge's level cloud
+    voxel_m: 0.08           # geometry.cloud.voxel_m
+    ransac_iterations: 150 # geometry.planes.ransac_iterations
+    hazard_pixel_stride: 3  # hazards.pixel_stride of the hazard map
   synth:                    # negobs synth ride
     speed_mps: 1.0
     fps: 10.0                # frames per second of the recording (10 cm per frame)

@@ -159,6 +159,7 @@ def test_budget_policy_alternates_incline_and_edge(ride_folder: Path, tmp_path: 
 
     params = yaml.safe_load(Path("params.yaml").read_text())
     params["ride"]["target_fps"] = 10000.0  # no frame keeps up: the policy must kick in
+    params["ride"].update(geometry_every=2, max_age_frames=1)
     pfile = tmp_path / "params.yaml"
     pfile.write_text(yaml.safe_dump(params))
     out = tmp_path / "run"
@@ -183,3 +184,34 @@ def test_budget_policy_alternates_incline_and_edge(ride_folder: Path, tmp_path: 
                                                      abs=2e-3)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["skipped_for_budget"] == {"edge": 2, "incline": 2}  # frames 2 and 4
+
+
+def test_budget_policy_every_third_frame(ride_folder: Path, tmp_path: Path) -> None:
+    """``ride.geometry_every: 3``: incline and edge on frames 1, 4, 7..., reused up to 2
+    frames old (``max_age_frames: 2``), every distance moved nearer by its age."""
+    import yaml
+
+    params = yaml.safe_load(Path("params.yaml").read_text())
+    params["ride"].update(target_fps=10000.0, geometry_every=3, max_age_frames=2)
+    pfile = tmp_path / "params.yaml"
+    pfile.write_text(yaml.safe_dump(params))
+    out = tmp_path / "run"
+    assert main(["ride", str(ride_folder), "--out", str(out), "--quiet", "--no-video",
+                 "--budget", "always", "--params", str(pfile), "--max-frames", "8"]) == 0
+    rows = _timeline(out)
+    for r in rows[1:]:
+        assert r["skipped"] == ([] if r["frame"] % 3 == 1 else ["incline", "edge"])
+        for name in r["skipped"]:
+            ran = r["frame"] - (r["frame"] - 1) % 3
+            assert r["channels"][name]["reused_from_frame"] == ran
+    by_frame = {r["frame"]: r for r in rows}
+    ran, old = by_frame[4]["channels"]["edge"], by_frame[6]["channels"]["edge"]
+    shift = 1.7 * (by_frame[6]["t"] - by_frame[4]["t"])
+    found = ran["limits"] + ran["obstacles"]
+    assert (old["limits"] + old["obstacles"])[0]["distance_m"] == pytest.approx(
+        max(found[0]["distance_m"] - shift, 0), abs=2e-3)
+    # a period whose reuse would be older than max_age_frames is refused by name
+    params["ride"].update(geometry_every=3, max_age_frames=1)
+    pfile.write_text(yaml.safe_dump(params))
+    assert main(["ride", str(ride_folder), "--out", str(out), "--quiet", "--no-video",
+                 "--params", str(pfile), "--max-frames", "1"]) == 3

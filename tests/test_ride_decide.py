@@ -139,3 +139,71 @@ def _never_run() -> dict:
     from negobs.ride.sources import Frame
 
     return _reused("edge", Frame(3, 0.3), LoopState(Hysteresis(P)), P)
+
+
+def test_ride_geometry_overrides_reach_the_ride_only(tmp_path) -> None:
+    """``ride.geometry`` sets the ride's cloud, RANSAC and hazard-map settings; the
+    geometry stage's own parameters (``negobs geometry evaluate``) keep theirs."""
+    from pathlib import Path
+
+    import yaml
+
+    from negobs.geometry.config import edge_params, incline_params
+    from negobs.ride.cli import load_stages
+
+    data = yaml.safe_load(Path("params.yaml").read_text())
+    data["ride"]["geometry"] = {"pixel_stride": 5, "voxel_m": 0.11, "ransac_iterations": 77,
+                                "hazard_pixel_stride": 3}
+    data["geometry"]["cloud"]["pixel_stride"] = 2
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump(data))
+    stages = load_stages(params, None, "default")
+    for p in (stages.incline, stages.edge):
+        assert (p.cloud.pixel_stride, p.cloud.voxel_m, p.planes.ransac_iterations) == (
+            5, 0.11, 77)
+    assert stages.hazards.params.pixel_stride == 3
+    own = incline_params("default", params), edge_params("default", params)
+    assert {p.cloud.pixel_stride for p in own} == {2}
+    assert {p.planes.ransac_iterations for p in own} == {
+        data["geometry"]["planes"]["ransac_iterations"]}
+    # null keeps geometry's own value; a bad value is refused with its dotted key
+    data["ride"]["geometry"] = {"pixel_stride": None}
+    params.write_text(yaml.safe_dump(data))
+    assert load_stages(params, None, "default").edge.cloud.pixel_stride == 2
+    with pytest.raises(InputError, match="ride.geometry.pixel_stride"):
+        RideParams.from_dict({"geometry": {"pixel_stride": 0}})
+    with pytest.raises(InputError, match="ride.geometry.bogus"):
+        RideParams.from_dict({"geometry": {"bogus": 1}})
+
+
+def test_prefetched_keeps_order_bounds_and_raises() -> None:
+    import threading
+
+    from negobs.ride.loop import prefetched
+
+    made: list[int] = []
+    seen = threading.Event()
+
+    def items():
+        for i in range(50):
+            made.append(i)
+            yield i
+
+    with prefetched(items(), 2) as it:
+        assert next(it) == 0
+        seen.wait(0.3)
+        # the producer is at most the queue's depth (+ the one it holds) ahead
+        assert len(made) <= 1 + 2 + 1
+        assert list(it) == list(range(1, 50))
+
+    def broken():
+        yield 1
+        raise OSError("disk gone")
+
+    with prefetched(broken(), 2) as it:
+        assert next(it) == 1
+        with pytest.raises(OSError, match="disk gone"):
+            next(it)
+    # leaving early stops the producer (the context returns)
+    with prefetched(iter(range(10**6)), 2) as it:
+        assert next(it) == 0

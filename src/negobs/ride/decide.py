@@ -70,6 +70,7 @@ class RideParams:
     budget: Literal["live", "always", "off"] = "live"  # when the skipping policy applies
     max_speed_mps: float = 1.7  # a reused (skipped-stage) finding moves nearer this fast
     max_age_frames: int = 1  # a finding is reused at most this many frames
+    geometry_every: int = between(2, lo=1)  # over budget: incline and edge every n-th frame
     detector_threads: int = 0  # onnxruntime intra-op threads (0 = all cores)
     stages: tuple[Stage, ...] = ("detector", "hazards", "incline", "edge")  # what runs
     geometry: RideGeometry = field(default_factory=RideGeometry)  # ride-only geometry
@@ -84,6 +85,11 @@ class RideParams:
         if not 1 <= p.raise_n <= p.raise_m or not 1 <= p.clear_n <= p.clear_m:
             raise InputError("need 1 <= raise_n <= raise_m and 1 <= clear_n <= clear_m",
                              field="ride.raise_n")
+        if p.geometry_every - 1 > p.max_age_frames:
+            raise InputError(f"geometry_every {p.geometry_every} reuses results "
+                             f"{p.geometry_every - 1} frames old: max_age_frames must be at "
+                             "least that (else the skipped frames cannot assess)",
+                             field="ride.geometry_every")
         if not 0 < p.stop_m <= p.warn_m:
             raise InputError("need 0 < stop_m <= warn_m", field="ride.warn_m")
         return p

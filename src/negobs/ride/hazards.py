@@ -53,4 +53,5 @@ def hazard_stage(params_file: Path, pixel_stride: int | None = None
         v, u = np.nonzero(mask)
         return found, {"pixels": np.stack([u, v], 1) if len(u) else None}
 
+    stage.params = params  # type: ignore[attr-defined]  # what it runs with
     return stage, None

@@ -35,8 +35,8 @@ from negobs.ride.decide import CANNOT, Hysteresis, RideParams, raw_decision
 from negobs.ride.sources import Frame
 
 STAGES = ("read", "detect", "localize", "hazards", "incline", "edge", "decide")
-# frame parity on which each runs when over budget: the same for both, so that the frames
-# they run on compute the shared cloud and planes once (measured: benchmarks/bench_ride.py)
+# frame number (modulo ride.geometry_every) on which each runs when over budget: the same
+# for both, so that the frames they run on compute the shared cloud and planes once
 ALTERNATE = {"edge": 1, "incline": 1}
 PREFETCH = 2  # frames of a recording read ahead in a background thread
 
@@ -124,7 +124,7 @@ def process_frame(frame: Frame, stages: Stages, st: LoopState, budget_on: bool,
             if name not in p.stages:
                 chans[name] = {"obstacles": [], "unknowns": [], "off": "not in ride.stages"}
                 continue
-            if over and frame.index % 2 != ALTERNATE[name]:
+            if over and frame.index % p.geometry_every != ALTERNATE[name] % p.geometry_every:
                 chans[name] = _reused(name, frame, st, p)
                 skipped.append(name)
                 st.skipped[name] = st.skipped.get(name, 0) + 1
