@@ -330,8 +330,8 @@ ride:
   target_fps: 15.0          # budget: over it, incline and edge run on alternate frames
   budget: live              # live (camera only) | always | off
   max_speed_mps: 1.7        # a reused finding is moved this much nearer per second of age
-  max_age_frames: 1
-  geometry_every: 2         # over budget: incline and edge on every n-th frame (n-1 <= max_age)
+  max_age_frames: 2
+  geometry_every: 3         # over budget: incline and edge on every n-th frame (n-1 <= max_age)
   detector_threads: 0       # onnxruntime intra-op threads (0 = all cores)
   stages: [detector, hazards, incline, edge]   # drop incline/edge for speed (docs/ride.md)
   geometry:                 # the ride's own settings (ride frames only; null: geometry's/hazards')
