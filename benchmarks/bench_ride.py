@@ -11,7 +11,8 @@ OpenMP waits (what `negobs` sets). Configurations:
 
 * ``every frame``: every stage on every frame (``--budget off``, a recording's default);
 * ``budget``: the live camera's policy (``--budget always``, docs/ride.md): incline and
-  edge on alternate frames once the loop is slower than ``ride.target_fps``;
+  edge on every ``ride.geometry_every``-th frame once the loop is slower than
+  ``ride.target_fps``;
 * ``[detector, hazards]``: ``ride.stages`` without incline and edge.
 
 A one-frame run first (untimed) imports Open3D and fills the per-camera caches.

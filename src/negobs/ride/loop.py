@@ -3,7 +3,8 @@ edge, one decision per frame with hysteresis, and the timeline / video / summary
 
 Budget policy (``ride.budget``, docs/ride.md): when the loop's measured latency (an
 exponential average) exceeds ``1 / target_fps``, the incline and edge stages run on
-alternate frames (both on odd frame numbers: they share the frame's level cloud and planes,
+every ``ride.geometry_every``-th frame (both on the same frames: they share the frame's level
+cloud and planes,
 :class:`~negobs.geometry.frame.FrameGeometry`, the bulk of their cost) instead of delaying
 every frame; the detector, localisation and hazard map run on every frame. A skipped stage's last
 finding is reused at most ``max_age_frames`` frames, with every distance shortened by
