@@ -154,17 +154,24 @@ def test_ride_a_realsense_recording(tmp_path: Path, capsys) -> None:
     assert rows[-1]["decision"] == "GO" and rows[-1]["allowed_m"] > 0.5
 
 
-def test_budget_policy_alternates_incline_and_edge(ride_folder: Path, tmp_path: Path) -> None:
+def _ride_over_budget(ride_folder: Path, tmp_path: Path, frames: int, **ride: int) -> int:
+    """``negobs ride --budget always`` into tmp_path/run with ``ride`` params set and a
+    target no frame keeps up with (the policy must kick in); the exit code."""
     import yaml
 
     params = yaml.safe_load(Path("params.yaml").read_text())
-    params["ride"]["target_fps"] = 10000.0  # no frame keeps up: the policy must kick in
-    params["ride"].update(geometry_every=2, max_age_frames=1)
+    params["ride"].update(target_fps=10000.0, **ride)
     pfile = tmp_path / "params.yaml"
     pfile.write_text(yaml.safe_dump(params))
+    return main(["ride", str(ride_folder), "--out", str(tmp_path / "run"), "--quiet",
+                 "--no-video", "--budget", "always", "--params", str(pfile),
+                 "--max-frames", str(frames)])
+
+
+def test_budget_policy_alternates_incline_and_edge(ride_folder: Path, tmp_path: Path) -> None:
     out = tmp_path / "run"
-    assert main(["ride", str(ride_folder), "--out", str(out), "--quiet", "--no-video",
-                 "--budget", "always", "--params", str(pfile), "--max-frames", "6"]) == 0
+    assert _ride_over_budget(ride_folder, tmp_path, 6, geometry_every=2,
+                             max_age_frames=1) == 0
     rows = _timeline(out)
     assert rows[0]["skipped"] == []  # nothing measured yet
     for r in rows[1:]:
@@ -189,15 +196,9 @@ def test_budget_policy_alternates_incline_and_edge(ride_folder: Path, tmp_path: 
 def test_budget_policy_every_third_frame(ride_folder: Path, tmp_path: Path) -> None:
     """``ride.geometry_every: 3``: incline and edge on frames 1, 4, 7..., reused up to 2
     frames old (``max_age_frames: 2``), every distance moved nearer by its age."""
-    import yaml
-
-    params = yaml.safe_load(Path("params.yaml").read_text())
-    params["ride"].update(target_fps=10000.0, geometry_every=3, max_age_frames=2)
-    pfile = tmp_path / "params.yaml"
-    pfile.write_text(yaml.safe_dump(params))
     out = tmp_path / "run"
-    assert main(["ride", str(ride_folder), "--out", str(out), "--quiet", "--no-video",
-                 "--budget", "always", "--params", str(pfile), "--max-frames", "8"]) == 0
+    assert _ride_over_budget(ride_folder, tmp_path, 8, geometry_every=3,
+                             max_age_frames=2) == 0
     rows = _timeline(out)
     for r in rows[1:]:
         assert r["skipped"] == ([] if r["frame"] % 3 == 1 else ["incline", "edge"])
@@ -211,7 +212,5 @@ def test_budget_policy_every_third_frame(ride_folder: Path, tmp_path: Path) -> N
     assert (old["limits"] + old["obstacles"])[0]["distance_m"] == pytest.approx(
         max(found[0]["distance_m"] - shift, 0), abs=2e-3)
     # a period whose reuse would be older than max_age_frames is refused by name
-    params["ride"].update(geometry_every=3, max_age_frames=1)
-    pfile.write_text(yaml.safe_dump(params))
-    assert main(["ride", str(ride_folder), "--out", str(out), "--quiet", "--no-video",
-                 "--params", str(pfile), "--max-frames", "1"]) == 3
+    assert _ride_over_budget(ride_folder, tmp_path, 1, geometry_every=3,
+                             max_age_frames=1) == 3
