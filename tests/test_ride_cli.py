@@ -214,3 +214,22 @@ def test_budget_policy_every_third_frame(ride_folder: Path, tmp_path: Path) -> N
     # a period whose reuse would be older than max_age_frames is refused by name
     assert _ride_over_budget(ride_folder, tmp_path, 1, geometry_every=3,
                              max_age_frames=1) == 3
+
+
+def test_frames_read_ahead_stop_at_max_frames(ride_folder: Path, tmp_path: Path) -> None:
+    """A recording's frames are read ahead in a thread, but never past ``max_frames``: a
+    bad frame after them is not read, so not reported."""
+    from negobs.ride.cli import load_stages
+    from negobs.ride.loop import run_ride
+    from negobs.ride.sources import FolderSource
+
+    bad = _copy(ride_folder, tmp_path / "bad")
+    (bad / "depth" / "000003.png").unlink()
+    stages = load_stages(Path("params.yaml"), None, "default")
+    summary = run_ride(FolderSource(bad), stages, tmp_path / "run", video=False,
+                       progress=False, max_frames=2)
+    assert summary["frames"] == 2 and summary["problems"] == []
+    summary = run_ride(FolderSource(bad), stages, tmp_path / "run", video=False,
+                       progress=False, max_frames=5)
+    assert [r["frame"] for r in _timeline(tmp_path / "run")] == [0, 1, 2, 3, 4]
+    assert any("000003.png" in p for p in summary["problems"])

@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import dataclasses
+import itertools
 import json
 import queue
 import threading
@@ -254,10 +255,10 @@ def run_ride(source: Any, stages: Stages, out: Path, *, video: bool = True,
         writer = None
         show = stack.enter_context(_Progress(source, progress, max_frames))
         start = time.perf_counter()
-        # a recording's next frame is read while this one is processed (a live camera's
-        # frames come from its own queue)
+        # a recording's next frames are read while this one is processed (a live camera's
+        # come from its own queue); never past max_frames (a frame read counts its problems)
         frames = iter(source.frames()) if source.live else stack.enter_context(
-            prefetched(source.frames(), PREFETCH))
+            prefetched(itertools.islice(source.frames(), max_frames), PREFETCH))
         while max_frames is None or len(rows) < max_frames:
             t0 = time.perf_counter()
             try:
