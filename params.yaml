@@ -211,14 +211,14 @@ geometry:
     depth_max_m: 4.0
     crop_x_m: [-3.0, 3.0]     # passthrough on lateral X (level frame)
     crop_z_m: [-2.0, 2.0]     # passthrough on height Z (level frame)
-    pixel_stride: 4           # every 2nd pixel of an 848x480 frame
-    voxel_m: 0.08             # voxel grid leaf (before the k-NN outlier filter)
+    pixel_stride: 2           # every 2nd pixel of an 848x480 frame
+    voxel_m: 0.06             # voxel grid leaf (before the k-NN outlier filter)
     sor_neighbors: 8
     sor_std_ratio: 2.0
     normal_neighbors: 8
   planes:
     ransac_threshold_m: 0.02
-    ransac_iterations: 150
+    ransac_iterations: 300
     max_planes: 6
     min_plane_points: 40
     normal_max_deg: 30.0
@@ -327,7 +327,7 @@ ride:
   raise_m: 3
   clear_n: 3                # ... and cleared on clear_n GO of the last clear_m frames
   clear_m: 4
-  target_fps: 15.0          # budget: over it, incline and edge run on alternate frames
+  target_fps: 15.0          # budget: over it, incline and edge run every geometry_every-th frame
   budget: live              # live (camera only) | always | off
   max_speed_mps: 1.7        # a reused finding is moved this much nearer per second of age
   max_age_frames: 2
@@ -335,9 +335,9 @@ ride:
   detector_threads: 0       # onnxruntime intra-op threads (0 = all cores)
   stages: [detector, hazards, incline, edge]   # drop incline/edge for speed (docs/ride.md)
   geometry:                 # the ride's own settings (ride frames only; null: geometry's/hazards')
-    pixel_stride: 4      # geometry.cloud.pixel_stride of incline and edge's level cloud
+    pixel_stride: 4         # geometry.cloud.pixel_stride of incline and edge's level cloud
     voxel_m: 0.08           # geometry.cloud.voxel_m
-    ransac_iterations: 150 # geometry.planes.ransac_iterations
+    ransac_iterations: 150  # geometry.planes.ransac_iterations
     hazard_pixel_stride: 3  # hazards.pixel_stride of the hazard map
   synth:                    # negobs synth ride
     speed_mps: 1.0
