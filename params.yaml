@@ -333,12 +333,18 @@ ride:
   raise_m: 3
   clear_n: 3                # ... and cleared on clear_n GO of the last clear_m frames
   clear_m: 4
-  target_fps: 15.0          # budget: over it, incline and edge run on alternate frames
+  target_fps: 15.0          # budget: over it, incline and edge run every geometry_every-th frame
   budget: live              # live (camera only) | always | off
   max_speed_mps: 1.7        # a reused finding is moved this much nearer per second of age
-  max_age_frames: 1
+  max_age_frames: 2
+  geometry_every: 3         # over budget: incline and edge on every n-th frame (n-1 <= max_age)
   detector_threads: 0       # onnxruntime intra-op threads (0 = all cores)
   stages: [detector, hazards, incline, edge]   # drop incline/edge for speed (docs/ride.md)
+  geometry:                 # the ride's own settings (ride frames only; null: geometry's/hazards')
+    pixel_stride: 4         # geometry.cloud.pixel_stride of incline and edge's level cloud
+    voxel_m: 0.08           # geometry.cloud.voxel_m
+    ransac_iterations: 150  # geometry.planes.ransac_iterations
+    hazard_pixel_stride: 3  # hazards.pixel_stride of the hazard map
   synth:                    # negobs synth ride
     speed_mps: 1.0
     fps: 10.0                # frames per second of the recording (10 cm per frame)

@@ -154,16 +154,24 @@ def test_ride_a_realsense_recording(tmp_path: Path, capsys) -> None:
     assert rows[-1]["decision"] == "GO" and rows[-1]["allowed_m"] > 0.5
 
 
-def test_budget_policy_alternates_incline_and_edge(ride_folder: Path, tmp_path: Path) -> None:
+def _ride_over_budget(ride_folder: Path, tmp_path: Path, frames: int, **ride: int) -> int:
+    """``negobs ride --budget always`` into tmp_path/run with ``ride`` params set and a
+    target no frame keeps up with (the policy must kick in); the exit code."""
     import yaml
 
     params = yaml.safe_load(Path("params.yaml").read_text())
-    params["ride"]["target_fps"] = 10000.0  # no frame keeps up: the policy must kick in
+    params["ride"].update(target_fps=10000.0, **ride)
     pfile = tmp_path / "params.yaml"
     pfile.write_text(yaml.safe_dump(params))
+    return main(["ride", str(ride_folder), "--out", str(tmp_path / "run"), "--quiet",
+                 "--no-video", "--budget", "always", "--params", str(pfile),
+                 "--max-frames", str(frames)])
+
+
+def test_budget_policy_alternates_incline_and_edge(ride_folder: Path, tmp_path: Path) -> None:
     out = tmp_path / "run"
-    assert main(["ride", str(ride_folder), "--out", str(out), "--quiet", "--no-video",
-                 "--budget", "always", "--params", str(pfile), "--max-frames", "6"]) == 0
+    assert _ride_over_budget(ride_folder, tmp_path, 6, geometry_every=2,
+                             max_age_frames=1) == 0
     rows = _timeline(out)
     assert rows[0]["skipped"] == []  # nothing measured yet
     for r in rows[1:]:
@@ -183,3 +191,45 @@ def test_budget_policy_alternates_incline_and_edge(ride_folder: Path, tmp_path: 
                                                      abs=2e-3)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["skipped_for_budget"] == {"edge": 2, "incline": 2}  # frames 2 and 4
+
+
+def test_budget_policy_every_third_frame(ride_folder: Path, tmp_path: Path) -> None:
+    """``ride.geometry_every: 3``: incline and edge on frames 1, 4, 7..., reused up to 2
+    frames old (``max_age_frames: 2``), every distance moved nearer by its age."""
+    out = tmp_path / "run"
+    assert _ride_over_budget(ride_folder, tmp_path, 8, geometry_every=3,
+                             max_age_frames=2) == 0
+    rows = _timeline(out)
+    for r in rows[1:]:
+        assert r["skipped"] == ([] if r["frame"] % 3 == 1 else ["incline", "edge"])
+        for name in r["skipped"]:
+            ran = r["frame"] - (r["frame"] - 1) % 3
+            assert r["channels"][name]["reused_from_frame"] == ran
+    by_frame = {r["frame"]: r for r in rows}
+    ran, old = by_frame[4]["channels"]["edge"], by_frame[6]["channels"]["edge"]
+    shift = 1.7 * (by_frame[6]["t"] - by_frame[4]["t"])
+    found = ran["limits"] + ran["obstacles"]
+    assert (old["limits"] + old["obstacles"])[0]["distance_m"] == pytest.approx(
+        max(found[0]["distance_m"] - shift, 0), abs=2e-3)
+    # a period whose reuse would be older than max_age_frames is refused by name
+    assert _ride_over_budget(ride_folder, tmp_path, 1, geometry_every=3,
+                             max_age_frames=1) == 3
+
+
+def test_frames_read_ahead_stop_at_max_frames(ride_folder: Path, tmp_path: Path) -> None:
+    """A recording's frames are read ahead in a thread, but never past ``max_frames``: a
+    bad frame after them is not read, so not reported."""
+    from negobs.ride.cli import load_stages
+    from negobs.ride.loop import run_ride
+    from negobs.ride.sources import FolderSource
+
+    bad = _copy(ride_folder, tmp_path / "bad")
+    (bad / "depth" / "000003.png").unlink()
+    stages = load_stages(Path("params.yaml"), None, "default")
+    summary = run_ride(FolderSource(bad), stages, tmp_path / "run", video=False,
+                       progress=False, max_frames=2)
+    assert summary["frames"] == 2 and summary["problems"] == []
+    summary = run_ride(FolderSource(bad), stages, tmp_path / "run", video=False,
+                       progress=False, max_frames=5)
+    assert [r["frame"] for r in _timeline(tmp_path / "run")] == [0, 1, 2, 3, 4]
+    assert any("000003.png" in p for p in summary["problems"])
