@@ -133,14 +133,23 @@ class Player:
         return True, self._ready.pop(0)
 
 
+def load_recording(rs: Any, path: Path) -> Any:
+    """The playback device of a RealSense recording, not started (its sensors and streams
+    can be read without playing anything)."""
+    if not path.is_file():
+        raise InputError("no such .bag file", path=path)
+    try:
+        return rs.context().load_device(str(path))
+    except RuntimeError as exc:
+        raise InputError(f"cannot play the recording: {exc}", path=path) from None
+
+
 @contextlib.contextmanager
 def open_recording(rs: Any, path: Path) -> Iterator[tuple[Player, Any]]:
     """``(player, device)`` of a RealSense recording played back frame by frame (not real
     time, no repeat, no frame lost); ``rs`` is the imported ``pyrealsense2``."""
-    if not path.is_file():
-        raise InputError("no such .bag file", path=path)
+    device = load_recording(rs, path)
     try:
-        device = rs.context().load_device(str(path))
         player = Player(rs, device)
         player.start()
     except RuntimeError as exc:

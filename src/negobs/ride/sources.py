@@ -238,11 +238,11 @@ class RealSenseSource:
             self._check_streams(path)
 
     def _check_streams(self, path: Path) -> None:
-        from negobs.camera.playback import open_recording
+        from negobs.camera.playback import load_recording
 
-        with open_recording(self.rs, path) as (_, device):
-            kinds = {str(s.stream_type()).rsplit(".", 1)[-1]
-                     for sensor in device.query_sensors() for s in sensor.get_stream_profiles()}
+        device = load_recording(self.rs, path)  # the streams only: nothing is played
+        kinds = {str(s.stream_type()).rsplit(".", 1)[-1]
+                 for sensor in device.query_sensors() for s in sensor.get_stream_profiles()}
         fatal = []
         if "depth" not in kinds:
             fatal.append("no depth stream (a recording without depth)")
