@@ -53,25 +53,36 @@ test-slow: install
 bench: install
 	@bash scripts/bench.sh
 
-# One set: all three models, test split. Several sets (DATASET="a b"): tinyyolo on each set
-# alone, on all, on all + SYNTH synthetic photos, scored on every set's test split (crossed).
+# One set: all three models of FAMILY, test split. Several sets (DATASET="a b"): tinyyolo of
+# each FAMILY (comma-separated: the recipe study) on each set alone, on all, on all + SYNTH
+# synthetic photos, scored on every set's test split (crossed).
+, := ,
 bench-real: install
-	@test -n "$(DATASET)" || { echo "usage: make bench-real DATASET='path [path ...]' [MINUTES=8] [SYNTH=150]"; exit 2; }
+	@test -n "$(DATASET)" || { echo "usage: make bench-real DATASET='path [path ...]' [MINUTES=8] [SYNTH=150] [FAMILY=f[,f]]"; exit 2; }
 	@if [ $(words $(DATASET)) -eq 1 ]; then \
-	  $(BIN)/python benchmarks/bench_real_photos.py "$(DATASET)" --minutes $(or $(MINUTES),8); \
+	  $(BIN)/python benchmarks/bench_real_photos.py "$(DATASET)" --minutes $(or $(MINUTES),8) \
+	    --family $(or $(FAMILY),real); \
 	else \
 	  $(BIN)/python benchmarks/bench_real_combos.py $(DATASET) --minutes $(or $(MINUTES),8) \
-	    --synthetic $(or $(SYNTH),150) --results eval/results/real-photos-combos.md; \
+	    --family $(or $(FAMILY),cpu$(,)real256$(,)real) --synthetic $(or $(SYNTH),150) \
+	    --results eval/results/real-photos-combos.md; \
 	fi
 
-# Equal-budget peer comparison (YOLOv8n from its yaml, extra `peer`) on one real set's test split.
+# Equal-budget peer comparison (YOLOv8n from its yaml, extra `peer`, installed here) on one
+# real set's test split: tinyyolo of FAMILY and YOLOv8n, MINUTES of training each, same input.
 PEER_WORK = /tmp/negobs-peer-$(notdir $(DATASET))
-bench-peer: install
-	@test -n "$(DATASET)" || { echo "usage: make bench-peer DATASET=path [MINUTES=8]"; exit 2; }
+PEER_STAMP := $(VENV)/.negobs-peer-installed
+$(PEER_STAMP): $(STAMP)
+	$(BIN)/python -m pip install -q -e '.[peer]'
+	@touch $(PEER_STAMP)
+
+bench-peer: $(PEER_STAMP)
+	@test -n "$(DATASET)" || { echo "usage: make bench-peer DATASET=path [MINUTES=8] [FAMILY=real]"; exit 2; }
 	$(BIN)/python benchmarks/bench_real_photos.py "$(DATASET)" --models tinyyolo \
-	  --minutes $(or $(MINUTES),8) --work $(PEER_WORK) --results $(PEER_WORK)/real.md
-	cd $(PEER_WORK) && $(CURDIR)/$(BIN)/negobs export training/tinyyolo/best.pt \
-	  --out export/tinyyolo.onnx --test data/splits/test.txt
+	  --family $(or $(FAMILY),real) --minutes $(or $(MINUTES),8) --work $(PEER_WORK) \
+	  --results $(PEER_WORK)/real.md
+	$(BIN)/negobs export $(PEER_WORK)/training/tinyyolo/best.pt \
+	  --out $(PEER_WORK)/export/tinyyolo.onnx --root $(PEER_WORK) --test data/splits/test.txt
 	$(BIN)/python benchmarks/bench_peer.py --root $(PEER_WORK) --minutes $(or $(MINUTES),8) \
 	  --out eval/results/peer-$(notdir $(DATASET)).json
 

@@ -131,6 +131,51 @@ train:
         densenet:
           time_budget_minutes: 3
           arch: {growth_rate: 12, block_config: [2, 4, 6, 4], num_init_features: 32, bn_size: 4}
+    # Real photos (issue 11, eval/results/real-photos.md): the cpu family with the
+    # augmentations Ultralytics relies on for small objects (mosaic, wider scale range);
+    # `real` at 320 px input, `real256` the same at the cpu family's 256 px.
+    real:
+      input_size: 320
+      batch_size: 8
+      val_interval: 2
+      epochs: 300
+      optimizer: adamw
+      lr: 0.004
+      final_lr_ratio: 0.1
+      momentum: 0.937
+      weight_decay: 0.0005
+      warmup_epochs: 1
+      ema_decay: 0.998
+      ema_tau: 200
+      patience: 40
+      grad_clip: 10.0
+      augment: {flip: 0.5, hsv: 0.5, brightness_contrast: 0.3, scale: [0.5, 1.5],
+                translate: 0.1, affine: 0.7, blur: 0.05, noise: 0.05, mosaic: 0.5}
+      models:
+        tinyyolo:
+          time_budget_minutes: 8
+          arch: {width: 0.5}
+    real256:
+      input_size: 256
+      batch_size: 8
+      val_interval: 2
+      epochs: 300
+      optimizer: adamw
+      lr: 0.004
+      final_lr_ratio: 0.1
+      momentum: 0.937
+      weight_decay: 0.0005
+      warmup_epochs: 1
+      ema_decay: 0.998
+      ema_tau: 200
+      patience: 40
+      grad_clip: 10.0
+      augment: {flip: 0.5, hsv: 0.5, brightness_contrast: 0.3, scale: [0.5, 1.5],
+                translate: 0.1, affine: 0.7, blur: 0.05, noise: 0.05, mosaic: 0.5}
+      models:
+        tinyyolo:
+          time_budget_minutes: 8
+          arch: {width: 0.5}
     thesis:              # the thesis's networks, for users with a GPU
       input_size: 416
       batch_size: 16
@@ -338,7 +383,8 @@ ride:
   max_speed_mps: 1.7        # a reused finding is moved this much nearer per second of age
   max_age_frames: 2
   geometry_every: 3         # over budget: incline and edge on every n-th frame (n-1 <= max_age)
-  detector_threads: 0       # onnxruntime intra-op threads (0 = all cores)
+  detector_threads: 0       # onnxruntime intra-op threads (0: 1 when parallel on >1 core, else all)
+  parallel: true            # the detector in its own thread beside the depth channels
   stages: [detector, hazards, incline, edge]   # drop incline/edge for speed (docs/ride.md)
   geometry:                 # the ride's own settings (ride frames only; null: geometry's/hazards')
     pixel_stride: 4         # geometry.cloud.pixel_stride of incline and edge's level cloud

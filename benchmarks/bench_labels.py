@@ -3,8 +3,9 @@
 Generates N small YOLO files and their images in a temp folder, then times, in one process:
 
 * ``validate_dir(fmt="yolo")`` end to end with every image header read cold (EXIF
-  orientation included; the in-process size cache emptied), in this process (``workers=1``,
-  the default) and with a process pool of one worker per core (``workers=0``): **the goal**;
+  orientation included; the in-process size cache emptied), in this process (``workers=1``)
+  and with ``workers=0`` (this process and one pool worker per other core, sharing chunks by
+  work stealing): **the goal**;
 * the baseline a competent user writes: Ultralytics' label parser (read the file, split the
   lines, ``np.array(float32)``, shape and range checks) with the image size from PIL's lazy
   header (``Image.open(path).size`` plus Ultralytics' ``exif_size``), one file after the
@@ -236,7 +237,7 @@ def main(argv: list[str]) -> int:
         t_warm = best(validate_dir, labels, images, fmt="yolo")
     _print(n, t_gen[0], [
         ("end to end, image headers cold (goal)", t_cold),
-        ("  the same, pool of one worker per core", t_pool),
+        ("  the same, workers=0 (this process + 1 per other core)", t_pool),
         ("baseline: Ultralytics parser + lazy PIL size", t_lazy),
         ("Ultralytics verify_image_label (ThreadPool)", t_ultra),
         ("naive: np.loadtxt, known sizes", t_naive),

@@ -26,18 +26,22 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_real_photos import NEGOBS, REPO, Log, fresh_work, run, stage_dataset  # noqa: E402
-
-
-def _is_mask_dataset(src: Path) -> bool:
-    return any(p.name.endswith("_POTHOLE.png") for p in src.rglob("*_POTHOLE.png"))
+from bench_real_photos import (  # noqa: E402
+    NEGOBS,
+    REPO,
+    Log,
+    fresh_work,
+    is_mask_dataset,
+    run,
+    stage_dataset,
+)
 
 
 def curate(sources: list[Path], synthetic: int, work: Path, params: Path, log) -> list[str]:  # noqa: ANN001
     """Stage/ingest every source into ``work`` and split; returns each source's id prefix."""
     roots = []
     for src in sources:
-        if _is_mask_dataset(src):
+        if is_mask_dataset(src):
             roots.append(src)
         else:
             stage_dataset(src, work / "raw" / src.name)
@@ -79,6 +83,40 @@ def write_lists(work: Path, prefixes: list[str], mixes: dict[str, list[str]]) ->
     return counts
 
 
+def train_mix(args, work: Path, params: Path, log, family: str, name: str,  # noqa: ANN001
+              real: list[str], results: dict) -> None:
+    """Train ``args.model`` of ``family`` on mix ``name`` (unless ``--evaluate-only``); score
+    it on every set's val split (what chooses the recipe) and test split (what is reported)."""
+    out = f"training/{family}/{name}"
+    if not args.evaluate_only:
+        run([*NEGOBS, "train", "--model", args.model, "--family", family, "--params",
+             params, "--data-root", ".", "--out", out, "--time-budget", args.minutes,
+             "--train-split", f"lists/train_{name}.txt", "--val-split",
+             f"lists/val_{name}.txt", "--no-progress"], work, log)
+    for split, prefix in (("test", "on_"), ("val", "val_on_")):
+        for target in real:
+            ev = f"eval/{family}/{name}/{prefix}{target}"
+            if not (args.evaluate_only and (work / ev / "metrics.json").is_file()):
+                run([*NEGOBS, "evaluate", "--checkpoint", f"{out}/best.pt", "--data-root",
+                     ".", "--split", f"lists/{split}_{target}.txt", "--out", ev, "--params",
+                     params], work, log)
+            m = json.loads((work / ev / "metrics.json").read_text())
+            results[(family, name, split, target)] = m["coco"]
+    results[(family, name, "summary")] = json.loads((work / out / "summary.json").read_text())
+
+
+def choose_family(families: list[str], mixes: dict, real: list[str], results: dict
+                  ) -> tuple[str, dict[str, float]]:
+    """The recipe with the highest mean **val** AP50 over every (mix, set) cell: chosen on
+    val, so the test numbers it is reported with chose nothing."""
+    means = {}
+    for family in families:
+        vals = [results[(family, name, "val", t)].get("ap50") or 0.0
+                for name in mixes for t in real]
+        means[family] = sum(vals) / len(vals)
+    return max(families, key=lambda f: means[f]), means
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("datasets", type=Path, nargs="+")
@@ -91,6 +129,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--params", type=Path, default=REPO / "params.yaml")
     ap.add_argument("--results", type=Path, default=None, help="Markdown results file")
     ap.add_argument("--reuse-data", action="store_true")
+    ap.add_argument("--evaluate-only", action="store_true",
+                    help="with --reuse-data: no training, (re)score the checkpoints in --work")
     args = ap.parse_args(argv)
     work, params = args.work.resolve(), args.params.resolve()
     sources = [d.resolve() for d in args.datasets]
@@ -110,27 +150,19 @@ def main(argv: list[str] | None = None) -> int:
         mixes["+".join(real) + "+synthetic"] = prefixes
     counts = write_lists(work, real, mixes)
     log(f"lists: {counts}")
+    families = [f for f in args.family.split(",") if f]
+    load = {"start": os.getloadavg()}
     results: dict = {}
-    for name in mixes:
-        out = f"training/{name}"
-        run([*NEGOBS, "train", "--model", args.model, "--family", args.family, "--params",
-             params, "--data-root", ".", "--out", out, "--time-budget", args.minutes,
-             "--train-split", f"lists/train_{name}.txt", "--val-split", f"lists/val_{name}.txt",
-             "--no-progress"], work, log)
-        for test in real:
-            ev = f"eval/{name}/on_{test}"
-            run([*NEGOBS, "evaluate", "--checkpoint", f"{out}/best.pt", "--data-root", ".",
-                 "--split", f"lists/test_{test}.txt", "--out", ev, "--params", params],
-                work, log)
-            m = json.loads((work / ev / "metrics.json").read_text())
-            results[(name, test)] = m["coco"]
-        results[(name, "summary")] = json.loads((work / out / "summary.json").read_text())
+    for family in families:
+        for name in mixes:
+            train_mix(args, work, params, log, family, name, real, results)
+    load["end"] = os.getloadavg()
+    (work / "results.json").write_text(json.dumps(
+        {"|".join(k): v for k, v in results.items()}, indent=1, default=str))
     text = markdown(args, sources, real, mixes, counts, results,
-                    (time.perf_counter() - t_start) / 60)
+                    (time.perf_counter() - t_start) / 60, families, load)
     print(text)
     (work / "bench.log").write_text("\n".join(log.lines) + "\n")
-    (work / "results.json").write_text(json.dumps(
-        {f"{k[0]}|{k[1]}": v for k, v in results.items()}, indent=1, default=str))
     if args.results:
         args.results.parent.mkdir(parents=True, exist_ok=True)
         args.results.write_text(text, encoding="utf-8")
@@ -138,33 +170,49 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def markdown(args, sources, real, mixes, counts, results, minutes) -> str:  # noqa: ANN001
+def markdown(args, sources, real, mixes, counts, results, minutes,  # noqa: ANN001
+             families, load) -> str:
     """The train-on x test-on table with the command and the conditions of the run."""
     command = " ".join([".venv/bin/python", "benchmarks/bench_real_combos.py",
                         *map(str, sources), "--minutes", f"{args.minutes:g}", "--model",
-                        args.model, "--family", args.family, "--synthetic",
+                        args.model, "--family", ",".join(families), "--synthetic",
                         str(args.synthetic), "--work", str(args.work)])
+    avg = ", ".join(f"{k} {v[0]:.1f}/{v[1]:.1f}/{v[2]:.1f}" for k, v in load.items())
+
+    def pct(v: float | None) -> str:
+        return "n/a" if v is None else f"{100 * v:.1f} %"
+
     lines = [f"Generated {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC by:", "",
              f"    {command}", "",
-             f"- `{args.model}`, family `{args.family}`, {args.minutes:g} min of training per "
-             f"mix on {os.cpu_count()} CPU cores **shared with other jobs** (short budget: "
-             "indicative, not a quiet-machine result).",
+             f"- `{args.model}`, families {', '.join(f'`{f}`' for f in families)}, "
+             f"{args.minutes:g} min of training (wall clock, validation included) per mix on "
+             f"{os.cpu_count()} CPU cores; load average (1/5/15 min) {avg}.",
              "- Split: `negobs split` defaults (80/10/10 by verified group); val of the same "
-             "mix picks `best.pt` and stops training; **every number below is on the test "
-             "split** of the named set.",
+             "mix picks `best.pt` and stops training; the recipe is chosen on the **val** "
+             "splits (below); **every AP of the table is on the test split** of the named set.",
              f"- Images: {counts}", "",
-             "| trained on | epochs | steps | " + " | ".join(
+             "| family | trained on | epochs | steps | " + " | ".join(
                  f"AP50 on {t} (test)" for t in real) + " | " + " | ".join(
-                 f"AP on {t} (test)" for t in real) + " |",
-             "|---|---|---|" + "---|" * (2 * len(real))]
-    for name in mixes:
-        s = results[(name, "summary")]
-        ap50 = [results[(name, t)].get("ap50") for t in real]
-        ap = [results[(name, t)].get("ap") for t in real]
-        fmt = [("n/a" if v is None else f"{100 * v:.1f} %") for v in ap50 + ap]
-        lines.append(f"| {name} | {s['epochs_run']} | {s['steps']} | " + " | ".join(fmt)
-                     + " |")
-    lines += ["", f"Total wall time: {minutes:.1f} min.", ""]
+                 f"AP on {t} (test)" for t in real) + " | " + " | ".join(
+                 f"AP50 on {t} (val)" for t in real) + " |",
+             "|---|---|---|---|" + "---|" * (3 * len(real))]
+    for family in families:
+        for name in mixes:
+            s = results[(family, name, "summary")]
+            cells = ([results[(family, name, "test", t)].get("ap50") for t in real]
+                     + [results[(family, name, "test", t)].get("ap") for t in real]
+                     + [results[(family, name, "val", t)].get("ap50") for t in real])
+            lines.append(f"| {family} | {name} | {s['epochs_run']} | {s['steps']} | "
+                         + " | ".join(map(pct, cells)) + " |")
+    if len(families) > 1:
+        best, means = choose_family(families, mixes, real, results)
+        lines += ["", "Mean **val** AP50 over every (mix, set) cell: " + ", ".join(
+            f"`{f}` {pct(m)}" for f, m in means.items()) + f" -> the recipe this run "
+            f"recommends: `{best}` (chosen on val; its test numbers above chose nothing)."]
+    lines += ["", f"Total wall time: {minutes:.1f} min" + (
+        " (this run scored the checkpoints of an earlier run of the same command with "
+        "`--reuse-data --evaluate-only`: the load average above is of the scoring)."
+        if args.evaluate_only else "."), ""]
     return "\n".join(lines)
 
 

@@ -34,6 +34,11 @@ IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".heic", ".heif", ".webp", ".tif", ".
 MODELS = ("tinyyolo", "resnet", "densenet")
 
 
+def is_mask_dataset(src: Path) -> bool:
+    """A mask dataset (``<id>_RAW.jpg`` + ``<id>_POTHOLE.png``): ingested in place."""
+    return next(src.rglob("*_POTHOLE.png"), None) is not None
+
+
 def stage_dataset(src: Path, raw: Path) -> int:
     """Copy photos and their labels side by side into ``raw`` (the source stays untouched)."""
     images = src / "images" if (src / "images").is_dir() else src
@@ -118,10 +123,16 @@ def main(argv: list[str] | None = None) -> int:
     params = args.params.resolve()
     log = Log()
     t_start = time.perf_counter()
+    load = os.getloadavg()
     if fresh_work(work, args.reuse_data):
-        n = stage_dataset(src, work / "raw" / src.name)
-        log(f"staged {n} photos (+ labels) from {src} into {work / 'raw'}")
-        run([*NEGOBS, "ingest", work / "raw", "--out", work / "data", "--quiet", "--params",
+        if is_mask_dataset(src):
+            source = src  # read-only: ingest reads images and masks where they are
+            log(f"mask dataset {src}: ingested in place")
+        else:
+            source = work / "raw"
+            n = stage_dataset(src, source / src.name)
+            log(f"staged {n} photos (+ labels) from {src} into {source}")
+        run([*NEGOBS, "ingest", source, "--out", work / "data", "--quiet", "--params",
              params], work, log, ok=(0, 1))
         run([*NEGOBS, "labels", "build", "--labels", "data/labels", "--images", "data/images",
              "--out", "labels", "--params", params], work, log, ok=(0, 1))
@@ -155,13 +166,15 @@ def main(argv: list[str] | None = None) -> int:
         "",
         f"    {command}",
         "",
-        f"- Data: {src} (read-only; staged copies, ingest, labels and split under {work}).",
+        f"- Data: {src} (read-only; ingest, labels and split under {work}).",
         f"- Split (`negobs split`, 80/10/10 by verified duplicate group): {n_train} train / "
         f"{n_val} val / {n_test} test images; val picks `best.pt` and stops training, the "
         "metrics are on our **test** split (not the dataset's own split).",
         f"- Training budget: {args.minutes:g} minutes wall clock per model (`--time-budget`), "
-        f"on {os.cpu_count()} CPU cores shared with other jobs ({platform.processor() or 'cpu'});"
-        " a busier machine means fewer steps in the same budget.",
+        f"on {os.cpu_count()} CPU cores ({platform.processor() or 'cpu'}), load average "
+        f"{load[0]:.1f}/{load[1]:.1f}/{load[2]:.1f} at the start and "
+        "{:.1f}/{:.1f}/{:.1f} at the end; a busier machine means fewer steps in the same "
+        "budget.".format(*os.getloadavg()),
         "",
         "| model | epochs | steps | threads | stop | train s |",
         "|---|---|---|---|---|---|",

@@ -6,14 +6,19 @@ and a curb approach, `negobs synth ride`), read from a frame folder like a recor
 detector is ``--model`` (default ``export/tinyyolo.onnx``, which `make demo` makes; without
 it the detector channel is off, and said so). Each configuration runs in its own process,
 pinned to its cores with ``os.sched_setaffinity`` before numpy, Open3D or onnxruntime load,
-with as many OpenMP and onnxruntime threads as cores, one OpenBLAS thread and passive
+with as many OpenMP threads as cores, one OpenBLAS thread and passive
 OpenMP waits (what `negobs` sets). Configurations:
 
 * ``every frame``: every stage on every frame (``--budget off``, a recording's default);
 * ``budget``: the live camera's policy (``--budget always``, docs/ride.md): incline and
   edge on every ``ride.geometry_every``-th frame once the loop is slower than
   ``ride.target_fps``;
+* ``budget, serial``: the same with ``ride.parallel: false`` (every stage one after the
+  other, onnxruntime on all the process's cores): the baseline of the parallel loop;
 * ``[detector, hazards]``: ``ride.stages`` without incline and edge.
+
+With ``ride.parallel`` (the default) the detector runs in its own thread (one onnxruntime
+thread) beside the depth channels.
 
 A one-frame run first (untimed) imports Open3D and fills the per-camera caches.
 Wall-clock and CPU time per frame are both printed (the machine may be shared: the load
@@ -33,8 +38,10 @@ from pathlib import Path
 
 GOAL_FPS = 15.0
 MODEL = Path("export/tinyyolo.onnx")
-CONFIGS = {"every frame": ("off", None), "budget": ("always", None),
-           "[detector, hazards]": ("off", ("detector", "hazards"))}
+# name: (ride.budget, ride.stages or None for all, ride.parallel)
+CONFIGS = {"every frame": ("off", None, True), "budget": ("always", None, True),
+           "budget, serial": ("always", None, False),
+           "[detector, hazards]": ("off", ("detector", "hazards"), True)}
 
 
 def _ride(folder: Path, frames: int) -> None:
@@ -54,14 +61,16 @@ def _child(folder: Path, cores: int, config: str, model: Path | None) -> dict:
     from negobs.ride.loop import run_ride
     from negobs.ride.sources import FolderSource
 
-    budget, only = CONFIGS[config]
-    stages = load_stages(Path("params.yaml"), model, "default")
-    if model is not None:
+    budget, only, parallel = CONFIGS[config]
+    stages = load_stages(Path("params.yaml"), None, "default")
+    stages = replace(stages, ride=replace(stages.ride, parallel=parallel,
+                                          stages=only or stages.ride.stages))
+    if model is not None:  # as `negobs ride --model` makes it, on this process's cores
+        from negobs.ride.cli import detector_threads
         from negobs.runtime.detector import OnnxDetector
 
-        stages = replace(stages, detector=OnnxDetector(model, threads=cores))
-    if only:
-        stages = replace(stages, ride=replace(stages.ride, stages=only))
+        stages = replace(stages, detector=OnnxDetector(
+            model, threads=detector_threads(stages.ride)))
     with tempfile.TemporaryDirectory() as out:
         # warm-up, untimed: the first frame imports Open3D and fills the per-camera caches
         run_ride(FolderSource(folder), stages, Path(out), video=False, progress=False,
@@ -119,6 +128,8 @@ def main() -> None:
             for config in CONFIGS:
                 results[n, config] = _run(folder, avail[:n], config, model)
     print(f"load average after: {', '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    serial = results[2, "budget, serial"]["fps"]
+    print(f"parallel vs serial loop, budget, 2 cores: {results[2, 'budget']['fps'] / serial:.2f}x")
     for config in ("budget", "every frame"):
         fps = results[2, config]["fps"]
         print(f"goal (>= {GOAL_FPS:g} FPS end to end on 2 cores, {config}): "

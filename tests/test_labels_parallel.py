@@ -149,3 +149,23 @@ def test_pool_started_the_forkserver_way_gives_the_same_report(tmp_path: Path, m
     pooled = validate_dir(labels, images, workers=2, parallel_min_files=1)
     assert counting_pool.started == 1
     same_report(serial, pooled)
+
+
+def test_chunks_no_worker_started_are_checked_here(tmp_path: Path, counting_pool,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """Work stealing: the same report whether this process or the worker checks a chunk."""
+    from concurrent.futures import Future
+
+    labels, images = make_mixed(tmp_path, good=40)
+    _SIZE_CACHE.clear()
+    serial = validate_dir(labels, images, workers=1)
+    for can_steal in (False, True):
+        if not can_steal:  # every chunk goes to the worker
+            monkeypatch.setattr(Future, "cancel", lambda self: False)
+        else:
+            monkeypatch.undo()
+            monkeypatch.setattr(validate, "ProcessPoolExecutor", CountingPool)
+        _SIZE_CACHE.clear()
+        pooled = validate_dir(labels, images, workers=2, parallel_min_files=1)
+        same_report(serial, pooled)
+        assert len(_SIZE_CACHE) >= 40  # sizes from the worker reach this process's cache

@@ -233,3 +233,36 @@ def test_frames_read_ahead_stop_at_max_frames(ride_folder: Path, tmp_path: Path)
                        progress=False, max_frames=5)
     assert [r["frame"] for r in _timeline(tmp_path / "run")] == [0, 1, 2, 3, 4]
     assert any("000003.png" in p for p in summary["problems"])
+
+
+def test_detector_beside_the_depth_channels_gives_the_serial_timeline(
+        ride_folder: Path, tmp_path: Path) -> None:
+    """ride.parallel: the detector's thread changes the latencies, never a finding."""
+    from dataclasses import replace
+
+    from negobs.ride.cli import detector_threads, load_stages
+    from negobs.ride.loop import run_ride
+    from negobs.ride.sources import FolderSource
+    from negobs.runtime.detector import OnnxDetector
+    from test_localize_cli import _constant_onnx
+
+    model = _constant_onnx(tmp_path / "m.onnx", [24.0, 36.0, 40.0, 50.0], 0.9)
+    rows = {}
+    for parallel in (False, True):
+        stages = load_stages(Path("params.yaml"), None, "default")
+        stages = replace(stages, ride=replace(stages.ride, parallel=parallel))
+        stages = replace(stages, detector=OnnxDetector(model,
+                                                       threads=detector_threads(stages.ride)))
+        out = tmp_path / f"parallel-{parallel}"
+        summary = run_ride(FolderSource(ride_folder), stages, out, video=False,
+                           progress=False, budget="off")
+        assert summary["detector"] == "on"
+        rows[parallel] = _timeline(out)
+    for serial, par in zip(rows[False], rows[True], strict=True):
+        assert "detect" in par["latency_ms"] and "hazards" in par["latency_ms"]
+        assert list(par["channels"]) == ["detector", "hazards", "incline", "edge"]
+        for row in (serial, par):
+            row.pop("latency_ms")
+        assert serial == par
+    assert any(r["channels"]["detector"].get("obstacles") or
+               r["channels"]["detector"].get("unknowns") for r in rows[True])

@@ -415,20 +415,40 @@ def _pool_context() -> multiprocessing.context.BaseContext:
 def _check_all(items: list[_Item], checks: _Checks, workers: int,
                parallel_min_files: int) -> Iterable[_Result]:
     """Results of every stem in order: in this process for few files, one worker or inside a
-    daemonic process (no children allowed), else chunks over a process pool (the same
-    function per stem, so the same results)."""
+    daemonic process (no children allowed), else chunks shared between this process and a
+    pool of ``workers - 1`` processes (the same function per stem, so the same results).
+
+    Work stealing: every chunk is queued for the pool, and this process checks chunks from
+    the end of the queue that no worker has started (``Future.cancel`` succeeds), so no core
+    idles and no chunk is checked twice."""
     n = worker_count(workers)
     if n <= 1 or len(items) < parallel_min_files or multiprocessing.current_process().daemon:
         return (_check_stem(stem, files, found, checks) for stem, files, found in items)
-    size = -(-len(items) // (4 * n))  # 4 chunks per worker: a slow chunk delays little
+    size = -(-len(items) // (8 * n))  # small chunks: the two ends meet evenly
     chunks = [items[k:k + size] for k in range(0, len(items), size)]
-    results: list[_Result] = []
-    with ProcessPoolExecutor(n, mp_context=_pool_context(), initializer=_start_worker,
+    done: list[list[_Result] | None] = [None] * len(chunks)
+    with ProcessPoolExecutor(n - 1, mp_context=_pool_context(), initializer=_start_worker,
                              initargs=(checks,)) as pool:
-        for chunk_results, sizes in pool.map(_check_chunk, chunks):
-            results.extend(map(_unpack, chunk_results))
+        futures = [pool.submit(_check_chunk, chunk) for chunk in chunks]
+        front, back = 0, len(chunks) - 1  # next worker result to take; next chunk to steal
+
+        def take(k: int) -> None:  # a worker's chunk: its results rebuilt here
+            chunk_results, sizes = futures[k].result()
+            done[k] = list(map(_unpack, chunk_results))
             _SIZE_CACHE.update(sizes)
-    return results
+
+        while front <= back:
+            while front <= back and futures[front].done():  # rebuild while the worker works
+                take(front)
+                front += 1
+            if front > back or not futures[back].cancel():
+                break  # a worker has it, and every chunk before it
+            done[back] = [_check_stem(stem, files, found, checks)
+                          for stem, files, found in chunks[back]]
+            back -= 1
+        for k in range(front, back + 1):
+            take(k)
+    return itertools.chain.from_iterable(done)  # type: ignore[arg-type]
 
 
 @_gc_paused

@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from negobs.camera.intrinsics import deproject_pixels, project_points
+from negobs.ride.hazards import hazard_pixels
 from negobs.ride.sources import Frame
 
 BANNER = {"GO": (40, 160, 60), "WARN": (0, 150, 255), "STOP": (30, 30, 220),
@@ -53,9 +54,9 @@ def annotate_frame(frame: Frame, row: dict[str, Any], heavy: dict[str, Any],
         _paint(img, frame, edge.ground_pixels, OVERLAY["ground"], 0.25)
     if inc is not None and inc.ramp_pixels is not None:
         _paint(img, frame, inc.ramp_pixels, OVERLAY["ramp"], 0.4)
-    hz = heavy.get("hazards")
-    if hz is not None and hz.get("pixels") is not None:
-        _paint(img, frame, hz["pixels"], OVERLAY["hazard"], 0.5)
+    hz = hazard_pixels(heavy["hazards"]) if "hazards" in heavy else None
+    if hz is not None:
+        _paint(img, frame, hz, OVERLAY["hazard"], 0.5)
     font = cv2.FONT_HERSHEY_SIMPLEX
     det = row["channels"].get("detector", {})
     for ob in det.get("obstacles", []):

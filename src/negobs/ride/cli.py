@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import typer
@@ -42,11 +43,24 @@ def load_stages(params_file: Path, model: Path | None, preset: str):
     if model is not None:
         from negobs.runtime.detector import OnnxDetector
 
-        detector = OnnxDetector(model, threads=ride.detector_threads)
+        detector = OnnxDetector(model, threads=detector_threads(ride))
     hazards, missing = hazard_stage(params_file, pixel_stride=ride.geometry.hazard_pixel_stride)
     incline = _ride_geometry(incline_params(preset, params_file), ride.geometry)
     edge = _ride_geometry(edge_params(preset, params_file), ride.geometry)
     return Stages(ride, loc, incline, edge, detector, hazards, missing)
+
+
+def detector_threads(ride) -> int:  # noqa: ANN001 - RideParams
+    """onnxruntime threads of the ride's detector: ``ride.detector_threads``, or with 0 one
+    when it runs beside the depth channels on a machine of several cores (they take the
+    others), else all cores."""
+    if ride.detector_threads > 0:
+        return ride.detector_threads
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        cores = os.cpu_count() or 1
+    return 1 if ride.parallel and cores > 1 else 0
 
 
 def _ride_geometry(params, geo):  # type: ignore[no-untyped-def]

@@ -49,9 +49,16 @@ def hazard_stage(params_file: Path, pixel_stride: int | None = None
                                         "why": "ground in view up to here"})
             else:
                 found["unknowns"].append(path.reason)
-        mask = hmap.mask()
-        v, u = np.nonzero(mask)
-        return found, {"pixels": np.stack([u, v], 1) if len(u) else None}
+        return found, {"map": hmap}  # hazard_pixels(map) when a video frame is drawn
 
     stage.params = params  # type: ignore[attr-defined]  # what it runs with
     return stage, None
+
+
+def hazard_pixels(heavy: dict[str, Any]) -> np.ndarray | None:
+    """(u, v) depth pixels of every hazard of the channel's heavy result, or None."""
+    hmap = heavy.get("map")
+    if hmap is None:
+        return None
+    v, u = np.nonzero(hmap.mask())
+    return np.stack([u, v], 1) if len(u) else None

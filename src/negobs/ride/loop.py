@@ -1,8 +1,9 @@
 """The perception loop: every frame through detector + localisation, hazard map, incline and
 edge, one decision per frame with hysteresis, and the timeline / video / summary outputs.
 
-Budget policy (``ride.budget``, docs/ride.md): when the loop's measured latency (an
-exponential average) exceeds ``1 / target_fps``, the incline and edge stages run on
+Budget policy (``ride.budget``, docs/ride.md): when a frame with every stage takes longer
+than ``1 / target_fps`` (an exponential average over the frames that ran every stage, so
+the skipping does not switch itself off), the incline and edge stages run on
 every ``ride.geometry_every``-th frame (both on the same frames: they share the frame's level
 cloud and planes,
 :class:`~negobs.geometry.frame.FrameGeometry`, the bulk of their cost) instead of delaying
@@ -24,6 +25,7 @@ import queue
 import threading
 import time
 from collections.abc import Iterable, Iterator
+from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -59,7 +61,7 @@ class Stages:
 @dataclass
 class LoopState:
     hysteresis: Hysteresis
-    ema_ms: float = 0.0
+    ema_ms: float = 0.0  # exponential average latency of the frames that ran every stage
     last: dict[str, tuple[int, float, dict[str, Any]]] = field(default_factory=dict)
     skipped: dict[str, int] = field(default_factory=dict)
 
@@ -84,14 +86,65 @@ def _reused(name: str, frame: Frame, st: LoopState, p: RideParams) -> dict[str, 
     return out
 
 
-def process_frame(frame: Frame, stages: Stages, st: LoopState, budget_on: bool,
-                  read_ms: float) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The timeline row of one frame and the heavy results (for the video)."""
+def _detector_channel(frame: Frame, stages: Stages) -> tuple[dict[str, Any], dict[str, float]]:
+    """Detections localised in the aligned depth: the channel and its latencies."""
+    lat: dict[str, float] = {}
+    t0 = time.perf_counter()
+    dets = stages.detector.detect(frame.color, conf_threshold=stages.localize.conf_threshold)
+    lat["detect"] = _ms(t0)
+    t0 = time.perf_counter()
+    loc = localize_frame(frame.aligned, frame.color_intr, dets, stages.localize)
+    lat["localize"] = _ms(t0)
+    return ch.pothole_channel(loc, frame.imu), lat
+
+
+def _depth_channels(frame: Frame, stages: Stages, st: LoopState, budget_on: bool,
+                    chans: dict[str, dict[str, Any]], lat: dict[str, float],
+                    heavy: dict[str, Any], skipped: list[str]) -> None:
+    """The hazard map, incline and edge of one frame (one level cloud, one set of planes and
+    one hazard map per frame, for every channel), into ``chans``/``lat``/``heavy``."""
     from negobs.geometry.edge import assess_edge
     from negobs.geometry.frame import FrameGeometry
     from negobs.geometry.incline import assess_incline
 
     p = stages.ride
+    geo = FrameGeometry(frame.depth, frame.depth_intr, frame.imu)
+    if stages.hazards is not None and "hazards" in p.stages:
+        t0 = time.perf_counter()
+        chans["hazards"], heavy["hazards"] = stages.hazards(frame, geo)
+        lat["hazards"] = _ms(t0)
+    else:
+        chans["hazards"] = {"obstacles": [], "unknowns": [],
+                            "off": stages.hazards_missing or "not in ride.stages"}
+    over = budget_on and st.ema_ms > 1000.0 / p.target_fps
+    for name, run in (("incline", assess_incline), ("edge", assess_edge)):
+        if name not in p.stages:
+            chans[name] = {"obstacles": [], "unknowns": [], "off": "not in ride.stages"}
+            continue
+        if over and frame.index % p.geometry_every != ALTERNATE[name] % p.geometry_every:
+            chans[name] = _reused(name, frame, st, p)
+            skipped.append(name)
+            st.skipped[name] = st.skipped.get(name, 0) + 1
+            continue
+        t0 = time.perf_counter()
+        res = run(frame.depth, frame.depth_intr, frame.imu,
+                  stages.incline if name == "incline" else stages.edge, shared=geo)
+        found = ch.incline_channel(res) if name == "incline" else ch.edge_channel(res)
+        lat[name] = _ms(t0)
+        chans[name] = found
+        heavy[name] = res
+        st.last[name] = (frame.index, frame.t, found)
+
+
+def process_frame(frame: Frame, stages: Stages, st: LoopState, budget_on: bool,
+                  read_ms: float, executor: Executor | None = None,
+                  ) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The timeline row of one frame and the heavy results (for the video).
+
+    With ``executor`` the detector channel runs in its thread while this one computes the
+    depth channels (onnxruntime and numpy release the GIL); the findings are the same."""
+    p = stages.ride
+    start = time.perf_counter()
     lat: dict[str, float] = {"read": round(read_ms, 2)}
     heavy: dict[str, Any] = {}
     chans: dict[str, dict[str, Any]] = {}
@@ -99,52 +152,29 @@ def process_frame(frame: Frame, stages: Stages, st: LoopState, budget_on: bool,
     if frame.problems or frame.color is None:
         chans = ch.frame_problem_channels(frame.problems or ["no frame data"])
     else:
-        # one level cloud, one set of planes and one hazard map per frame, for every channel
-        geo = FrameGeometry(frame.depth, frame.depth_intr, frame.imu)
-        if stages.detector is not None and "detector" in p.stages:
-            t0 = time.perf_counter()
-            dets = stages.detector.detect(frame.color,
-                                          conf_threshold=stages.localize.conf_threshold)
-            lat["detect"] = _ms(t0)
-            t0 = time.perf_counter()
-            loc = localize_frame(frame.aligned, frame.color_intr, dets, stages.localize)
-            chans["detector"] = ch.pothole_channel(loc, frame.imu)
-            lat["localize"] = _ms(t0)
+        detector_on = stages.detector is not None and "detector" in p.stages
+        pending = None
+        if detector_on and executor is not None:
+            pending = executor.submit(_detector_channel, frame, stages)
+            chans["detector"] = {}  # (its place in the row)
+        elif detector_on:
+            chans["detector"], found_lat = _detector_channel(frame, stages)
+            lat.update(found_lat)
         else:
             chans["detector"] = {"obstacles": [], "unknowns": [],
                                  "off": "no --model given" if stages.detector is None
                                  else "not in ride.stages"}
-        if stages.hazards is not None and "hazards" in p.stages:
-            t0 = time.perf_counter()
-            chans["hazards"], heavy["hazards"] = stages.hazards(frame, geo)
-            lat["hazards"] = _ms(t0)
-        else:
-            chans["hazards"] = {"obstacles": [], "unknowns": [],
-                                "off": stages.hazards_missing or "not in ride.stages"}
-        over = budget_on and st.ema_ms > 1000.0 / p.target_fps
-        for name, run in (("incline", assess_incline), ("edge", assess_edge)):
-            if name not in p.stages:
-                chans[name] = {"obstacles": [], "unknowns": [], "off": "not in ride.stages"}
-                continue
-            if over and frame.index % p.geometry_every != ALTERNATE[name] % p.geometry_every:
-                chans[name] = _reused(name, frame, st, p)
-                skipped.append(name)
-                st.skipped[name] = st.skipped.get(name, 0) + 1
-                continue
-            t0 = time.perf_counter()
-            res = run(frame.depth, frame.depth_intr, frame.imu,
-                      stages.incline if name == "incline" else stages.edge, shared=geo)
-            found = ch.incline_channel(res) if name == "incline" else ch.edge_channel(res)
-            lat[name] = _ms(t0)
-            chans[name] = found
-            heavy[name] = res
-            st.last[name] = (frame.index, frame.t, found)
+        _depth_channels(frame, stages, st, budget_on, chans, lat, heavy, skipped)
+        if pending is not None:
+            chans["detector"], found_lat = pending.result()
+            lat.update(found_lat)
     t0 = time.perf_counter()
     raw = raw_decision(chans, p)
     shown = st.hysteresis.update(raw)
     lat["decide"] = _ms(t0)
-    lat["total"] = round(sum(lat.values()), 2)
-    if not frame.problems:
+    # the frame's wall time (stages in parallel overlap: not the sum of their latencies)
+    lat["total"] = round(read_ms + (time.perf_counter() - start) * 1000.0, 2)
+    if not frame.problems and not skipped:  # what a frame costs with every stage
         st.ema_ms = lat["total"] if st.ema_ms == 0 else 0.8 * st.ema_ms + 0.2 * lat["total"]
     row = {"frame": frame.index, "t": round(frame.t, 4), "decision": shown["decision"],
            "raw_decision": shown["raw_decision"], "allowed_m": shown["allowed_m"],
@@ -254,6 +284,9 @@ def run_ride(source: Any, stages: Stages, out: Path, *, video: bool = True,
         vid_tmp = stack.enter_context(atomic_path(out / "ride.mp4")) if video else None
         writer = None
         show = stack.enter_context(_Progress(source, progress, max_frames))
+        executor = stack.enter_context(ThreadPoolExecutor(
+            1, thread_name_prefix="negobs-detector")) if p.parallel and stages.detector \
+            is not None and "detector" in p.stages else None
         start = time.perf_counter()
         # a recording's next frames are read while this one is processed (a live camera's
         # come from its own queue); never past max_frames (a frame read counts its problems)
@@ -265,7 +298,7 @@ def run_ride(source: Any, stages: Stages, out: Path, *, video: bool = True,
                 frame = next(frames)
             except StopIteration:
                 break
-            row, heavy = process_frame(frame, stages, st, budget_on, _ms(t0))
+            row, heavy = process_frame(frame, stages, st, budget_on, _ms(t0), executor)
             rows.append(row)
             tl.write(json.dumps(row, allow_nan=False) + "\n")
             if video:
