@@ -61,7 +61,7 @@ bench-real: install
 	@test -n "$(DATASET)" || { echo "usage: make bench-real DATASET='path [path ...]' [MINUTES=8] [SYNTH=150] [FAMILY=f[,f]]"; exit 2; }
 	@if [ $(words $(DATASET)) -eq 1 ]; then \
 	  $(BIN)/python benchmarks/bench_real_photos.py "$(DATASET)" --minutes $(or $(MINUTES),8) \
-	    --family $(or $(FAMILY),real); \
+	    --family $(or $(FAMILY),cpu); \
 	else \
 	  $(BIN)/python benchmarks/bench_real_combos.py $(DATASET) --minutes $(or $(MINUTES),8) \
 	    --family $(or $(FAMILY),cpu$(,)real256$(,)real) --synthetic $(or $(SYNTH),150) \
@@ -77,12 +77,12 @@ $(PEER_STAMP): $(STAMP)
 	@touch $(PEER_STAMP)
 
 bench-peer: $(PEER_STAMP)
-	@test -n "$(DATASET)" || { echo "usage: make bench-peer DATASET=path [MINUTES=8] [FAMILY=real]"; exit 2; }
+	@test -n "$(DATASET)" || { echo "usage: make bench-peer DATASET=path [MINUTES=8] [FAMILY=cpu]"; exit 2; }
 	$(BIN)/python benchmarks/bench_real_photos.py "$(DATASET)" --models tinyyolo \
-	  --family $(or $(FAMILY),real) --minutes $(or $(MINUTES),8) --work $(PEER_WORK) \
+	  --family $(or $(FAMILY),cpu) --minutes $(or $(MINUTES),8) --work $(PEER_WORK) \
 	  --results $(PEER_WORK)/real.md
 	$(BIN)/negobs export $(PEER_WORK)/training/tinyyolo/best.pt \
-	  --out $(PEER_WORK)/export/tinyyolo.onnx --root $(PEER_WORK) --test data/splits/test.txt
+	  --out $(PEER_WORK)/export/tinyyolo.onnx --root $(PEER_WORK) --test $(PEER_WORK)/data/splits/test.txt
 	$(BIN)/python benchmarks/bench_peer.py --root $(PEER_WORK) --minutes $(or $(MINUTES),8) \
 	  --out eval/results/peer-$(notdir $(DATASET)).json
 

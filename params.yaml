@@ -60,11 +60,11 @@ labels:
   require_labels: false
   # Drop images whose labels have errors (listed in the output) instead of failing.
   skip_invalid: false
-  # From parallel_min_files label stems on, `workers` processes check them (0: one per CPU
-  # core); the report is the same, in the same order. Fewer stems: this process alone.
-  # 1 (this process only): the pool measured slower on the shared 2-core machine.
-  # Measured: `python benchmarks/bench_labels.py` (docs/labels.md).
-  workers: 1
+  # From parallel_min_files label stems on, `workers` processes (this one included) check
+  # them (0: one per CPU core; 1: this process only); the report is the same, in the same
+  # order. Fewer stems: this process alone. Measured: `python benchmarks/bench_labels.py`
+  # (docs/labels.md "Speed").
+  workers: 0
   parallel_min_files: 4000
 
 split:
@@ -131,9 +131,10 @@ train:
         densenet:
           time_budget_minutes: 3
           arch: {growth_rate: 12, block_config: [2, 4, 6, 4], num_init_features: 32, bn_size: 4}
-    # Real photos (issue 11, eval/results/real-photos.md): the cpu family with the
+    # The recipe study on real photos (eval/results/real-photos.md): the cpu family with the
     # augmentations Ultralytics relies on for small objects (mosaic, wider scale range);
-    # `real` at 320 px input, `real256` the same at the cpu family's 256 px.
+    # `real` at 320 px input, `real256` the same at the cpu family's 256 px. At 5 minutes of
+    # CPU training both scored below `cpu` on val, so `cpu` stays the default.
     real:
       input_size: 320
       batch_size: 8
@@ -383,7 +384,7 @@ ride:
   max_speed_mps: 1.7        # a reused finding is moved this much nearer per second of age
   max_age_frames: 2
   geometry_every: 3         # over budget: incline and edge on every n-th frame (n-1 <= max_age)
-  detector_threads: 0       # onnxruntime intra-op threads (0: 1 when parallel on >1 core, else all)
+  detector_threads: 0       # onnxruntime intra-op threads (0: 1 when parallel on >1 core, else 1 per core)
   parallel: true            # the detector in its own thread beside the depth channels
   stages: [detector, hazards, incline, edge]   # drop incline/edge for speed (docs/ride.md)
   geometry:                 # the ride's own settings (ride frames only; null: geometry's/hazards')

@@ -236,8 +236,8 @@ def main(argv: list[str]) -> int:
         t_pool = _cold(labels, images, n, workers=0)
         t_warm = best(validate_dir, labels, images, fmt="yolo")
     _print(n, t_gen[0], [
-        ("end to end, image headers cold (goal)", t_cold),
-        ("  the same, workers=0 (this process + 1 per other core)", t_pool),
+        ("end to end, image headers cold, workers=1", t_cold),
+        ("  the same, workers=0 (the default: goal)", t_pool),
         ("baseline: Ultralytics parser + lazy PIL size", t_lazy),
         ("Ultralytics verify_image_label (ThreadPool)", t_ultra),
         ("naive: np.loadtxt, known sizes", t_naive),
@@ -248,7 +248,8 @@ def main(argv: list[str]) -> int:
                               ("Ultralytics verify_image_label", t_ultra)):
         print(f"end to end (cold) vs {name}, same process: wall {wall / t_cold[0]:.2f}x, "
               f"CPU {cpu / t_cold[1]:.2f}x faster")
-    for name, (wall, cpu) in (("default, one process", t_cold), ("pool", t_pool)):
+    for name, (wall, cpu) in (("one process, workers=1", t_cold),
+                              ("the default, workers=0", t_pool)):
         rate = n / wall
         verdict = "meets" if rate >= GOAL_FILES_PER_S else "MISSES"
         print(f"goal {GOAL_FILES_PER_S} files/s end to end with cold image headers ({name}): "

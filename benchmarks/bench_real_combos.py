@@ -166,6 +166,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.results:
         args.results.parent.mkdir(parents=True, exist_ok=True)
         args.results.write_text(text, encoding="utf-8")
+        args.results.with_suffix(".json").write_text(
+            (work / "results.json").read_text(encoding="utf-8"), encoding="utf-8")
         print(f"wrote {args.results}")
     return 0
 
@@ -176,7 +178,8 @@ def markdown(args, sources, real, mixes, counts, results, minutes,  # noqa: ANN0
     command = " ".join([".venv/bin/python", "benchmarks/bench_real_combos.py",
                         *map(str, sources), "--minutes", f"{args.minutes:g}", "--model",
                         args.model, "--family", ",".join(families), "--synthetic",
-                        str(args.synthetic), "--work", str(args.work)])
+                        str(args.synthetic), "--work", str(args.work)]
+                       + (["--reuse-data", "--evaluate-only"] if args.evaluate_only else []))
     avg = ", ".join(f"{k} {v[0]:.1f}/{v[1]:.1f}/{v[2]:.1f}" for k, v in load.items())
 
     def pct(v: float | None) -> str:

@@ -266,3 +266,18 @@ def test_detector_beside_the_depth_channels_gives_the_serial_timeline(
         assert serial == par
     assert any(r["channels"]["detector"].get("obstacles") or
                r["channels"]["detector"].get("unknowns") for r in rows[True])
+
+
+def test_detector_threads_follow_the_cores_this_process_may_use(monkeypatch) -> None:
+    """Never onnxruntime's own default (0): it ignores the process's CPU affinity."""
+    import os
+    from dataclasses import replace
+
+    from negobs.ride.cli import detector_threads
+    from negobs.ride.decide import RideParams
+
+    ride = RideParams()
+    for cores, parallel, want in ((2, True, 1), (2, False, 2), (1, True, 1), (4, False, 4)):
+        monkeypatch.setattr(os, "sched_getaffinity", lambda _pid, n=cores: set(range(n)))
+        assert detector_threads(replace(ride, parallel=parallel)) == want
+    assert detector_threads(replace(ride, detector_threads=3)) == 3

@@ -28,7 +28,7 @@ class LabelsParams:
     voc_tolerance_px: float = between(1.0, lo=0.0)  # ... (pixels)
     require_labels: bool = False  # an image without a label is an error
     skip_invalid: bool = False  # drop images whose labels have errors instead of failing
-    workers: int = between(1, lo=0)  # processes checking labels (0: one per core) ...
+    workers: int = between(0, lo=0)  # processes checking labels (0: one per core) ...
     parallel_min_files: int = between(4000, lo=1)  # ... from this many label stems on
 
     def checks(self) -> dict[str, float]:

@@ -36,9 +36,9 @@ DEFAULT_AGREEMENT_IOU = 0.9
 #: Boxes whose every edge is within this many pixels also agree (VOC's integer precision
 #: makes IoU of tiny boxes meaningless).
 DEFAULT_AGREEMENT_PX = 1.0
-#: Processes that check labels (0: one per CPU core; 1, the default: this process only, which
-#: measured faster than the pool on the shared 2-core machine, docs/labels.md) ...
-DEFAULT_WORKERS = 1
+#: Processes that check labels, this one included (0, the default: one per CPU core; 1: this
+#: process only; docs/labels.md "Speed") ...
+DEFAULT_WORKERS = 0
 #: ... once there are this many label stems (fewer: starting workers costs more than it saves).
 DEFAULT_PARALLEL_MIN_FILES = 4000
 

@@ -52,15 +52,16 @@ def load_stages(params_file: Path, model: Path | None, preset: str):
 
 def detector_threads(ride) -> int:  # noqa: ANN001 - RideParams
     """onnxruntime threads of the ride's detector: ``ride.detector_threads``, or with 0 one
-    when it runs beside the depth channels on a machine of several cores (they take the
-    others), else all cores."""
+    when it runs beside the depth channels on several cores (they take the others), else one
+    per core this process may use. Never onnxruntime's own 0: its default pool follows the
+    physical cores, not this process's CPU affinity (measured: docs/ride.md)."""
     if ride.detector_threads > 0:
         return ride.detector_threads
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not Linux
         cores = os.cpu_count() or 1
-    return 1 if ride.parallel and cores > 1 else 0
+    return 1 if ride.parallel and cores > 1 else cores
 
 
 def _ride_geometry(params, geo):  # type: ignore[no-untyped-def]

@@ -71,7 +71,7 @@ class RideParams:
     max_speed_mps: float = 1.7  # a reused (skipped-stage) finding moves nearer this fast
     max_age_frames: int = 1  # a finding is reused at most this many frames
     geometry_every: int = between(2, lo=1)  # over budget: incline and edge every n-th frame
-    detector_threads: int = 0  # onnxruntime intra-op threads (0: all cores, 1 when parallel)
+    detector_threads: int = 0  # onnxruntime intra-op threads (0: 1 when parallel, else 1 per core)
     parallel: bool = True  # the detector channel in its own thread, beside the depth channels
     stages: tuple[Stage, ...] = ("detector", "hazards", "incline", "edge")  # what runs
     geometry: RideGeometry = field(default_factory=RideGeometry)  # ride-only geometry
