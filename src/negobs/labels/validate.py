@@ -394,12 +394,9 @@ def _check_chunk(chunk: list[_Item]) -> tuple[list[tuple], list]:
 
 def worker_count(workers: int) -> int:
     """``workers``, or with 0 one per CPU core this process may use."""
-    if workers > 0:
-        return workers
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
+    from negobs.io import usable_cores
+
+    return workers if workers > 0 else usable_cores()
 
 
 def _pool_context() -> multiprocessing.context.BaseContext:

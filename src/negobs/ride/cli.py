@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import typer
@@ -57,10 +56,9 @@ def detector_threads(ride) -> int:  # noqa: ANN001 - RideParams
     physical cores, not this process's CPU affinity (measured: docs/ride.md)."""
     if ride.detector_threads > 0:
         return ride.detector_threads
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        cores = os.cpu_count() or 1
+    from negobs.io import usable_cores
+
+    cores = usable_cores()
     return 1 if ride.parallel and cores > 1 else cores
 
 

@@ -92,10 +92,9 @@ def model_config(train_params: dict[str, Any], model: str, family: str) -> dict[
 
 def machine_threads() -> int:
     """CPU cores this process may use."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
+    from negobs.io import usable_cores
+
+    return usable_cores()
 
 
 def busy_cores(samples: int = 5, interval: float = 0.05) -> float:
