@@ -55,36 +55,38 @@ bench: install
 
 # One set: all three models of FAMILY, test split. Several sets (DATASET="a b"): tinyyolo of
 # each FAMILY (comma-separated: the recipe study) on each set alone, on all, on all + SYNTH
-# synthetic photos, scored on every set's test split (crossed).
+# synthetic photos, scored on every set's test split (crossed). PREVIOUS: the .json of an
+# earlier run on the same split whose other families join the table and the choice.
 , := ,
 bench-real: install
-	@test -n "$(DATASET)" || { echo "usage: make bench-real DATASET='path [path ...]' [MINUTES=8] [SYNTH=150] [FAMILY=f[,f]]"; exit 2; }
+	@test -n "$(DATASET)" || { echo "usage: make bench-real DATASET='path [path ...]' [MINUTES=8] [SYNTH=150] [FAMILY=f[,f]] [PREVIOUS=results.json]"; exit 2; }
 	@if [ $(words $(DATASET)) -eq 1 ]; then \
 	  $(BIN)/python benchmarks/bench_real_photos.py "$(DATASET)" --minutes $(or $(MINUTES),8) \
 	    --family $(or $(FAMILY),cpu); \
 	else \
 	  $(BIN)/python benchmarks/bench_real_combos.py $(DATASET) --minutes $(or $(MINUTES),8) \
-	    --family $(or $(FAMILY),cpu$(,)real256$(,)real) --synthetic $(or $(SYNTH),150) \
-	    --results eval/results/real-photos-combos.md; \
+	    --family $(or $(FAMILY),cpu$(,)real256$(,)real$(,)transfer) --synthetic $(or $(SYNTH),150) \
+	    $(foreach p,$(PREVIOUS),--previous $(p)) --results eval/results/real-photos-combos.md; \
 	fi
 
 # Equal-budget peer comparison (YOLOv8n from its yaml, extra `peer`, installed here) on one
 # real set's test split: tinyyolo of FAMILY and YOLOv8n, MINUTES of training each, same input.
 PEER_WORK = /tmp/negobs-peer-$(notdir $(DATASET))
+PEER_OUT ?= eval/results/peer-$(notdir $(DATASET)).json
 PEER_STAMP := $(VENV)/.negobs-peer-installed
 $(PEER_STAMP): $(STAMP)
 	$(BIN)/python -m pip install -q -e '.[peer]'
 	@touch $(PEER_STAMP)
 
 bench-peer: $(PEER_STAMP)
-	@test -n "$(DATASET)" || { echo "usage: make bench-peer DATASET=path [MINUTES=8] [FAMILY=cpu]"; exit 2; }
+	@test -n "$(DATASET)" || { echo "usage: make bench-peer DATASET=path [MINUTES=8] [FAMILY=cpu] [PEER_OUT=file.json]"; exit 2; }
 	$(BIN)/python benchmarks/bench_real_photos.py "$(DATASET)" --models tinyyolo \
 	  --family $(or $(FAMILY),cpu) --minutes $(or $(MINUTES),8) --work $(PEER_WORK) \
 	  --results $(PEER_WORK)/real.md
 	$(BIN)/negobs export $(PEER_WORK)/training/tinyyolo/best.pt \
 	  --out $(PEER_WORK)/export/tinyyolo.onnx --root $(PEER_WORK) --test $(PEER_WORK)/data/splits/test.txt
 	$(BIN)/python benchmarks/bench_peer.py --root $(PEER_WORK) --minutes $(or $(MINUTES),8) \
-	  --out eval/results/peer-$(notdir $(DATASET)).json
+	  --out $(PEER_OUT)
 
 lint: install
 	$(BIN)/ruff check src tests benchmarks

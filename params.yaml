@@ -177,6 +177,61 @@ train:
         tinyyolo:
           time_budget_minutes: 8
           arch: {width: 0.5}
+    # Transfer between cameras (eval/results/real-photos.md, "crossed"): the two real sets'
+    # potholes differ ~3x in size (median 32 px vs 10 px at 256), so this recipe widens the
+    # scales the model sees both ways: zoom-in crops around a box (small -> large), scale
+    # down to 0.4 (large -> small), multi-scale batches, and yolov4-tiny's scale-neutral
+    # anchors instead of k-means of the training boxes.
+    transfer:
+      input_size: 256
+      batch_size: 8
+      val_interval: 2
+      epochs: 300
+      optimizer: adamw
+      lr: 0.004
+      final_lr_ratio: 0.1
+      momentum: 0.937
+      weight_decay: 0.0005
+      warmup_epochs: 1
+      ema_decay: 0.998
+      ema_tau: 200
+      patience: 40
+      grad_clip: 10.0
+      anchors: yolov4-tiny     # data (k-means of the training boxes) | yolov4-tiny
+      multi_scale: [0.75, 1.25]  # each batch resized by a factor in this range (x 32 px)
+      augment: {flip: 0.5, hsv: 0.5, brightness_contrast: 0.3, scale: [0.4, 1.25],
+                translate: 0.1, affine: 0.7, blur: 0.05, noise: 0.05, mosaic: 0.0,
+                zoom: 0.25, zoom_range: [1.5, 4.0]}
+      models:
+        tinyyolo:
+          time_budget_minutes: 8
+          arch: {width: 0.5}
+    # The schedule of the study (round 2): `transfer` with YOLOv5's SGD (lr 0.01, momentum
+    # 0.937) instead of AdamW (lr 0.004).
+    transfer_sgd:
+      input_size: 256
+      batch_size: 8
+      val_interval: 2
+      epochs: 300
+      optimizer: sgd
+      lr: 0.01
+      final_lr_ratio: 0.1
+      momentum: 0.937
+      weight_decay: 0.0005
+      warmup_epochs: 1
+      ema_decay: 0.998
+      ema_tau: 200
+      patience: 40
+      grad_clip: 10.0
+      anchors: yolov4-tiny
+      multi_scale: [0.75, 1.25]
+      augment: {flip: 0.5, hsv: 0.5, brightness_contrast: 0.3, scale: [0.4, 1.25],
+                translate: 0.1, affine: 0.7, blur: 0.05, noise: 0.05, mosaic: 0.0,
+                zoom: 0.25, zoom_range: [1.5, 4.0]}
+      models:
+        tinyyolo:
+          time_budget_minutes: 8
+          arch: {width: 0.5}
     thesis:              # the thesis's networks, for users with a GPU
       input_size: 416
       batch_size: 16
@@ -217,6 +272,8 @@ export:
   max_detections: 300
   parity_images: 0      # validation images compared torch vs onnxruntime (0 = all)
   parity_batch: 4       # batch of the parity check (exercises the dynamic batch axis)
+  input_size: 0         # graph input size (multiple of 32); 0 = the trained size. A test-time
+                        # size, chosen on val (`negobs evaluate --input-size`, real-photos.md)
 
 bench:
   threads: 0            # onnxruntime intra-op threads (0 = all cores)

@@ -36,6 +36,8 @@ from bench_real_photos import (  # noqa: E402
     stage_dataset,
 )
 
+from negobs.io import atomic_write_text  # noqa: E402
+
 
 def curate(sources: list[Path], synthetic: int, work: Path, params: Path, log) -> list[str]:  # noqa: ANN001
     """Stage/ingest every source into ``work`` and split; returns each source's id prefix."""
@@ -93,15 +95,17 @@ def train_mix(args, work: Path, params: Path, log, family: str, name: str,  # no
              params, "--data-root", ".", "--out", out, "--time-budget", args.minutes,
              "--train-split", f"lists/train_{name}.txt", "--val-split",
              f"lists/val_{name}.txt", "--no-progress"], work, log)
-    for split, prefix in (("test", "on_"), ("val", "val_on_")):
-        for target in real:
-            ev = f"eval/{family}/{name}/{prefix}{target}"
-            if not (args.evaluate_only and (work / ev / "metrics.json").is_file()):
-                run([*NEGOBS, "evaluate", "--checkpoint", f"{out}/best.pt", "--data-root",
-                     ".", "--split", f"lists/{split}_{target}.txt", "--out", ev, "--params",
-                     params], work, log)
-            m = json.loads((work / ev / "metrics.json").read_text())
-            results[(family, name, split, target)] = m["coco"]
+    for px in [None, *args.eval_sizes]:  # the trained size, then each test-time size
+        at = f"@{px}" if px else ""
+        for split, prefix in (("test", "on_"), ("val", "val_on_")):
+            for target in real:
+                ev = f"eval/{family}/{name}/{prefix}{target}{at}"
+                if not (args.evaluate_only and (work / ev / "metrics.json").is_file()):
+                    run([*NEGOBS, "evaluate", "--checkpoint", f"{out}/best.pt", "--data-root",
+                         ".", "--split", f"lists/{split}_{target}.txt", "--out", ev,
+                         "--params", params, *(["--input-size", px] if px else [])], work, log)
+                m = json.loads((work / ev / "metrics.json").read_text())
+                results[(family, name, split, f"{target}{at}")] = m["coco"]
     results[(family, name, "summary")] = json.loads((work / out / "summary.json").read_text())
 
 
@@ -117,6 +121,67 @@ def choose_family(families: list[str], mixes: dict, real: list[str], results: di
     return max(families, key=lambda f: means[f]), means
 
 
+def box_size_line(work: Path, real: list[str], size: int) -> str:
+    """Each set's test boxes as the letterbox to ``size`` scales them: sqrt(w h) percentiles
+    (the scale gap between the sets that the crossed cells must bridge)."""
+    import numpy as np
+    from PIL import Image
+
+    from negobs.dataset import class_names, read_annotation, read_split
+    from negobs.training.anchors import box_sizes
+
+    n = len(class_names(work))
+    parts = []
+    for t in real:
+        anns = []
+        for path in read_split(work / "lists" / f"test_{t}.txt", work):
+            with Image.open(path) as im:
+                anns.append(read_annotation(path, work, im.width, im.height, n))
+        wh = box_sizes(anns, size)
+        q = np.percentile(np.sqrt(wh.prod(axis=1)), [10, 50, 90]) if len(wh) else [0, 0, 0]
+        parts.append(f"{t} {q[0]:.0f} / {q[1]:.0f} / {q[2]:.0f} px ({len(wh)} boxes)")
+    return (f"- Pothole size on the test splits at {size} px input, sqrt(w h), 10th / 50th / "
+            f"90th percentile: " + "; ".join(parts) + ".")
+
+
+def crossed_cells(mixes: dict, real: list[str]) -> list[tuple[str, str]]:
+    """(mix, set) pairs where the mix holds a single real set and is scored on another."""
+    return [(name, t) for name, sets in mixes.items() if len(sets) == 1 for t in real
+            if t not in sets]
+
+
+def load_previous(path: Path, counts: dict, trained: list[str]) -> tuple[dict, dict]:
+    """Results of an earlier run of this benchmark (its ``.json``) on the same curation, for
+    the families this run does not train, and where each family's numbers were made (the
+    run's command line, and any training list whose size differs); refused unless the lists
+    its models were scored on (every set's test and val) have this run's sizes."""
+    import ast
+
+    raw = json.loads(path.read_text(encoding="utf-8"))
+    theirs = raw.pop("_counts", None)
+    made = raw.pop("_made_by", {})
+    if theirs is None:  # files written before the counts were stored: the .md beside it
+        md = path.with_suffix(".md").read_text(encoding="utf-8")
+        line = next((ln for ln in md.splitlines() if ln.startswith("- Images: ")), None)
+        theirs = ast.literal_eval(line[len("- Images: "):]) if line else None
+    theirs = theirs or {}
+    scored = [k for k in counts if k.startswith("test_") or k.startswith("val_") and "+" not in k]
+    if any(theirs.get(k) != counts[k] for k in scored):
+        raise SystemExit(f"{path}: the lists its models were scored on "
+                         f"({ {k: theirs.get(k) for k in scored} }) are not this run's "
+                         f"({ {k: counts[k] for k in scored} }): its numbers cannot be compared")
+    results = {tuple(k.split("|")): v for k, v in raw.items()}
+    families = list(dict.fromkeys(k[0] for k in results if k[0] not in trained))
+    md = path.with_suffix(".md")
+    command = next((ln.strip() for ln in md.read_text(encoding="utf-8").splitlines()
+                    if "bench_real_combos.py" in ln), str(path)) if md.is_file() else str(path)
+    differ = ", ".join(f"{k} {theirs.get(k)} here {v}" for k, v in counts.items()
+                       if theirs.get(k) != v)
+    note = f" (training lists that differ: {differ})" if differ else ""
+    return ({k: v for k, v in results.items() if k[0] in families},
+            {f: made.get(f, command) + note for f in families})
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("datasets", type=Path, nargs="+")
@@ -128,6 +193,14 @@ def main(argv: list[str] | None = None) -> int:
                     help="synthetic photos added to a 'real + synthetic' mix (0: none)")
     ap.add_argument("--params", type=Path, default=REPO / "params.yaml")
     ap.add_argument("--results", type=Path, default=None, help="Markdown results file")
+    ap.add_argument("--previous", type=Path, action="append", default=[],
+                    help="results .json of an earlier run on the same split: its families "
+                         "join the table and the choice (not retrained)")
+    ap.add_argument("--mixes", choices=("all", "singles"), default="all",
+                    help="singles: train on each set alone only (the crossed cells)")
+    ap.add_argument("--eval-sizes", type=lambda v: [int(x) for x in v.split(",") if x],
+                    default=[], help="also score at these input sizes (comma-separated, "
+                                     "multiples of 32): the test-time input size table")
     ap.add_argument("--reuse-data", action="store_true")
     ap.add_argument("--evaluate-only", action="store_true",
                     help="with --reuse-data: no training, (re)score the checkpoints in --work")
@@ -148,6 +221,8 @@ def main(argv: list[str] | None = None) -> int:
         mixes["+".join(real)] = real
     if args.synthetic:
         mixes["+".join(real) + "+synthetic"] = prefixes
+    if args.mixes == "singles":  # each set alone: its own cells and the crossed ones
+        mixes = {k: v for k, v in mixes.items() if len(v) == 1}
     counts = write_lists(work, real, mixes)
     log(f"lists: {counts}")
     families = [f for f in args.family.split(",") if f]
@@ -157,29 +232,43 @@ def main(argv: list[str] | None = None) -> int:
         for name in mixes:
             train_mix(args, work, params, log, family, name, real, results)
     load["end"] = os.getloadavg()
-    (work / "results.json").write_text(json.dumps(
-        {"|".join(k): v for k, v in results.items()}, indent=1, default=str))
+    earlier: dict[str, str] = {}  # family -> the command that made its numbers
+    for path in args.previous:
+        prev, made = load_previous(path, counts, families + list(earlier))
+        results.update(prev)
+        earlier.update(made)
+    sizes = {results[(f, n, "summary")].get("input_size") for f in families for n in mixes}
     text = markdown(args, sources, real, mixes, counts, results,
-                    (time.perf_counter() - t_start) / 60, families, load)
+                    (time.perf_counter() - t_start) / 60, families, load, earlier,
+                    [box_size_line(work, real, int(px)) for px in sorted(sizes - {None})])
+    command = next(ln.strip() for ln in text.splitlines() if "bench_real_combos.py" in ln)
+    (work / "results.json").write_text(json.dumps(
+        {"_counts": counts, "_made_by": {**earlier, **dict.fromkeys(families, command)},
+         **{"|".join(k): v for k, v in results.items()}}, indent=1, default=str))
     print(text)
     (work / "bench.log").write_text("\n".join(log.lines) + "\n")
     if args.results:
         args.results.parent.mkdir(parents=True, exist_ok=True)
-        args.results.write_text(text, encoding="utf-8")
-        args.results.with_suffix(".json").write_text(
-            (work / "results.json").read_text(encoding="utf-8"), encoding="utf-8")
+        atomic_write_text(args.results.with_suffix(".json"),
+                          (work / "results.json").read_text(encoding="utf-8"))
+        atomic_write_text(args.results, text)
         print(f"wrote {args.results}")
     return 0
 
 
 def markdown(args, sources, real, mixes, counts, results, minutes,  # noqa: ANN001
-             families, load) -> str:
+             families, load, earlier=None, box_lines=()) -> str:
     """The train-on x test-on table with the command and the conditions of the run."""
     command = " ".join([".venv/bin/python", "benchmarks/bench_real_combos.py",
                         *map(str, sources), "--minutes", f"{args.minutes:g}", "--model",
                         args.model, "--family", ",".join(families), "--synthetic",
                         str(args.synthetic), "--work", str(args.work)]
+                       + (["--mixes", args.mixes] if args.mixes != "all" else [])
+                       + (["--eval-sizes", ",".join(map(str, args.eval_sizes))]
+                          if args.eval_sizes else [])
+                       + [a for p in args.previous for a in ("--previous", str(p))]
                        + (["--reuse-data", "--evaluate-only"] if args.evaluate_only else []))
+    earlier = earlier or {}
     avg = ", ".join(f"{k} {v[0]:.1f}/{v[1]:.1f}/{v[2]:.1f}" for k, v in load.items())
 
     def pct(v: float | None) -> str:
@@ -193,12 +282,16 @@ def markdown(args, sources, real, mixes, counts, results, minutes,  # noqa: ANN0
              "- Split: `negobs split` defaults (80/10/10 by verified group); val of the same "
              "mix picks `best.pt` and stops training; the recipe is chosen on the **val** "
              "splits (below); **every AP of the table is on the test split** of the named set.",
-             f"- Images: {counts}", "",
+             f"- Images: {counts}", *box_lines,
+             *[f"- `{f}`: not retrained here; its numbers are those of an earlier run on the "
+               f"same split (same image counts), made by `{c}`" for f, c in earlier.items()],
+             "",
              "| family | trained on | epochs | steps | " + " | ".join(
                  f"AP50 on {t} (test)" for t in real) + " | " + " | ".join(
                  f"AP on {t} (test)" for t in real) + " | " + " | ".join(
                  f"AP50 on {t} (val)" for t in real) + " |",
              "|---|---|---|---|" + "---|" * (3 * len(real))]
+    families = list(earlier) + families
     for family in families:
         for name in mixes:
             s = results[(family, name, "summary")]
@@ -212,11 +305,50 @@ def markdown(args, sources, real, mixes, counts, results, minutes,  # noqa: ANN0
         lines += ["", "Mean **val** AP50 over every (mix, set) cell: " + ", ".join(
             f"`{f}` {pct(m)}" for f, m in means.items()) + f" -> the recipe this run "
             f"recommends: `{best}` (chosen on val; its test numbers above chose nothing)."]
+        cells = crossed_cells(mixes, real)
+        if cells:
+            crossed = {f: sum(results[(f, n, "val", t)].get("ap50") or 0.0 for n, t in cells)
+                       / len(cells) for f in families}
+            lines += ["", "Mean **val** AP50 of the crossed cells (trained on one set, scored "
+                      "on the other): " + ", ".join(f"`{f}` {pct(m)}" for f, m in
+                                                    crossed.items()) + "."]
+    scored_at = sorted({int(k[3].split("@")[1]) for k in results if len(k) == 4 and "@" in k[3]})
+    if scored_at:  # this run's --eval-sizes and those of earlier runs (--previous)
+        lines += ["", *size_table(scored_at, families, mixes, real, results, pct)]
     lines += ["", f"Total wall time: {minutes:.1f} min" + (
         " (this run scored the checkpoints of an earlier run of the same command with "
         "`--reuse-data --evaluate-only`: the load average above is of the scoring)."
         if args.evaluate_only else "."), ""]
     return "\n".join(lines)
+
+
+def size_table(sizes: list[int], families: list[str], mixes: dict, real: list[str],
+               results: dict, pct) -> list[str]:  # noqa: ANN001
+    """Each model scored at its trained size and at each test-time size; per (model, set)
+    the size with the best **val** AP50 is chosen and its test AP50 reported."""
+    lines = ["Test-time input size (`negobs evaluate --input-size`): the same checkpoints "
+             "letterboxed to other sizes; the size is chosen on **val** per (model, scored "
+             "set), its test AP50 reported.", "",
+             "| family | trained on | scored on | " + " | ".join(
+                 f"val AP50 at {s}" for s in ["trained", *sizes]) + " | chosen on val | "
+             "test AP50 at trained size | test AP50 at chosen |",
+             "|---|---|---|" + "---|" * (len(sizes) + 4)]
+    for family in families:
+        for name in mixes:
+            trained = results[(family, name, "summary")].get("input_size")
+            for t in real:
+                keys = [t, *(f"{t}@{s}" for s in sizes)]
+                if not all((family, name, "val", k) in results for k in keys):
+                    continue
+                val = [results[(family, name, "val", k)].get("ap50") or 0.0 for k in keys]
+                best = max(range(len(keys)), key=lambda i: val[i])
+                chosen = trained if best == 0 else sizes[best - 1]
+                lines.append(f"| {family} | {name} | {t} | " + " | ".join(map(pct, val))
+                             + f" | {chosen} px | "
+                             + pct(results[(family, name, "test", t)].get("ap50")) + " | "
+                             + pct(results[(family, name, "test", keys[best])].get("ap50"))
+                             + " |")
+    return lines
 
 
 if __name__ == "__main__":

@@ -67,3 +67,22 @@ def test_evaluate_bad_inputs_exit_codes(trained, tmp_path) -> None:
     assert main(["evaluate", "--checkpoint", str(ckpt), "--data-root", str(root),
                  "--split", str(bad_split), "--out", str(tmp_path / "e")]) == 3
     assert main(["evaluate"]) == 2
+
+
+def test_evaluate_at_another_input_size(trained, tmp_path) -> None:
+    root, ckpt = trained
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump({"evaluate": {"latency_runs": 2}}))
+    out = tmp_path / "eval128"
+    assert main(["evaluate", "--checkpoint", str(ckpt), "--data-root", str(root), "--out",
+                 str(out), "--params", str(params), "--input-size", "128"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["input_size"] == 128 and m["trained_input_size"] == 96
+    assert main(["evaluate", "--checkpoint", str(ckpt), "--data-root", str(root), "--out",
+                 str(tmp_path / "eval96"), "--params", str(params)]) == 0
+    base = json.loads((tmp_path / "eval96" / "metrics.json").read_text())
+    assert base["input_size"] == 96 and m["gflops"] > 1.5 * base["gflops"]  # (128/96)^2
+    preds = json.loads((out / "predictions.json").read_text())
+    assert all(p["bbox"][0] + p["bbox"][2] <= 128.5 for p in preds)  # still original pixels
+    assert main(["evaluate", "--checkpoint", str(ckpt), "--data-root", str(root), "--out",
+                 str(tmp_path / "bad"), "--input-size", "100"]) == 2

@@ -171,3 +171,23 @@ def test_export_cli_refuses_a_corrupt_checkpoint(tmp_path: Path, capsys) -> None
     err = capsys.readouterr().err
     assert str(bad) in err and "checkpoint" in err
     assert not (tmp_path / "x.onnx").exists()
+
+
+def test_export_at_a_test_time_input_size(tmp_path: Path, monkeypatch) -> None:
+    import cv2
+
+    _tiny_checkpoint(tmp_path)  # trained at 64 px
+    (tmp_path / "data" / "images").mkdir(parents=True)
+    for i, img in enumerate(random_images(3)):
+        cv2.imwrite(str(tmp_path / "data" / "images" / f"im{i}.png"), img)
+    (tmp_path / "val.txt").write_text("".join(f"data/images/im{i}.png\n" for i in range(3)))
+    (tmp_path / "params.yaml").write_text("seed: 0\n")
+    monkeypatch.chdir(tmp_path)
+    assert main(["export", "training/tinyyolo/best.pt", "--out", "export/t96.onnx",
+                 "--val", "val.txt", "--input-size", "96"]) == 0
+    det = OnnxDetector("export/t96.onnx")
+    assert det.meta.input_size == 96 and det.meta.extra["trained_input_size"] == 64
+    assert json.loads(Path("export/t96.parity.json").read_text())["passed"]
+    assert main(["export", "training/tinyyolo/best.pt", "--out", "export/bad.onnx",
+                 "--no-parity", "--input-size", "100"]) == 2
+    assert not Path("export/bad.onnx").exists()

@@ -58,3 +58,57 @@ def test_bad_training_data_names_the_file(tmp_path) -> None:
     split.write_text("data/images/fake.jpg\n")
     with pytest.raises(InputError, match="fake.jpg"):
         load_samples(split, root, 64, 1)
+
+
+def test_zoom_in_enlarges_a_box_and_keeps_it_inside(tmp_path) -> None:
+    root = make_toy_dataset(tmp_path, 4, 1, width=160, height=120)
+    samples = load_samples(root / "data/splits/train.txt", root, 96, 1)
+    plain = Augment(96, {"flip": 0, "hsv": 0, "brightness_contrast": 0, "affine": 0,
+                         "blur": 0, "noise": 0}, seed=0)
+    zoom = Augment(96, {**plain.cfg, "zoom": 1.0, "zoom_range": [2.0, 3.0]}, seed=0)
+    i = next(k for k, s in enumerate(samples) if len(s.boxes))
+    _, before, _ = plain(samples, i)
+    gains = []
+    for seed in range(8):
+        zoom.reseed(seed)
+        image, boxes, classes = zoom(samples, i)
+        assert image.shape == (96, 96, 3) and len(boxes) >= 1 and len(boxes) == len(classes)
+        assert np.all(boxes[:, :2] >= 0) and np.all(boxes[:, 2:] <= 96)
+        gains.append((boxes[:, 2] - boxes[:, 0]).max() / (before[:, 2] - before[:, 0]).max())
+    assert min(gains) > 1.4  # every zoomed view enlarges the box (>= 2x unless clipped)
+    with pytest.raises(ValueError, match="zoom_range"):
+        Augment(96, {"zoom": 0.5, "zoom_range": [0.5, 2.0]})
+
+
+def test_multi_scale_resizes_the_batch_and_its_boxes() -> None:
+    import torch
+
+    from negobs.training.train import multi_scale
+
+    images = torch.rand(2, 3, 64, 64)
+    targets = torch.tensor([[0, 0, 8.0, 8.0, 32.0, 40.0], [1, 0, 0.0, 0.0, 64.0, 64.0]])
+    assert multi_scale(images, targets, None, 64)[0] is images
+    torch.manual_seed(0)
+    sizes = set()
+    for _ in range(40):
+        out, t = multi_scale(images, targets, [0.5, 1.5], 64)
+        s = out.shape[-1]
+        sizes.add(s)
+        assert out.shape[:2] == (2, 3) and s % 32 == 0 and s == out.shape[-2]
+        torch.testing.assert_close(t[:, 2:], targets[:, 2:] * s / 64)
+        torch.testing.assert_close(t[:, :2], targets[:, :2])
+    assert sizes == {32, 64, 96}
+
+
+def test_anchors_from_data_or_yolov4_tiny(tmp_path) -> None:
+    from negobs.training.anchors import YOLOV4_TINY_ANCHORS, compute_anchors
+
+    root = make_toy_dataset(tmp_path, 6, 1, width=160, height=120)
+    anns = [s.annotation for s in load_samples(root / "data/splits/train.txt", root, 96, 1)]
+    data, _ = compute_anchors(anns, 96, per_stride=1, method="data")
+    fixed, _ = compute_anchors(anns, 96, per_stride=3, method="yolov4-tiny")
+    expected = np.asarray(YOLOV4_TINY_ANCHORS) * 96 / 416
+    np.testing.assert_allclose(np.asarray(fixed).reshape(-1, 2), expected, atol=0.01)
+    assert np.asarray(data).reshape(-1, 2).tolist() != expected[:2].round(2).tolist()
+    with pytest.raises(ValueError, match="anchors"):
+        compute_anchors(anns, 96, method="kmeans")

@@ -19,6 +19,9 @@ def evaluate_cmd(
     out: Path = typer.Option(None, "--out", "-o", help="Output folder (default eval/<model>)."),
     params: Path = typer.Option(Path("params.yaml"), "--params", help="The params file."),
     device: str = typer.Option(None, "--device", help="cpu or cuda (default cuda if present)."),
+    input_size: int = typer.Option(None, "--input-size",
+                                   help="Letterbox to this size (multiple of 32) instead of "
+                                        "the checkpoint's: a test-time input size."),
 ) -> None:
     """Evaluate a detector: metrics.json, pr_curve.png, predictions.json (COCO results)."""
     from dataclasses import asdict
@@ -34,7 +37,7 @@ def evaluate_cmd(
     section = asdict(section_params(EvaluateParams, "evaluate", params))
     evaluate(checkpoint, data_root=data_root, split=split,
              out_dir=out or (Path("eval") / model if model else None), params=section,
-             device=device, log=typer.echo)
+             device=device, input_size=input_size, log=typer.echo)
 
 
 def compare_cmd(

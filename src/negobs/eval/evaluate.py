@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from negobs.errors import UsageError
 from negobs.io import atomic_write_json
 from negobs.params import between
 
@@ -74,9 +75,13 @@ def evaluate(
     out_dir: str | Path | None = None,
     params: dict[str, Any] | None = None,
     device: str | None = None,
+    input_size: int | None = None,
     log=print,  # noqa: ANN001
 ) -> dict[str, Any]:
-    """Evaluate ``checkpoint`` on ``split``; returns (and writes) the metrics."""
+    """Evaluate ``checkpoint`` on ``split``; returns (and writes) the metrics.
+
+    ``input_size``: letterbox to this size instead of the checkpoint's (a multiple of 32; the
+    detectors are fully convolutional): the test-time input size of a recipe."""
     import torch
 
     from negobs.metrics import evaluate_detections
@@ -96,7 +101,10 @@ def evaluate(
     name = meta["model"]
     out = Path(out_dir) if out_dir else Path("eval") / name
     names = list(meta["class_names"])
-    samples = load_samples(split, root, int(meta["input_size"]), len(names))
+    size = int(input_size or meta["input_size"])
+    if size <= 0 or size % 32:
+        raise UsageError(f"--input-size {size} is not a positive multiple of 32")
+    samples = load_samples(split, root, size, len(names))
     t0 = time.perf_counter()
     preds = predict_samples(model, samples, conf_threshold=float(cfg["conf_threshold"]),
                             nms_iou=float(cfg["nms_iou"]), device=dev)
@@ -115,13 +123,14 @@ def evaluate(
         "checkpoint_epoch": meta.get("epoch"),
         "split": str(split),
         "split_name": split.stem,  # test: held out; val chose the checkpoint
-        "input_size": int(meta["input_size"]),
+        "input_size": size,
+        "trained_input_size": int(meta["input_size"]),
         "dataset_version": meta.get("dataset_version"),
         "params": count_parameters(model),
-        "gflops": round(count_gflops(model, int(meta["input_size"])), 3),
+        "gflops": round(count_gflops(model, size), 3),
         "train_seconds": train_summary.get("train_seconds"),
         "time_budget_minutes": train_summary.get("time_budget_minutes"),
-        "latency_ms_torch_cpu": round(torch_cpu_latency_ms(model, int(meta["input_size"]),
+        "latency_ms_torch_cpu": round(torch_cpu_latency_ms(model, size,
                                                            int(cfg["latency_runs"])), 2),
         "latency_threads": threads,
         "predict_seconds": round(predict_s, 2),

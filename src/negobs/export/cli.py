@@ -19,6 +19,10 @@ def export_cmd(
                              help="NMS inside the graph [default: params export.nms, off]."),
     parity_images: int = typer.Option(None, "--parity-images",
                                       help="Validation images to compare (0 = all)."),
+    input_size: int = typer.Option(None, "--input-size",
+                                   help="Graph input size (multiple of 32) instead of the "
+                                        "trained one [default: params export.input_size, "
+                                        "0 = trained]."),
 ) -> None:
     """Export a checkpoint to ONNX (decoding in the graph) and check torch/onnxruntime parity."""
     from negobs.export.stage import export_checkpoint
@@ -26,7 +30,7 @@ def export_cmd(
     out = out or Path("export") / f"{checkpoint.parent.name or checkpoint.stem}.onnx"
     report = export_checkpoint(
         checkpoint, out, val_split=None if no_parity else val, root=root,
-        params={"nms": nms, "parity_images": parity_images},
+        params={"nms": nms, "parity_images": parity_images, "input_size": input_size},
     )
     typer.echo(f"wrote {out}")
     if no_parity:

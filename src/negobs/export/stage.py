@@ -6,7 +6,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from negobs.errors import InputError, ModelError
+from negobs.errors import InputError, ModelError, UsageError
 from negobs.io import atomic_write_json, sha256_file
 from negobs.params import between, section_params
 
@@ -21,6 +21,7 @@ class ExportParams:
     max_detections: int = between(300, lo=1)
     parity_images: int = between(0, lo=0)  # validation images in the parity check (0 = all)
     parity_batch: int = between(4, lo=1)  # parity batch (exercises the dynamic batch axis)
+    input_size: int = between(0, lo=0)  # graph input size; 0 = the trained one
 
 
 #: ``params.yaml`` ``export:`` keys and their defaults
@@ -59,7 +60,10 @@ def export_checkpoint(
     parity_out: str | Path | None = None,
     params: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Export ``checkpoint`` to ``out`` and write the parity report; return the report."""
+    """Export ``checkpoint`` to ``out`` and write the parity report; return the report.
+
+    ``input_size`` (params): the graph's input size instead of the trained one (a multiple of
+    32: a test-time input size, chosen on val as ``negobs evaluate --input-size`` scores it)."""
     from negobs.export.parity import parity_report
     from negobs.export.to_onnx import export_onnx
     from negobs.runtime.media import read_image_rgb
@@ -68,6 +72,13 @@ def export_checkpoint(
     p = export_params(params)
     detector, meta = _load(checkpoint)
     extra = {"checkpoint_sha256": sha256_file(checkpoint)}
+    input_size = int(p["input_size"])
+    if input_size and input_size != int(meta["input_size"]):
+        if input_size % 32:
+            raise UsageError(f"input size {input_size} (--input-size or params.yaml "
+                             "export.input_size) is not a multiple of 32")
+        extra["trained_input_size"] = int(meta["input_size"])
+        meta = {**meta, "input_size": input_size}
     path, raw_proto = export_onnx(
         detector, meta, out, nms=bool(p["nms"]), conf_threshold=float(p["conf_threshold"]),
         iou_threshold=float(p["iou_threshold"]), max_detections=int(p["max_detections"]),

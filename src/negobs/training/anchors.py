@@ -68,15 +68,19 @@ def compute_anchors(
     num_strides: int = 2,
     per_stride: int = 3,
     seed: int = 0,
+    method: str = "data",
 ) -> tuple[list[list[list[float]]], float]:
     """Anchors ``[stride][anchor] = [w, h]`` (input pixels) and their mean best IoU with the boxes.
 
-    With fewer boxes than anchors, yolov4-tiny's anchors scaled to ``input_size`` are used
-    (the IoU reported is then theirs).
+    ``method="data"``: k-means of the training boxes; with fewer boxes than anchors, or
+    ``method="yolov4-tiny"`` (scale-neutral: for data whose box sizes differ from the training
+    set's), yolov4-tiny's anchors scaled to ``input_size`` (the IoU reported is then theirs).
     """
+    if method not in ("data", "yolov4-tiny"):
+        raise ValueError(f"anchors must be 'data' or 'yolov4-tiny', got {method!r}")
     wh = box_sizes(annotations, input_size)
     k = num_strides * per_stride
-    if len(wh) >= k:
+    if method == "data" and len(wh) >= k:
         centroids = kmeans_iou(wh, k, seed=seed)
     else:
         centroids = np.asarray(YOLOV4_TINY_ANCHORS[:k], dtype=np.float64) * input_size / 416

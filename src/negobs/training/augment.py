@@ -1,8 +1,10 @@
 """Bounding-box-aware augmentations (albumentations) on letterboxed canvases.
 
-Order: optional mosaic (4 canvases), horizontal flip, scale/translate (``Affine``, grey 114
-fill), HSV, brightness/contrast, blur, Gaussian noise. Boxes follow every geometric change;
-boxes less than ``min_visibility`` visible after cropping are dropped.
+Order: optional mosaic (4 canvases), optional zoom (a square crop holding at least one box,
+``zoom_range`` times smaller than the input, resized back: small potholes become large ones),
+horizontal flip, scale/translate (``Affine``, grey 114 fill), HSV, brightness/contrast, blur,
+Gaussian noise. Boxes follow every geometric change; boxes less than ``min_visibility``
+visible after cropping are dropped.
 """
 
 from __future__ import annotations
@@ -27,6 +29,8 @@ DEFAULTS: dict[str, Any] = {
     "blur": 0.05,
     "noise": 0.05,
     "mosaic": 0.0,
+    "zoom": 0.0,
+    "zoom_range": [1.5, 4.0],
     "min_visibility": 0.3,
 }
 
@@ -54,6 +58,7 @@ class Augment:
         t = float(cfg["translate"])
         self.pipeline = A.Compose(
             [
+                *zoom_in(size, cfg["zoom_range"], float(cfg["zoom"])),
                 A.HorizontalFlip(p=cfg["flip"]),
                 A.Affine(scale=(lo, hi), translate_percent=(-t, t), border_mode=cv2.BORDER_CONSTANT,
                          fill=PAD_VALUE, p=cfg["affine"]),
@@ -87,3 +92,18 @@ class Augment:
         boxes = np.asarray(out["bboxes"], dtype=np.float32).reshape(-1, 4)
         keep = ((boxes[:, 2] - boxes[:, 0]) > 1) & ((boxes[:, 3] - boxes[:, 1]) > 1)
         return out["image"], boxes[keep], np.asarray(out["classes"], dtype=np.int64)[keep]
+
+
+def zoom_in(size: int, zoom_range: Sequence[float], p: float) -> list:
+    """With probability ``p``: a square crop ``size / z`` px (``z`` one of four steps over
+    ``zoom_range``) that holds at least one box, resized back to ``size`` (no transform at 0)."""
+    import albumentations as A
+
+    if p <= 0:
+        return []
+    lo, hi = (float(v) for v in zoom_range)
+    if not 1.0 <= lo <= hi:
+        raise ValueError(f"zoom_range must be 1 <= lo <= hi, got {list(zoom_range)}")
+    sides = sorted({max(32, round(size / z)) for z in np.geomspace(lo, hi, 4)})
+    crops = [A.AtLeastOneBBoxRandomCrop(height=c, width=c) for c in sides]
+    return [A.Sequential([A.OneOf(crops, p=1.0), A.Resize(size, size)], p=p)]

@@ -32,6 +32,8 @@ class AugmentParams:
     blur: float | None = between(None, lo=0.0, hi=1.0)
     noise: float | None = between(None, lo=0.0, hi=1.0)
     mosaic: float | None = between(None, lo=0.0, hi=1.0)
+    zoom: float | None = between(None, lo=0.0, hi=1.0)
+    zoom_range: tuple[float, float] | None = None
     min_visibility: float | None = between(None, lo=0.0, hi=1.0)
 
 
@@ -66,6 +68,8 @@ class TrainSettings:
     val_interval: int | None = between(None, lo=1)
     grad_clip: float | None = between(None, lo=0.0)
     anchors_per_stride: int | None = between(None, lo=1)
+    anchors: Literal["data", "yolov4-tiny"] | None = None
+    multi_scale: tuple[float, float] | None = None
     conf_threshold_val: float | None = between(None, lo=0.0, hi=1.0)
     nms_iou: float | None = between(None, lo=0.0, hi=1.0)
     loss: LossParams | None = None

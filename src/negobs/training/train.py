@@ -54,6 +54,8 @@ DEFAULTS: dict[str, Any] = {
     "val_interval": 1,  # validate (and consider best.pt) every N epochs, and at the end
     "grad_clip": 10.0,
     "anchors_per_stride": 3,
+    "anchors": "data",  # data: k-means on the training boxes | yolov4-tiny: its anchors, scaled
+    "multi_scale": None,  # [lo, hi]: each batch resized by a factor in it (multiple of 32)
     "conf_threshold_val": 0.001,
     "nms_iou": 0.45,
     "loss": {},
@@ -392,8 +394,10 @@ def setup_run(model_name: str, train_params: dict[str, Any], *, family: str,
         avg_iou = state["meta"].get("anchor_iou", 0.0)
     else:
         anchors, avg_iou = compute_anchors([s.annotation for s in train_samples], size,
-                                           per_stride=int(cfg["anchors_per_stride"]), seed=seed)
-    say(f"anchors (k-means, IoU distance; mean best IoU {avg_iou:.3f}): {anchors}")
+                                           per_stride=int(cfg["anchors_per_stride"]), seed=seed,
+                                           method=cfg["anchors"])
+    how = "k-means, IoU distance" if cfg["anchors"] == "data" else cfg["anchors"]
+    say(f"anchors ({how}; mean best IoU {avg_iou:.3f}): {anchors}")
     run = _build_run(model_name, family, cfg, out, dev, info, say, threads, size, seed, names,
                      anchors, avg_iou, train_samples, val_samples, train_split, root)
     run.budget_s = float(budget) * 60 if budget else None
@@ -504,6 +508,24 @@ def train_epoch(run: TrainRun, epoch: int) -> tuple[dict[str, Any], bool]:
     return record, stop
 
 
+def multi_scale(images: torch.Tensor, targets: torch.Tensor, factors: Any, size: int
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+    """The batch resized (bilinear) to ``size`` x a factor drawn in ``factors``, rounded to a
+    multiple of 32 (YOLOv3's ``random=1``, Ultralytics' ``multi_scale``); boxes follow."""
+    if not factors:
+        return images, targets
+    lo, hi = (float(f) for f in factors)
+    factor = lo + (hi - lo) * float(torch.rand(()))
+    new = max(32, int(round(size * factor / 32)) * 32)
+    if new == images.shape[-1]:
+        return images, targets
+    scaled = targets.clone()
+    scaled[:, 2:6] *= new / images.shape[-1]
+    images = torch.nn.functional.interpolate(images, size=(new, new), mode="bilinear",
+                                             align_corners=False)
+    return images, scaled
+
+
 def _train_step(run: TrainRun, images: torch.Tensor, targets: Any,
                 sums: dict[str, float]) -> None:
     """One optimizer update at the scheduled learning rate, EMA included."""
@@ -514,6 +536,7 @@ def _train_step(run: TrainRun, images: torch.Tensor, targets: Any,
     run.lr = learning_rate(cfg, run.step, run.warmup_steps, progress)
     for group in run.optimizer.param_groups:
         group["lr"] = run.lr
+    images, targets = multi_scale(images, targets, cfg["multi_scale"], run.size)
     loss, parts = run.criterion(run.net(images.to(run.dev, non_blocking=True)), targets)
     if not torch.isfinite(loss):
         raise ModelError(f"training diverged: loss is {float(loss)} at step {run.step} "
