@@ -112,3 +112,17 @@ def test_anchors_from_data_or_yolov4_tiny(tmp_path) -> None:
     assert np.asarray(data).reshape(-1, 2).tolist() != expected[:2].round(2).tolist()
     with pytest.raises(ValueError, match="anchors"):
         compute_anchors(anns, 96, method="kmeans")
+
+
+def test_bad_scale_ranges_name_the_params_field() -> None:
+    from negobs.training.train import model_config
+
+    fam = {"input_size": 64, "models": {"tinyyolo": {}}}
+    assert model_config({"families": {"f": {**fam, "multi_scale": [0.5, 1.5]}}},
+                        "tinyyolo", "f")["multi_scale"] == [0.5, 1.5]
+    for bad in ({"multi_scale": [1.5, 0.5]}, {"multi_scale": [0, 1]},
+                {"augment": {"zoom_range": [0.5, 2.0]}}, {"augment": {"zoom_range": [2.0]}}):
+        with pytest.raises(InputError) as err:
+            model_config({"families": {"f": {**fam, **bad}}}, "tinyyolo", "f")
+        key = "multi_scale" if "multi_scale" in bad else "augment.zoom_range"
+        assert err.value.field == f"train.families.f.{key}"

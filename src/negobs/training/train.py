@@ -86,6 +86,17 @@ def model_config(train_params: dict[str, Any], model: str, family: str) -> dict[
     if size <= 0 or size % 32:
         raise InputError(f"input_size {size} is not a positive multiple of 32",
                          path="params.yaml", field=f"train.families.{family}.input_size")
+    ranges = {"multi_scale": (cfg["multi_scale"], 0.0),  # [lo, hi], lo > 0
+              "augment.zoom_range": (cfg["augment"].get("zoom_range"), 1.0)}  # lo >= 1
+    for key, (ranged, floor) in ranges.items():
+        if ranged is None:
+            continue
+        ok = len(ranged) == 2 and ranged[0] <= ranged[1] and (
+            ranged[0] >= floor if floor else ranged[0] > 0)
+        if not ok:
+            raise InputError(f"{key} must be [lo, hi] with lo <= hi and lo "
+                             f"{'>= 1' if floor else '> 0'}, got {list(ranged)}",
+                             path="params.yaml", field=f"train.families.{family}.{key}")
     if cfg["optimizer"] not in ("adamw", "sgd"):
         raise InputError(f"optimizer must be adamw or sgd, got {cfg['optimizer']!r}",
                          path="params.yaml", field=f"train.families.{family}.optimizer")
