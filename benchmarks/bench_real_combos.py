@@ -125,9 +125,9 @@ def box_size_line(work: Path, real: list[str], size: int) -> str:
     """Each set's test boxes as the letterbox to ``size`` scales them: sqrt(w h) percentiles
     (the scale gap between the sets that the crossed cells must bridge)."""
     import numpy as np
-    from PIL import Image
 
     from negobs.dataset import class_names, read_annotation, read_split
+    from negobs.imageio import displayed_size
     from negobs.training.anchors import box_sizes
 
     n = len(class_names(work))
@@ -135,8 +135,7 @@ def box_size_line(work: Path, real: list[str], size: int) -> str:
     for t in real:
         anns = []
         for path in read_split(work / "lists" / f"test_{t}.txt", work):
-            with Image.open(path) as im:
-                anns.append(read_annotation(path, work, im.width, im.height, n))
+            anns.append(read_annotation(path, work, *displayed_size(path), n))
         wh = box_sizes(anns, size)
         q = np.percentile(np.sqrt(wh.prod(axis=1)), [10, 50, 90]) if len(wh) else [0, 0, 0]
         parts.append(f"{t} {q[0]:.0f} / {q[1]:.0f} / {q[2]:.0f} px ({len(wh)} boxes)")
@@ -241,7 +240,7 @@ def main(argv: list[str] | None = None) -> int:
     text = markdown(args, sources, real, mixes, counts, results,
                     (time.perf_counter() - t_start) / 60, families, load, earlier,
                     [box_size_line(work, real, int(px)) for px in sorted(sizes - {None})])
-    command = next(ln.strip() for ln in text.splitlines() if "bench_real_combos.py" in ln)
+    command = command_line(args, sources, families)
     (work / "results.json").write_text(json.dumps(
         {"_counts": counts, "_made_by": {**earlier, **dict.fromkeys(families, command)},
          **{"|".join(k): v for k, v in results.items()}}, indent=1, default=str))
@@ -256,18 +255,23 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def command_line(args, sources: list[Path], families: list[str]) -> str:  # noqa: ANN001
+    """The command that reruns this run (in the results file and beside each family)."""
+    return " ".join([".venv/bin/python", "benchmarks/bench_real_combos.py",
+                   *map(str, sources), "--minutes", f"{args.minutes:g}", "--model",
+                   args.model, "--family", ",".join(families), "--synthetic",
+                   str(args.synthetic), "--work", str(args.work)]
+                  + (["--mixes", args.mixes] if args.mixes != "all" else [])
+                  + (["--eval-sizes", ",".join(map(str, args.eval_sizes))]
+                     if args.eval_sizes else [])
+                  + [a for p in args.previous for a in ("--previous", str(p))]
+                  + (["--reuse-data", "--evaluate-only"] if args.evaluate_only else []))
+
+
 def markdown(args, sources, real, mixes, counts, results, minutes,  # noqa: ANN001
              families, load, earlier=None, box_lines=()) -> str:
     """The train-on x test-on table with the command and the conditions of the run."""
-    command = " ".join([".venv/bin/python", "benchmarks/bench_real_combos.py",
-                        *map(str, sources), "--minutes", f"{args.minutes:g}", "--model",
-                        args.model, "--family", ",".join(families), "--synthetic",
-                        str(args.synthetic), "--work", str(args.work)]
-                       + (["--mixes", args.mixes] if args.mixes != "all" else [])
-                       + (["--eval-sizes", ",".join(map(str, args.eval_sizes))]
-                          if args.eval_sizes else [])
-                       + [a for p in args.previous for a in ("--previous", str(p))]
-                       + (["--reuse-data", "--evaluate-only"] if args.evaluate_only else []))
+    command = command_line(args, sources, families)
     earlier = earlier or {}
     avg = ", ".join(f"{k} {v[0]:.1f}/{v[1]:.1f}/{v[2]:.1f}" for k, v in load.items())
 
