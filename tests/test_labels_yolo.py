@@ -188,3 +188,10 @@ def test_box_on_the_border_within_tolerance_is_an_error_not_an_empty_box(tmp_pat
 def test_unicode_whitespace_between_fields(tmp_path):
     ann, problems = read(tmp_path, "0\u30000.5 0.5 0.2 0.2\n")
     assert problems == [] and ann.boxes[0].xyxy() == pytest.approx((160, 80, 240, 120))
+
+
+def test_a_width_that_rounds_to_no_area_is_refused_by_the_fast_path_too() -> None:
+    parts = ["0", "1.0", "1.0", repr(9.055049293400225e-27), repr(9.055049293400225e-27)]
+    boxes, problems = parse_yolo(" ".join(parts), W, H, num_classes=2)
+    expected = _diagnose(parts, "<yolo>", 1, 2, 1e-4)
+    assert expected is not None and boxes == [] and codes(problems) == [expected.code]

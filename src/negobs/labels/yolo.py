@@ -125,7 +125,8 @@ def parse_yolo(
                 # NaN fails every comparison, inf fails "<= hi": both go to _diagnose.
                 ok = (0 <= cls < nc and 0.0 < w <= hi and 0.0 < h <= hi
                       and 0.0 <= cx <= hi and 0.0 <= cy <= hi
-                      and x0 >= lo and x1 <= hi and y0 >= lo and y1 <= hi)
+                      and x0 >= lo and x1 <= hi and y0 >= lo and y1 <= hi
+                      and x1 > x0 and y1 > y0)  # a tiny w or h can round to no area
                 if ok and (x0 < 0.0 or y0 < 0.0 or x1 > 1.0 or y1 > 1.0):
                     # within the tolerance outside the image: clip; nothing left is an error
                     x0, y0 = min(max(x0, 0.0), 1.0), min(max(y0, 0.0), 1.0)
