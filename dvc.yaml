@@ -385,6 +385,7 @@ stages:
       - seed
       - localize
       - hazards
+      - mount
     outs:
       - data/rgbd
       - eval/localize/cases_given_boxes.json:
@@ -431,6 +432,7 @@ stages:
       - seed
       - geometry
       - hazards
+      - mount
     outs:
       - data/geometry
       - eval/geometry/scenes.csv:
@@ -480,6 +482,7 @@ stages:
       - hazards
       - geometry
       - localize
+      - mount
     outs:
       - data/ride
       - eval/ride/run

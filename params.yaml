@@ -287,6 +287,14 @@ bench:
   # test split is more than this below the float model's (absolute AP50, same images, one run)
   int8_max_ap50_drop: 0.02
 
+mount:
+  # The camera on the chair (docs/hazards.md "The mount"): one for the hazard map, incline,
+  # edge, the depth channel of `negobs localize` and the ride. `--camera-height`, `--tilt`
+  # and `--lateral-offset` override it on the command line. Synthetic scenes carry their own.
+  camera_height_m: 0.53     # optical centre above level ground
+  tilt_deg: 30.0            # nominal pitch, nose down (the IMU gives the frame's attitude)
+  lateral_offset_m: 0.0     # camera X from the chair's centreline, + right (ch. 4: left foot holder)
+
 localize:
   # depth of a point of interest = median of the valid pixels in a window just inside the
   # box corner (centred on E); fewer than min_valid_px valid pixels = unknown depth
@@ -336,8 +344,6 @@ geometry:
     cell_rms_max_m: 0.08
     seed: 0
   incline:
-    camera_height_m: 0.53
-    mount_tilt_deg: 30.0
     max_gradient: "1:12"      # BS 8300-1 / ADA maximum: atan(1/12) = 4.76 deg
     max_angle_deg: null       # set a number to give the limit in degrees instead
     min_width_m: 1.0          # 0.6 m wheelchair + 0.4 m (thesis)
@@ -359,7 +365,6 @@ geometry:
     min_band_points: 30
     min_contiguity: 0.6
   edge:
-    camera_height_m: 0.5324
     margin_m: 1.0
     corridor_half_width_m: 0.5
     strip_m: 0.05
@@ -374,6 +379,21 @@ geometry:
     edge_step_m: 0.1          # curbs and stair tops every 0.1 m from 0.5 to 2.5 m
     hazard_step_m: 0.2        # hazard scenes (pothole, trench, no_return, beside, flat, shallow)
                               # every 0.2 m from 0.6 to 2.6 m
+    # Held-out hazard scenes (docs/geometry.md "Held-out scenes"): small pits, small gaps,
+    # depth scale errors, IMU pitch errors, flat, low mounts; D4xx sensor model on every one.
+    eval_seed: 20190419       # their own seed: never `seed`, nothing is tuned on it
+    held_out_per_kind: 40     # scenes per family (6 families); 0 = none
+    sensor:                   # the D4xx model (synth.depth_noise.SensorModel; the map never uses it)
+      correlated_rel: 0.01    # smooth depth error, std as a share of z (real floor: 1-2 %)
+      corr_length_px: 20.0    # ... its autocorrelation is 1/e at this lag (px at 848 wide)
+      flying_rate: 0.6        # share of pixels at a depth jump reading between its two sides
+      left_band_px: 48.0      # invalid band at the left edge (px at 848; real: 28-47)
+      right_band_px: 32.0     # ... at the right edge (colour-aligned frames; real: 26-93)
+      hole_fraction: 0.05     # share of pixels lost in blobs (specular / textureless floor)
+      hole_size_px: 14.0      # blob scale (px at 848)
+      far_rate: 0.005         # share of pixels truly beyond far_min_m reading garbage ...
+      far_min_m: 2.0
+      far_max_m: 65.535       # ... up to this (the 16-bit maximum in mm)
   presets:
     thesis:
       incline:                # chapter 5
@@ -384,18 +404,20 @@ geometry:
         angle_margin_deg: 0.0
         width_margin_m: 0.0
         check_pre_inclination: false
+        mount: {camera_height_m: 0.53, tilt_deg: 30.0}   # chapter 5's mount
       edge:                   # chapter 6
         cloud: {depth_min_m: 0.0, depth_max_m: 2.0, crop_x_m: [-5.0, 5.0],
                 crop_z_m: [-2.0, 2.0], sor_neighbors: 50, sor_std_ratio: 8.0}
         planes: {ransac_threshold_m: 0.05}
+        mount: {camera_height_m: 0.5324}  # chapter 6's mount height
 
 hazards:
   # Negative obstacles from one depth frame (`negobs.geometry.hazards`, docs/hazards.md): the hazard
   # map of the ground ahead and the path decision. `negobs edge`, `negobs geometry evaluate`
-  # and the depth channel of `negobs localize evaluate` use it.
-  camera_height_m: 0.53       # expected camera height above its ground (RGB-D scenes: the mount's)
+  # and the depth channel of `negobs localize evaluate` use it; the camera height is `mount:`'s.
   ground_height_tol_m: 0.12   # the fitted ground must lie this close to that height ...
-  max_ground_tilt_deg: 10.0   # ... and tilt at most this much after IMU levelling
+  max_ground_tilt_deg: 5.0    # ... and tilt at most this much after IMU levelling (more: the IMU
+                              # disagrees with the ground, or a slope steeper than 1:12 under the chair)
   ground_band_m: 0.04         # points this close to the ground fit its plane
   depth_min_m: 0.2            # readings outside [min, max] are no depth
   depth_max_m: 6.0
@@ -406,16 +428,30 @@ hazards:
   lateral_m: 1.5              # ... and this far to each side
   depression_m: 0.03          # below the ground by more than this: depression / drop (thesis: 3-10 cm)
   rim_fraction: 0.5           # cells half as low that touch a depression join it (its rim)
-  raised_m: 0.05              # above the ground by more than this: raised
-  noise_sigmas: 3.0           # ... and by this many standard errors of the cell's mean height
-  height_sigma_floor_m: 0.004 # ground-fit / IMU uncertainty added to every cell's error
-  stereo_baseline_m: 0.05     # D435i noise model: rms(z) = z^2 * subpixel / (fx * baseline)
-  stereo_subpixel: 0.08
+  noise_sigmas: 3.0           # ... and by this many of the frame's own noise of a cell's mean
+  height_sigma_floor_m: 0.004 # the least noise a cell's mean height is given
+  noise_bin_m: 0.5            # that noise is measured from the frame per this much of range
+  raised_m: 0.05              # readings this far above the ground ...
+  raised_min_area_m2: 0.001   # ... showing this much surface in a cell: raised (not flying pixels)
+  raised_clearance_m: 0.05    # raised hazards bound the GO within chair_width / 2 + this
+  band_max_frac: 0.2          # no depth from an image edge this far in: out of view (D4xx bands:
+                              # fx * baseline / z wide, ~15 % of a D415 frame at 0.3 m)
+  mount_height_tol_m: 0.02    # how well mount.camera_height_m is known: every distance is
+                              # shrunk by (height - this) / the ground's measured height (<= 1)
+  pit_range_m: 2.0            # sub-cell evidence this far ahead: pits and holes a caster drops in
+  pit_jump_m: 0.04            # a pit: readings this far beyond the ground of the rows just nearer,
+  pit_sigmas: 5.0             # ... and this many of the frame's own jump noise,
+  pit_low_m: 0.01             # ... at least this below the ground,
+  pit_min_pixels: 3           # ... at least this many (strided) pixels (holes too),
+  pit_min_width_m: 0.06       # ... at least this wide
+  hole_min_width_m: 0.08      # missing depth on the ground that holds a square this wide ...
+  hole_cell_m: 0.01           # ... on a grid of the ground this fine: unknown ground
   min_expected: 4             # fewer pixel rays reach a cell: out of view
-  min_valid_fraction: 0.5     # fewer valid readings than this share of them: unknown
+  min_valid_fraction: 0.5     # fewer valid readings than this share of them (the rest lost: no
+                              # depth or off the ground): unknown
   min_hazard_cells: 2         # smaller groups of hazard cells are noise
-  chair_width_m: 0.70         # corridor = |X| <= chair_width / 2 + corridor_margin
-  corridor_margin_m: 0.15
+  chair_width_m: 0.70         # corridor = |X| <= chair_width / 2 + corridor_margin (holes, drops,
+  corridor_margin_m: 0.15     # unknown ground), centred on the chair (mount.lateral_offset_m)
   margin_m: 1.0               # GO at most (nearest in-corridor hazard or view end) - this
 
 release:
@@ -449,6 +485,16 @@ ride:
     voxel_m: 0.08           # geometry.cloud.voxel_m
     ransac_iterations: 150  # geometry.planes.ransac_iterations
     hazard_pixel_stride: 3  # hazards.pixel_stride of the hazard map
+  # The blind zone (docs/ride.md): the ground from the chair to the first image row that sees
+  # it. A GO needs it seen clear by earlier frames, moved by the source's odometry; else the
+  # frame is cannot_assess. A source without odometry (a .bag, a camera, a plain frame
+  # folder) cannot verify it: NO frame is GO unless blind_zone is assume_clear, which means
+  # YOU vouch for the ground next to the chair.
+  blind_zone: require_seen  # require_seen | assume_clear
+  blind_memory_s: 5.0       # views of the corridor kept this long ...
+  blind_memory_frames: 150  # ... and at most this many (a standing chair keeps one)
+  blind_max_turn_deg: 5.0   # views taken at a heading this far off are forgotten (a turn)
+  blind_odometry_error: 0.05  # odometry error: a view moved d metres loses 0.05 d at each end
   synth:                    # negobs synth ride
     speed_mps: 1.0
     fps: 10.0                # frames per second of the recording (10 cm per frame)

@@ -1,8 +1,11 @@
 """Frames per second of the hazard map (+ path decision) on 848x480 depth frames, one core.
 
-Goal: >= 15 FPS. Baseline in the same process: today's ``negobs edge`` assessor without
-the hazard map (``negobs.geometry.edge._assess_edge``: voxel grid, outlier filter, normals,
-RANSAC planes, strips), the end-of-ground check a user had before, on the same frames.
+Goal: >= 15 FPS. Baselines in the same process, on the same frames: the hazard map before
+issue 19 (``baseline_hazard_map.py``, frozen: no sub-cell evidence, no edge bands, a
+sensor model instead of the frame's own noise), and ``negobs edge`` without the hazard map
+(``negobs.geometry.edge._assess_edge``: voxel grid, outlier filter, normals, RANSAC planes,
+strips), the end-of-ground check a user had before. The frames come through the D4xx
+sensor model (``negobs.synth.depth_noise.apply_d4xx_noise``).
 The machine may be shared: the CPU-time figure is what one idle core would give.
 Run: ``.venv/bin/python benchmarks/bench_hazards.py [--frames N] [--repeats R]``.
 """
@@ -25,6 +28,7 @@ GOAL_FPS = 15.0
 
 def _frames(n: int):
     from negobs.camera.intrinsics import d435i_depth_intrinsics
+    from negobs.synth.depth_noise import apply_d4xx_noise
     from negobs.synth.depth_scenes import HAZARD_SCENE_KINDS, edge_scene, hazard_scene, render
 
     intr = d435i_depth_intrinsics(848, 480)
@@ -37,7 +41,7 @@ def _frames(n: int):
         else:
             kind = HAZARD_SCENE_KINDS[i % len(HAZARD_SCENE_KINDS)]
             s = hazard_scene(f"h{i}", 0.9 + 0.2 * i, kind, mount=mount, rng=rng)
-        frames.append((render(s, intr, rng), s.imu))
+        frames.append((apply_d4xx_noise(render(s, intr, None), rng, focal_px=intr.fx), s.imu))
     return intr, frames
 
 
@@ -51,6 +55,7 @@ def main() -> int:
 
     from negobs.geometry.config import edge_params
     from negobs.geometry.edge import _assess_edge
+    from negobs.geometry.frame import FrameGeometry
     from negobs.geometry.hazards import build_hazard_map, decide_path, hazard_params
 
     edg = edge_params()
@@ -60,13 +65,23 @@ def main() -> int:
     def hazards(d, i, m):
         return decide_path(build_hazard_map(d, i, m, hp), hp)
 
+    from baseline_hazard_map import build_hazard_map as build_before
+
+    from negobs.geometry.hazards.path import decide_path as decide
+
     ours = _fps(hazards, frames, intr, args.repeats)
-    base = _fps(lambda d, i, m: _assess_edge(d, i, m, edg), frames, intr, args.repeats)
+    before = _fps(lambda d, i, m: decide(build_before(d, i, m, hp), hp), frames, intr,
+                  args.repeats)
+    base = _fps(lambda d, i, m: _assess_edge(d, i, m, edg, FrameGeometry(d, i, m)), frames,
+                intr, args.repeats)
     print(f"848x480 depth, {len(frames)} frames x {args.repeats}, one thread "
           f"(the machine may be shared: CPU-time FPS is what one idle core gives)")
     print(f"{'':32} {'wall FPS':>9} {'CPU FPS':>9}")
     print(f"{'hazard map + path decision':32} {ours[0]:9.1f} {ours[1]:9.1f}")
+    print(f"{'baseline: the map before #19':32} {before[0]:9.1f} {before[1]:9.1f}")
     print(f"{'baseline: negobs edge (planes)':32} {base[0]:9.1f} {base[1]:9.1f}")
+    print(f"ratio hazard map / map before #19: {ours[1] / before[1]:.2f}x (CPU time), "
+          f"{ours[0] / before[0]:.2f}x (wall)")
     print(f"ratio hazard map / edge assessor: {ours[1] / base[1]:.2f}x (CPU time), "
           f"{ours[0] / base[0]:.2f}x (wall)")
     ok = ours[1] >= GOAL_FPS

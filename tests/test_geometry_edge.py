@@ -15,9 +15,9 @@ from negobs.geometry.incline import CANNOT_ASSESS, NOT_TRAVERSABLE, TRAVERSABLE
 from negobs.synth.depth_scenes import edge_polygons, raycast_depth
 
 INTR = d435i_depth_intrinsics(212, 120)
-PARAMS = EdgeParams(cloud=CloudParams(pixel_stride=1), planes=PlaneParams(max_planes=6),
-                    min_ground_points=50)
 H = 0.5324
+PARAMS = EdgeParams(cloud=CloudParams(pixel_stride=1), planes=PlaneParams(max_planes=6),
+                    min_ground_points=50, camera_height_m=H)
 
 
 def edge_depth(distance: float, kind: str = "curb", pitch: float = 31.06,
@@ -35,7 +35,10 @@ def test_edge_distance_and_go(distance, kind, pitch) -> None:
     assert r.edge_found and r.edge_kind in ("drop", "no_data")
     # short by at most the ground spacing of the last pixel row (6 cm at 2 m, 212 px), never long
     assert distance - 0.08 <= r.edge_distance_m <= distance + 0.02
-    assert r.traversable_distance_m == pytest.approx(r.edge_distance_m - 1.0, abs=1e-3)
+    # the hazard map of the same frame bounds it too; its distances shrink by the mount's
+    # height tolerance (0.02 m of 0.5324 m: docs/hazards.md), so it may be a little shorter
+    assert r.edge_distance_m * 0.95 - 1.0 - 0.02 <= r.traversable_distance_m
+    assert r.traversable_distance_m <= r.edge_distance_m - 1.0 + 1e-3
     assert r.traversable_distance_m <= distance - 1.0 + 0.02  # never past the margin
     assert r.action.startswith("GO ")
     assert r.edge_range_m == pytest.approx(math.hypot(r.edge_distance_m, H), abs=1e-3)

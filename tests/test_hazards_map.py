@@ -57,8 +57,10 @@ def test_pothole_in_path_is_a_depression_that_bounds_the_go(near) -> None:
     assert len(holes) == 1, hmap.to_dict()
     h = holes[0]
     assert h.in_corridor
-    assert near - 0.06 <= h.along_path_m <= near + 0.02
-    assert h.distance_m == pytest.approx(np.hypot(near, H), abs=0.08)
+    k = hmap.distance_scale  # every distance shrunk by the mount's tolerance (docs/hazards.md)
+    assert 0.95 <= k < 1.0
+    assert near * k - 0.06 <= h.along_path_m <= near * k + 0.02
+    assert h.distance_m == pytest.approx(np.hypot(near, H) * k, abs=0.08)
     assert 0.04 <= h.depth_m <= 0.08
     assert h.x_range_m[0] <= -0.1 and h.x_range_m[1] >= 0.15
     d = decide_path(hmap)
@@ -94,7 +96,7 @@ def test_curb_is_a_drop() -> None:
                             PARAMS)
     first = decide_path(hmap).hazard
     assert first is not None and first.kind == "drop"
-    assert first.along_path_m == pytest.approx(1.6, abs=0.06)
+    assert first.along_path_m == pytest.approx(1.6 * hmap.distance_scale, abs=0.06)
 
 
 def test_raised_block_is_raised() -> None:
@@ -119,7 +121,7 @@ def test_missing_depth_region_in_path_is_unknown_and_bounds_the_go() -> None:
     hmap = build_hazard_map(depth, INTR, IMU, PARAMS)
     d = decide_path(hmap)
     assert d.go and d.bound == "hazard" and d.hazard.kind == "unknown"
-    assert d.hazard.along_path_m == pytest.approx(1.4, abs=0.06)
+    assert d.hazard.along_path_m == pytest.approx(1.4 * hmap.distance_scale, abs=0.06)
     assert d.distance_m <= 1.4 - 1.0 + 0.02
     assert "unknown region" in d.reason
 
@@ -134,8 +136,8 @@ def test_hazards_beside_the_corridor_do_not_stop_the_chair() -> None:
     d = decide_path(hmap)
     # bounded only by the far end of the data (from 2.7 m the simulator's holes at depth
     # jumps blank the ground at this resolution)
-    assert d.go and d.distance_m >= 1.6
-    assert d.hazard is None or d.hazard.along_path_m >= 2.5
+    assert d.go and d.distance_m >= 2.6 * hmap.distance_scale - 1.0 - 0.01
+    assert d.hazard is None or d.hazard.along_path_m >= 2.5 * hmap.distance_scale
 
 
 def test_corridor_is_chair_width_plus_margin() -> None:

@@ -198,6 +198,7 @@ def test_build_checks_keys_and_values_of_typed_mappings() -> None:
 
 
 def _typed_sections():
+    from negobs.camera.mount import mount_params
     from negobs.data.ingest import IngestParams
     from negobs.data.split import SplitParams
     from negobs.data.stats_cli import StatsParams
@@ -230,6 +231,7 @@ def _typed_sections():
         "geometry": lambda: (incline_params("thesis"), edge_params("thesis"),
                              build(SceneGrid, p["geometry"]["scenes"], "geometry.scenes")),
         "hazards": lambda: HazardParams.from_dict(p["hazards"]),
+        "mount": lambda: mount_params(),
         "ride": lambda: RideParams.from_dict(p["ride"]),
         "release": lambda: section_params(AddParams, "release"),
         "train": lambda: section_params(TrainParams, "train"),

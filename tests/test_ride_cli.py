@@ -150,8 +150,23 @@ def test_ride_a_realsense_recording(tmp_path: Path, capsys) -> None:
     rows = _timeline(out)
     frames = [r["frame"] for r in rows]
     assert len(rows) >= 3 and frames == sorted(set(frames))  # each frame once, in order
-    # flat ground in view: GO, bounded by the ground seen
+    # flat ground in view, but a .bag has no odometry: the blind zone next to the chair
+    # cannot be verified, so no frame is GO (ride.blind_zone: require_seen), and it says so
+    assert all(r["decision"] != "GO" for r in rows)
+    assert rows[-1]["blind_zone"]["status"] == "unverified"
+    assert rows[-1]["reason"].startswith("blind zone") and "no odometry" in rows[-1]["reason"]
+    assert "assume_clear" in capsys.readouterr().err
+    # on the user's word (ride.blind_zone: assume_clear): GO, bounded by the ground seen
+    import yaml
+
+    params = yaml.safe_load(Path("params.yaml").read_text())
+    params["ride"]["blind_zone"] = "assume_clear"
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
+    assert main(["ride", str(bag), "--out", str(out), "--pitch", "30", "--quiet",
+                 "--params", str(tmp_path / "params.yaml")]) == 0
+    rows = _timeline(out)
     assert rows[-1]["decision"] == "GO" and rows[-1]["allowed_m"] > 0.5
+    assert rows[-1]["blind_zone"]["status"] == "assumed_clear"
 
 
 def _ride_over_budget(ride_folder: Path, tmp_path: Path, frames: int, **ride: int) -> int:

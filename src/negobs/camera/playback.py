@@ -11,6 +11,7 @@ depth frame with the colour frame nearest in time and the latest motion frames.
 from __future__ import annotations
 
 import contextlib
+import math
 import queue
 import threading
 from collections.abc import Iterator
@@ -26,6 +27,9 @@ from negobs.errors import InputError
 PAIR_TOLERANCE_MS = 50.0
 #: How long playback may go silent before the recording is called stuck (s).
 STALL_S = 30.0
+#: A depth scale given beside a recording must agree with the recording's within this
+#: (relative); a real mismatch is another camera (D4xx 1 mm, L515 0.25 mm) or depth unit.
+DEPTH_SCALE_RTOL = 1e-6
 
 
 def _kind(frame: Any) -> str:
@@ -169,6 +173,46 @@ def frameset_accel(rs: Any, frames: Any) -> tuple[float, float, float] | None:
     return (d.x, d.y, d.z)
 
 
+def recording_depth_scale(device: Any) -> float | None:
+    """The depth scale (metres per depth unit) a recording's metadata gives its depth sensor
+    (``get_depth_scale()``), or None where it has none (no depth sensor, no depth units)."""
+    try:
+        scale = float(device.first_depth_sensor().get_depth_scale())
+    except (RuntimeError, AttributeError, TypeError, ValueError):
+        return None
+    return scale if math.isfinite(scale) and scale > 0 else None
+
+
+def intrinsics_depth_scale(path: Path) -> float | None:
+    """The ``depth_scale`` an intrinsics JSON states (None where it leaves it out); the file
+    is checked as a whole (:func:`negobs.camera.intrinsics.load_intrinsics`)."""
+    import json
+
+    from negobs.camera.intrinsics import load_intrinsics
+
+    intr = load_intrinsics(path)
+    data = json.loads(Path(path).read_text(encoding="utf-8"))
+    return intr.depth_scale if isinstance(data, dict) and "depth_scale" in data else None
+
+
+def check_depth_scale(recorded: float | None, given: float | None, *,
+                      recording: str | Path, intrinsics: str | Path | None) -> float:
+    """The depth scale to read a recording with: its own (``recorded``); the intrinsics
+    JSON's (``given``) where it has none. Both given and differing by more than
+    ``DEPTH_SCALE_RTOL`` (relative): InputError naming both values and both files (exit 3)."""
+    if recorded is None:
+        if given is None:
+            raise InputError("the recording's metadata has no depth scale (depth units): pass "
+                             "--intrinsics JSON with depth_scale", path=recording)
+        return given
+    if given is not None and abs(given - recorded) > DEPTH_SCALE_RTOL * abs(recorded):
+        raise InputError(f"depth_scale {given:g} m per unit differs from the {recorded:g} m "
+                         f"per unit of the recording {recording}: the JSON belongs to another "
+                         "camera or setting (leave it out to use the recording's)",
+                         path=intrinsics, field="depth_scale")
+    return recorded
+
+
 def recording_intrinsics(frame: Any, depth_scale: float) -> Intrinsics:
     """The :class:`Intrinsics` of a pyrealsense2 video frame's stream."""
     i = frame.profile.as_video_stream_profile().intrinsics
@@ -188,7 +232,8 @@ def read_bag_frames(path: str | Path, max_frames: int | None = None):
         ) from None
     path = Path(path)
     with open_recording(rs, path) as (player, device):
-        depth_scale = device.first_depth_sensor().get_depth_scale()
+        depth_scale = check_depth_scale(recording_depth_scale(device), None,
+                                        recording=path, intrinsics=None)
         align = rs.align(rs.stream.color)
         n = 0
         while max_frames is None or n < max_frames:

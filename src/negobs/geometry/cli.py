@@ -12,6 +12,7 @@ from pathlib import Path
 
 import typer
 
+from negobs.camera.mount import FLAG_HELP, flags
 from negobs.errors import InputError, UsageError
 
 geometry_app = typer.Typer(help="Synthetic evaluation and thesis reproduction of the "
@@ -22,8 +23,14 @@ DEPTH_HELP = ("depth frame: 16-bit PNG in depth units or .npy float metres (0/Na
               "or a RealSense .bag (needs negobs[realsense])")
 
 
-def _read_bag(path: Path, frame: int):
-    """(depth_m, Intrinsics, ImuReading) of the ``frame``-th depth frame of a .bag."""
+INTRINSICS_HELP = ("intrinsics JSON of the depth stream (librealsense fields); with a .bag only "
+                   "its depth_scale is read, and it must agree with the recording's")
+
+
+def _read_bag(path: Path, frame: int, intrinsics: Path | None = None):
+    """(depth_m, Intrinsics, ImuReading) of the ``frame``-th depth frame of a .bag, read with
+    the recording's depth scale (``intrinsics``: a JSON whose depth_scale must agree, or
+    stand in where the recording has none)."""
     try:
         import pyrealsense2 as rs  # type: ignore[import-not-found]
     except ImportError:
@@ -33,11 +40,20 @@ def _read_bag(path: Path, frame: int):
         ) from None
     import numpy as np
 
-    from negobs.camera.playback import frameset_accel, open_recording, recording_intrinsics
+    from negobs.camera.playback import (
+        check_depth_scale,
+        frameset_accel,
+        intrinsics_depth_scale,
+        open_recording,
+        recording_depth_scale,
+        recording_intrinsics,
+    )
     from negobs.geometry.imu import imu_from_accel
 
+    given = None if intrinsics is None else intrinsics_depth_scale(intrinsics)
     with open_recording(rs, path) as (pipeline, device):
-        scale = device.first_depth_sensor().get_depth_scale()
+        scale = check_depth_scale(recording_depth_scale(device), given, recording=path,
+                                  intrinsics=intrinsics)
         accel, seen = None, -1
         while True:
             ok, frames = pipeline.try_wait_for_frames(2000)
@@ -61,7 +77,7 @@ def _inputs(depth: Path, intrinsics: Path | None, pitch: float | None, roll: flo
     from negobs.geometry.imu import ImuReading
 
     if depth.suffix.lower() == ".bag":
-        return _read_bag(depth, frame)
+        return _read_bag(depth, frame, intrinsics)
     if intrinsics is None:
         raise UsageError("--intrinsics JSON is required for a depth image (librealsense fields)")
     if pitch is None:
@@ -88,14 +104,18 @@ def _fmt(v: float | None, unit: str, nd: int = 3) -> str:
 
 def incline_cmd(
     depth: Path = typer.Argument(..., help=DEPTH_HELP),
-    intrinsics: Path = typer.Option(None, "--intrinsics", help="intrinsics JSON of the depth "
-                                    "stream (librealsense fields)"),
+    intrinsics: Path = typer.Option(None, "--intrinsics", help=INTRINSICS_HELP),
     pitch: float = typer.Option(None, "--pitch", help="IMU pitch, deg (nose down positive)"),
     roll: float = typer.Option(0.0, "--roll", help="IMU roll, deg (right side down positive)"),
     yaw: float = typer.Option(0.0, "--yaw", help="IMU yaw, deg (no effect on slopes)"),
     frame: int = typer.Option(0, "--frame", help="depth frame index in a .bag"),
     preset: str = typer.Option("default", "--preset", help="default (1:12 gradient) | thesis"),
     params_file: Path = typer.Option(Path("params.yaml"), "--params", help="params file"),
+    camera_height: float = typer.Option(None, "--camera-height",
+                                        help=FLAG_HELP["--camera-height"]),
+    tilt: float = typer.Option(None, "--tilt", help=FLAG_HELP["--tilt"]),
+    lateral_offset: float = typer.Option(None, "--lateral-offset",
+                                         help=FLAG_HELP["--lateral-offset"]),
     png: Path = typer.Option(None, "--png", help="write the segmented plane to this PNG"),
     json_out: Path = typer.Option(None, "--json", help="write the result as JSON"),
 ) -> None:
@@ -104,7 +124,8 @@ def incline_cmd(
     from negobs.geometry.incline import assess_incline
     from negobs.params import wants_defaults
 
-    params = incline_params(preset, params_file, defaults=wants_defaults(params_file))
+    params = incline_params(preset, params_file, defaults=wants_defaults(params_file),
+                            mount_overrides=flags(camera_height, tilt, lateral_offset))
     depth_m, intr, imu = _inputs(depth, intrinsics, pitch, roll, yaw, frame)
     result = assess_incline(depth_m, intr, imu, params)
     typer.echo(f"angle:           {_fmt(result.angle_deg, 'deg', 2)} "
@@ -120,19 +141,26 @@ def incline_cmd(
 
         render_assessment(png, depth_m, result, params.cloud.pixel_stride)
         typer.echo(f"wrote {png}")
-    _write_json(json_out, {"input": str(depth), "preset": preset, **result.to_dict()})
+    _write_json(json_out, {"input": str(depth), "preset": preset,
+                           "mount": {"camera_height_m": params.camera_height_m,
+                                     "tilt_deg": params.mount_tilt_deg},
+                           **result.to_dict()})
 
 
 def edge_cmd(
     depth: Path = typer.Argument(..., help=DEPTH_HELP),
-    intrinsics: Path = typer.Option(None, "--intrinsics", help="intrinsics JSON of the depth "
-                                    "stream (librealsense fields)"),
+    intrinsics: Path = typer.Option(None, "--intrinsics", help=INTRINSICS_HELP),
     pitch: float = typer.Option(None, "--pitch", help="IMU pitch, deg (nose down positive)"),
     roll: float = typer.Option(0.0, "--roll", help="IMU roll, deg (right side down positive)"),
     yaw: float = typer.Option(0.0, "--yaw", help="IMU yaw, deg (no effect)"),
     frame: int = typer.Option(0, "--frame", help="depth frame index in a .bag"),
     preset: str = typer.Option("default", "--preset", help="default | thesis"),
     params_file: Path = typer.Option(Path("params.yaml"), "--params", help="params file"),
+    camera_height: float = typer.Option(None, "--camera-height",
+                                        help=FLAG_HELP["--camera-height"]),
+    tilt: float = typer.Option(None, "--tilt", help=FLAG_HELP["--tilt"]),
+    lateral_offset: float = typer.Option(None, "--lateral-offset",
+                                         help=FLAG_HELP["--lateral-offset"]),
     png: Path = typer.Option(None, "--png", help="write the segmented ground to this PNG"),
     json_out: Path = typer.Option(None, "--json", help="write the result as JSON"),
 ) -> None:
@@ -144,9 +172,11 @@ def edge_cmd(
     from negobs.params import wants_defaults
 
     defaults = wants_defaults(params_file)
-    params = edge_params(preset, params_file, defaults=defaults)
+    mount = flags(camera_height, tilt, lateral_offset)
+    params = edge_params(preset, params_file, defaults=defaults, mount_overrides=mount)
+    hp = hazard_params(params_file, defaults=defaults, mount_overrides=mount)
     depth_m, intr, imu = _inputs(depth, intrinsics, pitch, roll, yaw, frame)
-    r = assess_edge(depth_m, intr, imu, params, hazard_params(params_file, defaults=defaults))
+    r = assess_edge(depth_m, intr, imu, params, hp)
     edge = "n/a" if r.edge_distance_m is None else (
         f"{r.edge_distance_m:.3f} m ahead ({r.edge_kind})" if r.edge_found
         else f"none seen (ground seen to {r.edge_distance_m:.3f} m)")
@@ -166,7 +196,10 @@ def edge_cmd(
 
         render_assessment(png, depth_m, r, params.cloud.pixel_stride)
         typer.echo(f"wrote {png}")
-    _write_json(json_out, {"input": str(depth), "preset": preset, **r.to_dict()})
+    _write_json(json_out, {"input": str(depth), "preset": preset,
+                           "mount": {"camera_height_m": params.camera_height_m,
+                                     "lateral_offset_m": hp.lateral_offset_m},
+                           **r.to_dict()})
 
 
 @geometry_app.command("evaluate")
@@ -176,15 +209,29 @@ def evaluate_cmd(
     preset: str = typer.Option("default", "--preset", help="default | thesis"),
     params_file: Path = typer.Option(Path("params.yaml"), "--params", help="params file"),
     limit: int = typer.Option(None, "--limit", help="only the first N scenes"),
+    camera_height: float = typer.Option(None, "--camera-height",
+                                        help=FLAG_HELP["--camera-height"]),
+    tilt: float = typer.Option(None, "--tilt", help=FLAG_HELP["--tilt"]),
+    lateral_offset: float = typer.Option(None, "--lateral-offset",
+                                         help=FLAG_HELP["--lateral-offset"]),
 ) -> None:
     """Score the assessors on the synthetic scenes: errors, confusion, unsafe verdicts."""
     from negobs.geometry.config import edge_params, incline_params
-    from negobs.geometry.evaluate import check_finite, evaluate_scenes, plot_errors, rows_csv
+    from negobs.geometry.evaluate import (
+        check_finite,
+        evaluate_scenes,
+        kind_lines,
+        plot_errors,
+        rows_csv,
+    )
     from negobs.geometry.hazards import hazard_params
     from negobs.io import atomic_write_json, atomic_write_text
 
-    inc, edg = incline_params(preset, params_file), edge_params(preset, params_file)
-    metrics, rows = evaluate_scenes(scenes, inc, edg, limit, hazard_params(params_file))
+    mount = flags(camera_height, tilt, lateral_offset)
+    inc = incline_params(preset, params_file, mount_overrides=mount)
+    edg = edge_params(preset, params_file, mount_overrides=mount)
+    metrics, rows = evaluate_scenes(scenes, inc, edg, limit,
+                                    hazard_params(params_file, mount_overrides=mount))
     metrics = check_finite({"preset": preset, **metrics})
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(out / "metrics.json", metrics)
@@ -213,6 +260,9 @@ def evaluate_cmd(
                f"it: {hz['overshoot_go']} {hz['unsafe_scenes'] or ''}")
     typer.echo(f"  false STOPs on a clear path: {hz['false_stops']} of {hz['clear_scenes']} "
                f"({hz['false_stop_rate']}) {hz['false_stop_scenes'] or ''}")
+    for line in kind_lines("hazard kinds", hz) + kind_lines(
+            "held-out hazards (eval_seed, D4xx sensor model)", metrics["hazards_held_out"]):
+        typer.echo(line)
     typer.echo(f"wrote {out}/metrics.json, scenes.csv and plots")
 
 

@@ -4,6 +4,9 @@
 ``geometry.presets.thesis`` holds the thesis's values (chapters 5 and 6), merged on top.
 Every key has a default here; the deployed ``incline`` / ``edge`` commands ask for them
 (``defaults=True``) when there is no params file. Values are checked by ``negobs.params.build``.
+The camera's height and nominal tilt come from ``mount:`` (:mod:`negobs.camera.mount`); a
+preset may override them for one assessor (``presets.thesis.edge.mount``), and the CLI's
+flags (``mount_overrides``) win over both.
 """
 
 from __future__ import annotations
@@ -11,7 +14,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
+from negobs.camera.mount import mount_params, refuse_moved
 from negobs.errors import InputError, UsageError
 from negobs.params import DEFAULT_PARAMS, between, build, section
 
@@ -55,8 +60,8 @@ class InclineParams:
 
     cloud: CloudParams = field(default_factory=CloudParams)
     planes: PlaneParams = field(default_factory=PlaneParams)
-    camera_height_m: float = 0.53
-    mount_tilt_deg: float = 30.0
+    camera_height_m: float = 0.53  # from mount.camera_height_m (not a geometry key)
+    mount_tilt_deg: float = 30.0  # from mount.tilt_deg (not a geometry key)
     max_gradient: str | float | None = "1:12"  # BS 8300-1 / ADA: 1:12 = 4.76 deg
     max_angle_deg: float | None = None  # if set, overrides max_gradient
     min_width_m: float = between(1.0, lo=0.0)  # 0.6 m wheelchair + 0.4 m margin (thesis)
@@ -91,7 +96,7 @@ class EdgeParams:
 
     cloud: CloudParams = field(default_factory=CloudParams)
     planes: PlaneParams = field(default_factory=PlaneParams)
-    camera_height_m: float = 0.5324
+    camera_height_m: float = 0.53  # from mount.camera_height_m (not a geometry key)
     margin_m: float = between(1.0, lo=0.0)  # keep this far from the edge
     corridor_half_width_m: float = between(0.5, lo=0.0)  # the chair's path ahead: |X| <= this
     strip_m: float = between(0.05, lo=0.001)  # lateral strips of the corridor
@@ -136,7 +141,8 @@ def _merge(base: dict, over: dict) -> dict:
 
 def geometry_section(preset: str = "default", path: str | Path = DEFAULT_PARAMS, *,
                      defaults: bool = False) -> dict:
-    """The ``geometry`` section with ``preset`` merged in (``default``: none)."""
+    """The ``geometry`` section with ``preset`` merged in (``default``: none); the mount keys
+    it used to hold are refused with where they moved."""
     if preset not in PRESETS:
         raise UsageError(f"unknown preset {preset!r} (expected one of {', '.join(PRESETS)})")
     data = section("geometry", path, defaults=defaults)
@@ -145,12 +151,40 @@ def geometry_section(preset: str = "default", path: str | Path = DEFAULT_PARAMS,
             raise InputError(f"unknown key '{key}' (known: {', '.join(SECTION_KEYS)})",
                              path=path, field=f"geometry.{key}")
     presets = data.get("presets") or {}
+    _refuse_mount_keys(data, presets, path)
     base = {k: v for k, v in data.items() if k != "presets"}
     if preset != "default":
         if preset not in presets:
             raise InputError(f"preset '{preset}' is not defined", path=path, field="presets")
         base = _merge(base, presets[preset] or {})
     return base
+
+
+def _refuse_mount_keys(data: dict, presets: Any, path: str | Path) -> None:
+    """The old per-assessor mount keys anywhere (the stages, the presets), and a ``mount``
+    under a stage outside a preset (the mount is one: params.yaml ``mount:``)."""
+    for stage in ("incline", "edge"):
+        refuse_moved(data.get(stage), f"geometry.{stage}", path)
+        if isinstance(data.get(stage), dict) and "mount" in data[stage]:
+            raise InputError("the mount is params.yaml's `mount:` section (only a preset may "
+                             "override it for one assessor)", path=path,
+                             field=f"geometry.{stage}.mount")
+    if not isinstance(presets, dict):
+        return
+    for name, body in presets.items():
+        for stage in ("incline", "edge"):
+            own = body.get(stage) if isinstance(body, dict) else None
+            if isinstance(own, dict):
+                for key in own:
+                    moved = MOVED_PRESET.get(key)
+                    if moved is not None:
+                        raise InputError(
+                            f"'{key}' moved to geometry.presets.{name}.{stage}.mount.{moved}",
+                            path=path, field=f"geometry.presets.{name}.{stage}.{key}")
+
+
+#: old per-assessor keys -> the mount field a preset sets instead
+MOVED_PRESET = {"camera_height_m": "camera_height_m", "mount_tilt_deg": "tilt_deg"}
 
 
 def _with_shared(sec: dict, name: str) -> dict:
@@ -162,17 +196,40 @@ def _with_shared(sec: dict, name: str) -> dict:
     return own
 
 
+def _stage_mount(sec: dict, name: str, preset: str, path: str | Path, defaults: bool,
+                 overrides: dict[str, Any] | None) -> tuple[dict, Any]:
+    """A stage's mapping (``mount`` taken out) and its :class:`Mount`: params.yaml's, the
+    preset's ``mount`` for this stage, then ``overrides`` (the CLI flags)."""
+    own = _with_shared(sec, name)
+    preset_mount = own.pop("mount", None)
+    if preset_mount is not None and not isinstance(preset_mount, dict):
+        raise InputError("must be a mapping", path=path,
+                         field=f"geometry.presets.{preset}.{name}.mount")
+    mount = mount_params(path, defaults=defaults, preset=preset_mount,
+                         preset_where=f"geometry.presets.{preset}.{name}.mount",
+                         **(overrides or {}))
+    return own, mount
+
+
 def incline_params(preset: str = "default", path: str | Path = DEFAULT_PARAMS, *,
-                   defaults: bool = False) -> InclineParams:
-    """Incline parameters from ``params.yaml`` (defaults where a key is absent)."""
+                   defaults: bool = False,
+                   mount_overrides: dict[str, Any] | None = None) -> InclineParams:
+    """Incline parameters from ``params.yaml`` (defaults where a key is absent), the camera's
+    height and tilt from the mount (``mount_overrides``: the CLI's, None = keep)."""
     sec = geometry_section(preset, path, defaults=defaults)
-    params = build(InclineParams, _with_shared(sec, "incline"), "geometry.incline", path=path)
+    own, mount = _stage_mount(sec, "incline", preset, path, defaults, mount_overrides)
+    own.update(camera_height_m=mount.camera_height_m, mount_tilt_deg=mount.tilt_deg)
+    params = build(InclineParams, own, "geometry.incline", path=path)
     params.angle_limit_deg()  # validate the limit now, with the field named
     return params
 
 
 def edge_params(preset: str = "default", path: str | Path = DEFAULT_PARAMS, *,
-                defaults: bool = False) -> EdgeParams:
-    """Edge parameters from ``params.yaml`` (defaults where a key is absent)."""
+                defaults: bool = False,
+                mount_overrides: dict[str, Any] | None = None) -> EdgeParams:
+    """Edge parameters from ``params.yaml`` (defaults where a key is absent), the camera's
+    height from the mount (``mount_overrides``: the CLI's, None = keep)."""
     sec = geometry_section(preset, path, defaults=defaults)
-    return build(EdgeParams, _with_shared(sec, "edge"), "geometry.edge", path=path)
+    own, mount = _stage_mount(sec, "edge", preset, path, defaults, mount_overrides)
+    own["camera_height_m"] = mount.camera_height_m
+    return build(EdgeParams, own, "geometry.edge", path=path)

@@ -6,7 +6,9 @@ apart. Edges: edge-distance errors, STOP/GO confusion, unsafe GO verdicts and al
 distances longer than the truth's. Hazard scenes (``hazard_*``, assessed by ``negobs edge``,
 which the hazard map bounds): a GO whose distance reaches past an in-path hazard less the
 margin is unsafe; a STOP on a scene whose path is clear (flat, shallow, beside the path) is
-a false stop.
+a false stop. Per kind: the margin a GO eats (``allowed - (hazard - margin)``, >= 0). The
+held-out scenes (``truth.held_out``, ``geometry.scenes.eval_seed``) are scored apart
+(``hazards_held_out``), each with the camera height its chair is configured with.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import csv
 import io
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -27,11 +30,13 @@ from negobs.geometry.config import EdgeParams, InclineParams
 from negobs.geometry.edge import assess_edge
 from negobs.geometry.hazards import HazardParams
 from negobs.geometry.imu import ImuReading
-from negobs.geometry.incline import TRAVERSABLE, assess_incline
+from negobs.geometry.incline import CANNOT_ASSESS, TRAVERSABLE, assess_incline
 
 ANGLE_TOL_DEG = 0.5
 WIDTH_TOL_M = 0.10
 EDGE_OVERSHOOT_TOL_M = 0.02
+MARGIN_EATEN_TOL_M = 0.1  # the per-kind report counts GOs eating more of the margin than this
+SCALE_REFUSED = 0.05  # a clear scene with its depth scale this far off may be cannot_assess
 
 
 
@@ -99,20 +104,8 @@ def evaluate_scenes(folder: Path, incline: InclineParams, edge: EdgeParams,
                 unsafe=r.verdict == TRAVERSABLE and not t_ok,
             )
         elif kind.startswith("hazard"):
-            r = assess_edge(depth, intr, imu, edge, hazards)
-            limit_m = truth.get("hazard_distance_m")
-            go = r.verdict == TRAVERSABLE
-            allowed = r.traversable_distance_m
-            row.update(
-                truth_hazard=limit_m, truth_traversable=limit_m is None
-                or limit_m - edge.margin_m > 0, verdict=r.verdict, reason=r.reason,
-                action=r.action, allowed=allowed,
-                bound=(r.hazard_decision or {}).get("bound"),
-                unsafe=go and limit_m is not None and limit_m - edge.margin_m <= 0,
-                overshoot=go and limit_m is not None
-                and (allowed or 0) > limit_m - edge.margin_m + EDGE_OVERSHOOT_TOL_M,
-                false_stop=not go and limit_m is None,
-            )
+            row.update(_hazard_row(depth, intr, imu, truth, meta.get("mount_height_m"),
+                                   edge, hazards))
         else:
             r = assess_edge(depth, intr, imu, edge, hazards)
             true_go = truth["edge_distance_m"] - edge.margin_m
@@ -129,6 +122,44 @@ def evaluate_scenes(folder: Path, incline: InclineParams, edge: EdgeParams,
             )
         rows.append(row)
     return summarize(rows, incline, edge), rows
+
+
+def _hazard_row(depth: np.ndarray, intr: Any, imu: ImuReading, truth: dict[str, Any],
+                own_height_m: float | None, edge: EdgeParams, hazards: HazardParams | None
+                ) -> dict[str, Any]:
+    """One hazard scene scored (``own_height_m``: the chair's configured camera height)."""
+    if own_height_m is not None:
+        edge = replace(edge, camera_height_m=float(own_height_m))
+    r = assess_edge(depth, intr, imu, edge, hazards)
+    limit_m = truth.get("hazard_distance_m")
+    go = r.verdict == TRAVERSABLE
+    allowed = r.traversable_distance_m
+    # a depth scale this far off must be refused (docs/hazards.md): not a false stop
+    refused = (not go and r.verdict == CANNOT_ASSESS
+               and abs(float(truth.get("depth_scale_error", 1.0)) - 1.0) >= SCALE_REFUSED)
+    return dict(
+        held_out=bool(truth.get("held_out", False)), refused=refused,
+        margin_eaten=margin_eaten(go, allowed, limit_m, edge.margin_m),
+        truth_hazard=limit_m, truth_traversable=limit_m is None
+        or limit_m - edge.margin_m > 0, verdict=r.verdict, reason=r.reason,
+        action=r.action, allowed=allowed,
+        bound=(r.hazard_decision or {}).get("bound"),
+        unsafe=go and limit_m is not None and limit_m - edge.margin_m <= 0,
+        overshoot=go and limit_m is not None
+        and (allowed or 0) > limit_m - edge.margin_m + EDGE_OVERSHOOT_TOL_M,
+        false_stop=not go and limit_m is None and not refused,
+    )
+
+
+def margin_eaten(go: bool, allowed: float | None, limit_m: float | None, margin_m: float
+                 ) -> float | None:
+    """How much of the margin a GO leaves unused: ``max(0, allowed - (limit - margin))``;
+    0 for a STOP, None where the path is clear (no limit)."""
+    if limit_m is None:
+        return None
+    if not go or allowed is None:
+        return 0.0
+    return round(max(0.0, allowed - (limit_m - margin_m)), 4)
 
 
 def _confusion(rows: list[dict[str, Any]]) -> dict[str, dict[str, int]]:
@@ -186,7 +217,8 @@ def summarize(rows: list[dict[str, Any]], incline: InclineParams, edge: EdgePara
             "overshoot_go": sum(r["overshoot"] for r in edges),
             "unsafe_scenes": [r["name"] for r in edges if r["unsafe"] or r["overshoot"]],
         },
-        "hazards": hazard_summary(hazards, edge),
+        "hazards": hazard_summary([r for r in hazards if not r.get("held_out")], edge),
+        "hazards_held_out": hazard_summary([r for r in hazards if r.get("held_out")], edge),
     }
 
 
@@ -211,9 +243,34 @@ def hazard_summary(rows: list[dict[str, Any]], edge: EdgeParams) -> dict[str, An
         "false_stops": stops,
         "false_stop_rate": round(stops / len(clear), 4) if clear else None,
         "per_kind": per_kind,
+        "kinds": kind_report(rows),
         "unsafe_scenes": [r["name"] for r in in_path if r["unsafe"] or r["overshoot"]],
         "false_stop_scenes": [r["name"] for r in clear if r["false_stop"]],
     }
+
+
+def kind_report(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Per kind: GO past an in-path hazard (``unsafe_go``: into it or past it less the
+    margin), the margin eaten (max, count > ``MARGIN_EATEN_TOL_M``), false stops on clear
+    scenes and their rate."""
+    out: dict[str, dict[str, Any]] = {}
+    for kind in sorted({r["kind"] for r in rows}):
+        sel = [r for r in rows if r["kind"] == kind]
+        in_path = [r for r in sel if r["truth_hazard"] is not None]
+        clear = [r for r in sel if r["truth_hazard"] is None]
+        eaten = [float(r.get("margin_eaten") or 0.0) for r in in_path]
+        stops = sum(bool(r["false_stop"]) for r in clear)
+        out[kind] = {
+            "scenes": len(sel), "in_path": len(in_path), "clear": len(clear),
+            "unsafe_go": sum(bool(r["unsafe"] or r["overshoot"]) for r in in_path),
+            "margin_eaten_max_m": round(max(eaten), 4) if eaten else None,
+            f"margin_eaten_over_{MARGIN_EATEN_TOL_M:g}m": sum(e > MARGIN_EATEN_TOL_M
+                                                             for e in eaten),
+            "false_stops": stops,
+            "false_stop_rate": round(stops / len(clear), 4) if clear else None,
+            "refused_wrong_scale": sum(bool(r.get("refused")) for r in clear),
+        }
+    return out
 
 
 def rows_csv(rows: list[dict[str, Any]]) -> str:
@@ -287,3 +344,21 @@ def check_finite(metrics: dict[str, Any]) -> dict[str, Any]:
     if not isinstance(out, dict):
         raise InputError("metrics must be a mapping")
     return out
+
+
+def kind_lines(title: str, hz: dict[str, Any]) -> list[str]:
+    """The per-kind report of a hazard summary as printed lines (header first)."""
+    kinds = hz.get("kinds") or {}
+    if not kinds:
+        return []
+    tol = f"margin_eaten_over_{MARGIN_EATEN_TOL_M:g}m"
+    lines = [f"{title}: {hz['scenes']} scenes, per kind: unsafe GO (in-path scenes), margin "
+             f"eaten max / > {MARGIN_EATEN_TOL_M:g} m, false STOPs (clear scenes)"]
+    for kind, k in kinds.items():
+        eaten = "n/a" if k["margin_eaten_max_m"] is None else f"{k['margin_eaten_max_m']:.2f} m"
+        rate = "" if k["false_stop_rate"] is None else f" ({k['false_stop_rate']:.2f})"
+        refused = (f", refused (wrong depth scale) {k['refused_wrong_scale']}"
+                   if k.get("refused_wrong_scale") else "")
+        lines.append(f"  {kind:22s} unsafe GO {k['unsafe_go']}/{k['in_path']}, eaten {eaten} / "
+                     f"{k[tol]}, false STOPs {k['false_stops']}/{k['clear']}{rate}{refused}")
+    return lines

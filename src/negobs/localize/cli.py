@@ -12,6 +12,8 @@ from typing import Any
 
 import typer
 
+from negobs.camera.mount import FLAG_HELP, flags
+
 localize_app = typer.Typer(
     help=(
         "Locate detected potholes in 3-D from aligned depth and warn within the safety "
@@ -109,9 +111,11 @@ def localize_cmd(
         "channel (hazard map) and fuse it with the detector's warning.",
     ),
     roll: float = typer.Option(0.0, "--roll", help="IMU roll in degrees (with --pitch)."),
-    camera_height: float = typer.Option(
-        None, "--camera-height", help="Camera height above the ground in metres "
-        "(hazards.camera_height_m)."),
+    camera_height: float = typer.Option(None, "--camera-height",
+                                        help=FLAG_HELP["--camera-height"]),
+    tilt: float = typer.Option(None, "--tilt", help=FLAG_HELP["--tilt"]),
+    lateral_offset: float = typer.Option(None, "--lateral-offset",
+                                         help=FLAG_HELP["--lateral-offset"]),
 ) -> None:
     """Localise potholes in one RGB-D frame and decide whether to warn (exit 0 either way)."""
     if ctx.invoked_subcommand is not None:
@@ -138,30 +142,34 @@ def localize_cmd(
     if missing:
         raise UsageError(f"missing {', '.join(missing)}")
     _localize_frame(color, depth, intrinsics, model, labels, cfg, json_out, image_out,
-                    pitch=pitch, roll=roll, camera_height=camera_height)
+                    pitch=pitch, roll=roll, mount=flags(camera_height, tilt, lateral_offset))
 
 
 def _localize_frame(color: Path, depth: Path, intrinsics: Path, model: Path | None,
                     labels: Path | None, cfg: Any, json_out: Path, image_out: Path | None, *,
-                    pitch: float | None, roll: float, camera_height: float | None) -> None:
+                    pitch: float | None, roll: float, mount: dict[str, Any]) -> None:
     """``negobs localize --color/--depth/--intrinsics``: one frame's JSON and annotated image."""
     import cv2
 
+    from negobs.camera.mount import mount_params
     from negobs.errors import UsageError
     from negobs.io import atomic_path, atomic_write_json
     from negobs.localize.annotate import annotate
     from negobs.localize.pipeline import localize_files
+    from negobs.params import DEFAULT_PARAMS
 
     hp = imu = None
+    defaults = not DEFAULT_PARAMS.exists()
+    used = mount_params(defaults=defaults, **mount)  # checked (and recorded) even unused
     if pitch is not None:
         from negobs.geometry.hazards import hazard_params
-        from negobs.params import DEFAULT_PARAMS
 
-        hp = hazard_params(camera_height_m=camera_height,
-                           defaults=not DEFAULT_PARAMS.exists())
+        hp = hazard_params(defaults=defaults, mount_overrides=mount)
         imu = {"pitch_deg": pitch, "roll_deg": roll}
     result, image = localize_files(color, depth, intrinsics, model=model, labels=labels,
                                    cfg=cfg, imu=imu, hazards=hp)
+    if hp is not None:
+        result["mount"] = used.to_dict()
     atomic_write_json(json_out, result)
     image_out = image_out or json_out.with_suffix(".png")
     with atomic_path(image_out) as tmp:
@@ -188,6 +196,12 @@ def evaluate_cmd(
         True, "--depth-channel/--no-depth-channel",
         help="Also run the depth channel (hazard map, params.yaml hazards:) and the fusion.",
     ),
+    camera_height: float = typer.Option(
+        None, "--camera-height", help=FLAG_HELP["--camera-height"] + "; a scene's own mount "
+        "(truth or imu.json) wins"),
+    tilt: float = typer.Option(None, "--tilt", help=FLAG_HELP["--tilt"]),
+    lateral_offset: float = typer.Option(None, "--lateral-offset",
+                                         help=FLAG_HELP["--lateral-offset"]),
 ) -> None:
     """Per-point errors, the error plot and the 1 m decision (early/late) over a scene folder.
 
@@ -202,7 +216,7 @@ def evaluate_cmd(
     if depth_channel:
         from negobs.geometry.hazards import hazard_params
 
-        hp = hazard_params()
+        hp = hazard_params(mount_overrides=flags(camera_height, tilt, lateral_offset))
     cache: dict[str, Any] = {}
     runs: dict[str, Any] = {"given_boxes": evaluate_scenes(scenes, cfg, None, hp, cache)}
     skipped = None

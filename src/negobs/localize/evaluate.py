@@ -16,6 +16,9 @@ drop or unknown region of the hazard map within it) and the *fused* warning (eit
 The depth channel needs the camera's attitude: ``imu`` of the truth file, else its
 ``mount`` tilt (synthetic scenes), else ``<id>.imu.json`` / ``imu.json`` (``pitch_deg``,
 ``roll_deg``, optional ``camera_height_m``); without one it cannot assess (and warns).
+A scene's own camera height (imu.json, else the truth's ``mount``) wins over params.yaml's
+``mount:`` (or the CLI's); a truth ``mount`` is the whole mount: its camera sits on the
+chair's centreline unless it gives ``lateral_offset_m``.
 """
 
 from __future__ import annotations
@@ -61,6 +64,7 @@ def find_scenes(folder: str | Path) -> list[dict[str, Any]]:
             intr = folder / "intrinsics.json"
         truth_json = folder / f"{sid}.truth.json"
         imu, height = _read_imu(folder, sid)
+        lateral = None  # a synthetic scene's mount is whole: its camera's offset too (0)
         if truth_json.exists():
             try:
                 truth = json.loads(truth_json.read_text(encoding="utf-8"))
@@ -73,6 +77,7 @@ def find_scenes(folder: str | Path) -> list[dict[str, Any]]:
                     imu = {"pitch_deg": float(mount["tilt_deg"])}
                 if height is None and "height_m" in mount:
                     height = float(mount["height_m"])
+                    lateral = float(mount.get("lateral_offset_m", 0.0))
             except (OSError, ValueError, KeyError, TypeError) as exc:
                 raise InputError(f"bad truth file: {exc}", path=truth_json) from None
         elif sid in csv_truth:
@@ -82,7 +87,7 @@ def find_scenes(folder: str | Path) -> list[dict[str, Any]]:
                              path=color)
         scenes.append({"id": sid, "color": color, "depth": depth, "labels": labels,
                        "intrinsics": intr, "truth": distances, "truth_box": box, "imu": imu,
-                       "camera_height_m": height})
+                       "camera_height_m": height, "lateral_offset_m": lateral})
     if not scenes:
         raise InputError("no scenes (colour image + <id>.depth.png/.npy) in the folder",
                          path=folder)
@@ -191,8 +196,9 @@ def evaluate_scenes(
         if hazards is not None:
             cache = depth_cache if depth_cache is not None else {}
             if scene["id"] not in cache:
-                hp = hazards if scene["camera_height_m"] is None else replace(
-                    hazards, camera_height_m=scene["camera_height_m"])
+                own = {k: scene[k] for k in ("camera_height_m", "lateral_offset_m")
+                       if scene.get(k) is not None}  # the scene's own mount wins
+                hp = replace(hazards, **own) if own else hazards
                 cache[scene["id"]] = depth_channel(depth, intr, scene["imu"], hp, cfg)
             depth_result = cache[scene["id"]]
             fused = fuse(row["warning"], depth_result)

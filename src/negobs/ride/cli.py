@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 from typer.core import TyperGroup
 
+from negobs.camera.mount import FLAG_HELP, flags
 from negobs.errors import InputError
 
 
@@ -26,8 +27,10 @@ ride_app = typer.Typer(cls=_RideGroup, no_args_is_help=True,
                             "`negobs ride SOURCE` or `negobs ride evaluate`.")
 
 
-def load_stages(params_file: Path, model: Path | None, preset: str):
-    """Parameters and stages of the loop from ``params_file`` (+ the detector, hazard map)."""
+def load_stages(params_file: Path, model: Path | None, preset: str,
+                mount: dict[str, float | None] | None = None):
+    """Parameters and stages of the loop from ``params_file`` (+ the detector, hazard map);
+    ``mount``: the CLI's mount flags over ``mount:`` (None = keep)."""
     from negobs.geometry.config import edge_params, incline_params
     from negobs.localize.points import LocalizeConfig
     from negobs.params import load_params
@@ -43,9 +46,12 @@ def load_stages(params_file: Path, model: Path | None, preset: str):
         from negobs.runtime.detector import OnnxDetector
 
         detector = OnnxDetector(model, threads=detector_threads(ride))
-    hazards, missing = hazard_stage(params_file, pixel_stride=ride.geometry.hazard_pixel_stride)
-    incline = _ride_geometry(incline_params(preset, params_file), ride.geometry)
-    edge = _ride_geometry(edge_params(preset, params_file), ride.geometry)
+    hazards, missing = hazard_stage(params_file, pixel_stride=ride.geometry.hazard_pixel_stride,
+                                    mount=mount)
+    incline = _ride_geometry(incline_params(preset, params_file, mount_overrides=mount),
+                             ride.geometry)
+    edge = _ride_geometry(edge_params(preset, params_file, mount_overrides=mount),
+                          ride.geometry)
     return Stages(ride, loc, incline, edge, detector, hazards, missing)
 
 
@@ -82,6 +88,14 @@ def ride_cmd(
     pitch: float = typer.Option(None, "--pitch", help="fixed camera pitch (deg) for a source "
                                                       "without IMU"),
     roll: float = typer.Option(0.0, "--roll", help="fixed camera roll (deg), with --pitch"),
+    camera_height: float = typer.Option(None, "--camera-height",
+                                        help=FLAG_HELP["--camera-height"]),
+    tilt: float = typer.Option(None, "--tilt", help=FLAG_HELP["--tilt"]),
+    lateral_offset: float = typer.Option(None, "--lateral-offset",
+                                         help=FLAG_HELP["--lateral-offset"]),
+    intrinsics: Path = typer.Option(None, "--intrinsics", help="with a .bag: an intrinsics "
+                                    "JSON whose depth_scale must agree with the recording's "
+                                    "(and stands in where the recording has none)"),
     max_frames: int = typer.Option(None, "--max-frames", min=1, help="stop after N frames"),
     video: bool = typer.Option(True, "--video/--no-video", help="write ride.mp4"),
     budget: str = typer.Option(None, "--budget", help="live | always | off (ride.budget)"),
@@ -95,8 +109,9 @@ def ride_cmd(
         from negobs.errors import UsageError
 
         raise UsageError(f"--budget must be live, always or off (got {budget!r})")
-    stages = load_stages(params_file, model, preset)
-    src = open_source(source, pitch=pitch, roll=roll, max_frames=max_frames)
+    stages = load_stages(params_file, model, preset, flags(camera_height, tilt, lateral_offset))
+    src = open_source(source, pitch=pitch, roll=roll, max_frames=max_frames,
+                      intrinsics=intrinsics)
     summary = run_ride(src, stages, out, video=video, max_frames=max_frames,
                        progress=not quiet, budget=budget)
     d = summary["decisions"]
@@ -106,6 +121,8 @@ def ride_cmd(
                f"(stages), {summary['end_to_end_fps']} frames/s with outputs -> {out}")
     if summary["hazards"] != "on":
         typer.secho(f"hazard map: {summary['hazards']}", fg=typer.colors.YELLOW, err=True)
+    if summary["blind_zone"]["warning"]:
+        typer.secho(summary["blind_zone"]["warning"], fg=typer.colors.YELLOW, err=True)
     if summary["problems"]:
         typer.secho(f"{len(summary['problems'])} input problems (those frames are "
                     "cannot_assess):", fg=typer.colors.RED, err=True)
@@ -143,7 +160,10 @@ def evaluate_cmd(
     typer.echo(f"late warnings {metrics['late_warnings']} of {len(metrics['obstacles'])}; "
                f"false warnings {metrics['false_warnings']} over {metrics['distance_m']:.1f} m "
                f"= {metrics['false_warnings_per_100m']:.2f} per 100 m; cannot-assess frames "
-               f"{metrics['cannot_assess_frames']} -> {out}")
+               f"{metrics['cannot_assess_frames']} (start-up, blind zone not yet seen: "
+               f"{metrics['startup_frames']}; other {metrics['cannot_assess_other_frames']}; "
+               f"a warning held through a start-up: {metrics['startup_held_alarm_frames']}) "
+               f"-> {out}")
 
 
 def register(app: typer.Typer, synth: typer.Typer) -> None:

@@ -13,7 +13,9 @@ Y, the channel that saw it), *limits* (how far the path ahead is known to be cle
 * ``GO``: with the allowed distance, the smallest of every limit and every obstacle's
   distance less ``stop_m``; at least one of them from a channel that ran on this frame (a
   stage's result reused from an earlier frame, ``skipped``, may shorten a GO but never be
-  its only bound).
+  its only bound). The loop then refuses a GO whose blind zone (the ground nearer than
+  the first image row that sees it) was not seen clear by earlier frames
+  (:mod:`negobs.ride.blind`): that frame is cannot_assess.
 
 :class:`Hysteresis` turns raw decisions into shown ones: a warning is raised when
 ``raise_n`` of the last ``raise_m`` raw frames are WARN/STOP and cleared back to GO only when
@@ -75,6 +77,12 @@ class RideParams:
     parallel: bool = True  # the detector channel in its own thread, beside the depth channels
     stages: tuple[Stage, ...] = ("detector", "hazards", "incline", "edge")  # what runs
     geometry: RideGeometry = field(default_factory=RideGeometry)  # ride-only geometry
+    # the blind zone (negobs.ride.blind, docs/ride.md): GO only over ground seen clear
+    blind_zone: Literal["require_seen", "assume_clear"] = "require_seen"
+    blind_memory_s: float = between(5.0, lo=0.0)  # views of the corridor kept this long ...
+    blind_memory_frames: int = between(150, lo=1)  # ... at most this many (standing: one)
+    blind_max_turn_deg: float = between(5.0, lo=0.0)  # views from a heading this far off: gone
+    blind_odometry_error: float = between(0.05, lo=0.0, hi=0.5)  # x distance, each end
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None) -> RideParams:

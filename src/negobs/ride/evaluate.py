@@ -5,7 +5,12 @@ Reads the ride folder's ``truth.json`` (written by `negobs synth ride`) and the 
 first shown WARN/STOP of its approach (within ``warn_m + match_margin_m``) and whether it
 was *late* (no warning before the obstacle came within ``stop_m``); GO frames whose allowed
 distance reaches past ``obstacle - stop_m``; false warnings (a warning raised while no
-obstacle lies within that window) per 100 m driven.
+obstacle lies within that window) per 100 m driven; cannot-assess frames. *Start-up*
+frames (:func:`startup_flags`: after a new start, the ride's start or a segment change,
+until the first shown GO, the frames not GO because the blind zone was not seen yet, or
+because the hysteresis waits for clear frames after them) are counted apart: cannot-assess
+ones as ``startup_frames``, not as other cannot-assess frames; a warning held from before
+the new start through them (``startup_held_alarm_frames``) is not a false warning.
 """
 
 from __future__ import annotations
@@ -72,12 +77,16 @@ def evaluate_ride(truth_dir: Path, ride: Path, p: RideParams) -> dict[str, Any]:
         per.append({"id": ob["id"], "kind": ob["kind"], "first_warning_m": first,
                     "late": first is None or first < p.stop_m, "unsafe_go_frames": unsafe_go,
                     "closest_m": min(f["obstacle_distance_m"] for f in frames)})
+    cannot = sum(r["decision"] == "cannot_assess" for r in rows.values())
+    flags = startup_flags([rows[f["frame"]] for f in truth["frames"]])
+    startup = {f["frame"] for f, on in zip(truth["frames"], flags, strict=True) if on}
+    held = sum(rows[n]["decision"] in ALARMS for n in startup)
     false_events, false_frames, prev_alarm = 0, 0, False
     for f in truth["frames"]:
         row = rows[f["frame"]]
         alarm = row["decision"] in ALARMS
         d = f["obstacle_distance_m"]
-        unexplained = d is None or d > window
+        unexplained = (d is None or d > window) and f["frame"] not in startup
         if alarm and unexplained:
             false_frames += 1
             if not prev_alarm:
@@ -92,10 +101,29 @@ def evaluate_ride(truth_dir: Path, ride: Path, p: RideParams) -> dict[str, Any]:
         "false_warning_frames": false_frames,
         "distance_m": dist,
         "false_warnings_per_100m": round(100.0 * false_events / dist, 3) if dist > 0 else None,
-        "cannot_assess_frames": sum(r["decision"] == "cannot_assess" for r in rows.values()),
+        "cannot_assess_frames": cannot,
+        "startup_frames": len(startup) - held,  # of them: blind zone not seen since a start
+        "cannot_assess_other_frames": cannot - (len(startup) - held),
+        "startup_held_alarm_frames": held,  # a warning held from before the start
+        "blind_zone_refused_frames": sum(bool((r.get("blind_zone") or {}).get("refused_go"))
+                                         for r in rows.values()),
         "frames": len(truth["frames"]),
         "warn_m": p.warn_m, "stop_m": p.stop_m, "match_window_m": window,
     }
+
+
+def startup_flags(rows: list[dict[str, Any]]) -> list[bool]:
+    """Per row (in ride order): a start-up frame? From a row whose blind zone is ``startup``
+    (not seen since a new start) to the first shown GO or raw warning, the rows whose raw
+    decision is the blind zone's refusal (``blind_zone.refused_go``) or a GO (the hysteresis
+    waiting for clear frames); a raw warning or another channel's unknown is not one."""
+    flags, starting = [], False
+    for row in rows:
+        bz = row.get("blind_zone") or {}
+        starting = ((starting or bool(bz.get("startup"))) and row["decision"] != "GO"
+                    and row["raw_decision"] not in ALARMS)
+        flags.append(starting and (bool(bz.get("refused_go")) or row["raw_decision"] == "GO"))
+    return flags
 
 
 def plot_timeline(truth_dir: Path, ride: Path, metrics: dict[str, Any], out: Path) -> Path:

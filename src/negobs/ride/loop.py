@@ -35,6 +35,7 @@ import numpy as np
 from negobs.geometry.config import EdgeParams, InclineParams
 from negobs.localize.points import LocalizeConfig, localize_frame
 from negobs.ride import channels as ch
+from negobs.ride.blind import BlindZoneMemory, apply_blind_zone
 from negobs.ride.decide import CANNOT, Hysteresis, RideParams, raw_decision
 from negobs.ride.sources import Frame
 
@@ -64,6 +65,7 @@ class LoopState:
     ema_ms: float = 0.0  # exponential average latency of the frames that ran every stage
     last: dict[str, tuple[int, float, dict[str, Any]]] = field(default_factory=dict)
     skipped: dict[str, int] = field(default_factory=dict)
+    blind: BlindZoneMemory | None = None  # made with the loop's RideParams on first use
 
 
 def _reused(name: str, frame: Frame, st: LoopState, p: RideParams) -> dict[str, Any]:
@@ -169,7 +171,12 @@ def process_frame(frame: Frame, stages: Stages, st: LoopState, budget_on: bool,
             chans["detector"], found_lat = pending.result()
             lat.update(found_lat)
     t0 = time.perf_counter()
-    raw = raw_decision(chans, p)
+    if st.blind is None:
+        st.blind = BlindZoneMemory(p)
+    blind = st.blind.assess(frame, chans)
+    own = raw_decision(chans, p)
+    raw = apply_blind_zone(own, blind)
+    blind["refused_go"] = raw["decision"] != own["decision"]
     shown = st.hysteresis.update(raw)
     lat["decide"] = _ms(t0)
     # the frame's wall time (stages in parallel overlap: not the sum of their latencies)
@@ -179,7 +186,8 @@ def process_frame(frame: Frame, stages: Stages, st: LoopState, budget_on: bool,
     row = {"frame": frame.index, "t": round(frame.t, 4), "decision": shown["decision"],
            "raw_decision": shown["raw_decision"], "allowed_m": shown["allowed_m"],
            "obstacle": _slim(shown.get("obstacle")), "reason": shown["reason"],
-           "held": shown["held"], "problems": frame.problems, "skipped": skipped,
+           "held": shown["held"], "blind_zone": {k: v for k, v in blind.items() if k != "ok"},
+           "problems": frame.problems, "skipped": skipped,
            "channels": {k: _slim_channel(v) for k, v in chans.items()}, "latency_ms": lat}
     return row, heavy
 
@@ -233,6 +241,7 @@ def summarize(rows: list[dict[str, Any]], wall_s: float, source: str, problems: 
         "end_to_end_fps": round(len(rows) / wall_s, 2) if wall_s > 0 else None,
         "wall_s": round(wall_s, 3),
         "skipped_for_budget": skipped,
+        "blind_zone": _blind_counts(rows, stages.ride),
         "detector": "on" if stages.detector is not None else "off (no --model)",
         "hazards": "on" if stages.hazards is not None else
                    f"not available: {stages.hazards_missing}",
@@ -240,6 +249,26 @@ def summarize(rows: list[dict[str, Any]], wall_s: float, source: str, problems: 
                    for k, v in dataclasses.asdict(stages.ride).items()},
         "problems": problems,
     }
+
+
+def _blind_counts(rows: list[dict[str, Any]], p: RideParams) -> dict[str, Any]:
+    """Frames per blind-zone status, GOs it refused, and a warning when never verified."""
+    counts: dict[str, int] = {}
+    for r in rows:
+        st = r["blind_zone"]["status"]
+        counts[st] = counts.get(st, 0) + 1
+    refused = sum(r["blind_zone"]["refused_go"] for r in rows)
+    warning = None
+    if counts.get("unverified"):
+        warning = (f"the blind zone was unverified on {counts['unverified']} frames (the "
+                   "source gives no odometry, or no hazard map ran): those frames are never "
+                   "GO; ride.blind_zone: assume_clear rides on your word that the ground "
+                   "next to the chair is clear (docs/ride.md)")
+    elif counts.get("assumed_clear"):
+        warning = (f"the blind zone was assumed clear, not seen, on "
+                   f"{counts['assumed_clear']} frames (ride.blind_zone: assume_clear)")
+    return {"mode": p.blind_zone, "frames": counts, "go_refused": refused,
+            "warning": warning}
 
 
 def summary_markdown(s: dict[str, Any]) -> str:
@@ -257,6 +286,12 @@ def summary_markdown(s: dict[str, Any]) -> str:
                      f"{v['fps']} | {share} |")
     lines += ["", f"detector: {s['detector']}; hazard map: {s['hazards']}; "
               f"skipped for the budget: {s['skipped_for_budget'] or 'none'}"]
+    b = s["blind_zone"]
+    lines += ["", f"blind zone (ride.blind_zone: {b['mode']}): "
+              + ", ".join(f"{k} {n}" for k, n in b["frames"].items())
+              + f"; GO refused for it on {b['go_refused']} frames"]
+    if b["warning"]:
+        lines += ["", f"**{b['warning']}**"]
     if s["problems"]:
         lines += ["", f"## Input problems ({len(s['problems'])})", ""]
         lines += [f"- {p}" for p in s["problems"]]

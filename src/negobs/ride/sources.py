@@ -43,6 +43,10 @@ class Frame:
     imu: ImuReading | None = None
     problems: list[str] = field(default_factory=list)
     dropped: bool = False  # the source lost this frame: nothing was seen
+    # the chair's odometry (negobs.ride.blind): None when the source gives none
+    odometry_m: float | None = None  # distance driven forward since the start (reverse: -)
+    heading_deg: float | None = None  # the chair's heading (any fixed origin)
+    segment: str | None = None  # a change: the chair was moved elsewhere (a new start)
 
 
 def _fixed_imu(pitch: float | None, roll: float) -> ImuReading | None:
@@ -70,6 +74,17 @@ def _float(row: dict[str, str], key: str) -> float | None:
     return value
 
 
+def _odometry(row: dict[str, str], cols: set[str], where: str, problems: list[str]
+              ) -> tuple[float | None, float | None, str | None]:
+    """``(odometry_m, heading_deg, segment)`` of a frames.csv row (None where not given)."""
+    segment = (row.get("segment") or "").strip() or None if "segment" in cols else None
+    try:
+        return _float(row, "odometry_m"), _float(row, "heading_deg"), segment
+    except ValueError as exc:
+        problems.append(f"{where}: bad odometry: {exc}")
+        return None, None, segment
+
+
 class FolderSource:
     """``SOURCE/`` with ``intrinsics.json``, ``frames.csv``, ``color/`` and ``depth/``."""
 
@@ -95,6 +110,7 @@ class FolderSource:
                 what = "depth" if sub == "depth" else "colour"
                 fatal.append(f"{root / sub}: no {sub}/ folder (a recording without {what})")
         self.rows: list[tuple[int, int, float, ImuReading | None, list[str]]] = []
+        self.odometry: list[tuple[float | None, float | None, str | None]] = []  # per row
         table = root / "frames.csv"
         has_imu = False
         if not table.is_file():
@@ -152,6 +168,7 @@ class FolderSource:
                     problems.append(f"{table}: line {line}: time {t} s does not advance (previous "
                                     f"{last_t} s)")
                 self.rows.append((line, n, t, imu, problems))
+                self.odometry.append(_odometry(row, cols, f"{table}: line {line}", problems))
                 if not problems or last_n is None or n > last_n:
                     last_n, last_t = max(n, last_n or n), t
             if not self.rows and not fatal:
@@ -162,7 +179,7 @@ class FolderSource:
         from negobs.camera.frames import load_color, load_depth
 
         prev: int | None = None
-        for _line, n, t, imu, problems in self.rows:
+        for (_line, n, t, imu, problems), odo in zip(self.rows, self.odometry, strict=True):
             if prev is not None and n > prev + 1:
                 for k in range(prev + 1, n):
                     msg = f"frame {k} dropped (frames.csv jumps from {prev} to {n})"
@@ -171,7 +188,8 @@ class FolderSource:
             if not problems or prev is None or n > prev:
                 prev = n
             frame = Frame(n, t, imu=imu or self.fixed_imu, problems=list(problems),
-                          color_intr=self.color_intr)
+                          color_intr=self.color_intr, odometry_m=odo[0], heading_deg=odo[1],
+                          segment=odo[2])
             stem = f"{n:06d}"
             cpath = _one(self.root / "color", stem, COLOR_SUFFIXES)
             dpath = _one(self.root / "depth", stem, DEPTH_SUFFIXES)
@@ -224,7 +242,9 @@ class RealSenseSource:
     """A ``.bag`` played back frame by frame, or (``path=None``) a live RealSense camera."""
 
     def __init__(self, path: Path | None, *, pitch: float | None = None, roll: float = 0.0,
-                 max_frames: int | None = None) -> None:
+                 max_frames: int | None = None, intrinsics: Path | None = None) -> None:
+        from negobs.camera.playback import intrinsics_depth_scale
+
         self.path = path
         self.live = path is None
         self.name = "realsense camera" if path is None else str(path)
@@ -234,6 +254,9 @@ class RealSenseSource:
         self.fps = 30.0
         self.max_frames = max_frames
         self.problems: list[str] = []
+        self.intrinsics = intrinsics  # a JSON whose depth_scale must agree with the camera's
+        self.given_scale = None if intrinsics is None else intrinsics_depth_scale(intrinsics)
+        self.depth_scale: float | None = None  # the recording's (checked before playing)
         if path is not None:
             self._check_streams(path)
 
@@ -241,6 +264,7 @@ class RealSenseSource:
         from negobs.camera.playback import load_recording
 
         device = load_recording(self.rs, path)  # the streams only: nothing is played
+        self.depth_scale = self._scale(device)
         kinds = {str(s.stream_type()).rsplit(".", 1)[-1]
                  for sensor in device.query_sensors() for s in sensor.get_stream_profiles()}
         fatal = []
@@ -252,6 +276,14 @@ class RealSenseSource:
             fatal.append("no IMU (accel) stream: give --pitch DEG for a fixed camera mount")
         if fatal:
             raise InputError("cannot ride this recording: " + "; ".join(fatal), path=path)
+
+    def _scale(self, device: Any) -> float:
+        """The depth scale of ``device``'s depth sensor (the recording's metadata), checked
+        against ``--intrinsics``' (InputError naming both where they differ)."""
+        from negobs.camera.playback import check_depth_scale, recording_depth_scale
+
+        return check_depth_scale(recording_depth_scale(device), self.given_scale,
+                                 recording=self.name, intrinsics=self.intrinsics)
 
     def _pipeline(self):
         rs = self.rs
@@ -284,7 +316,7 @@ class RealSenseSource:
 
         rs = self.rs
         with self._pipeline() as (pipeline, device):
-            scale = device.first_depth_sensor().get_depth_scale()
+            scale = self.depth_scale if self.depth_scale is not None else self._scale(device)
             align = rs.align(rs.stream.color)
             accel = None
             t0 = last_n = last_t = None
@@ -349,15 +381,21 @@ class RealSenseSource:
 
 
 def open_source(source: str, *, pitch: float | None = None, roll: float = 0.0,
-                max_frames: int | None = None):
-    """``camera`` (live RealSense), a ``.bag``/``.db3`` recording, or a frame folder."""
+                max_frames: int | None = None, intrinsics: Path | None = None):
+    """``camera`` (live RealSense), a ``.bag``/``.db3`` recording, or a frame folder;
+    ``intrinsics``: for a camera or recording, a JSON whose depth_scale must agree with it."""
     if source == "camera":
-        return RealSenseSource(None, pitch=pitch, roll=roll, max_frames=max_frames)
+        return RealSenseSource(None, pitch=pitch, roll=roll, max_frames=max_frames,
+                               intrinsics=intrinsics)
     path = Path(source)
     if path.suffix.lower() in (".bag", ".db3"):
         if not path.is_file():
             raise InputError("no such recording", path=path)
-        return RealSenseSource(path, pitch=pitch, roll=roll, max_frames=max_frames)
+        return RealSenseSource(path, pitch=pitch, roll=roll, max_frames=max_frames,
+                               intrinsics=intrinsics)
     if not path.is_dir():
         raise InputError("not a frame folder, a .bag recording or 'camera'", path=path)
+    if intrinsics is not None:
+        raise UsageError("--intrinsics is for a .bag or a camera: a frame folder has its own "
+                         "intrinsics.json")
     return FolderSource(path, pitch=pitch, roll=roll)

@@ -84,9 +84,11 @@ def synth_geometry_cmd(
     params_file: Path = typer.Option(Path("params.yaml"), "--params", help="params file"),
     width: int = typer.Option(848, "--width", help="depth frame width (px)"),
     height: int = typer.Option(480, "--height", help="depth frame height (px)"),
+    eval_seed: int = typer.Option(None, "--eval-seed", help="seed of the held-out scenes "
+                                  "(default: params.yaml geometry.scenes.eval_seed)"),
 ) -> None:
     """Synthetic depth scenes with exact truth: ramps, curbs, stair tops and hazards inside
-    or beside the path (D435i noise)."""
+    or beside the path (D435i noise), and the held-out hazard families (D4xx sensor model)."""
     from negobs.camera.intrinsics import d435i_depth_intrinsics
     from negobs.io import atomic_dir
     from negobs.params import build, check, load_params
@@ -101,7 +103,9 @@ def synth_geometry_cmd(
     intr = d435i_depth_intrinsics(width, height)
     scenes = evaluation_scenes(seed, n_widths=cfg.widths_per_angle,
                                edge_step_m=cfg.edge_step_m, hazard_step_m=cfg.hazard_step_m,
-                               intr=intr)
+                               intr=intr, eval_seed=cfg.eval_seed if eval_seed is None
+                               else eval_seed, held_out_per_kind=cfg.held_out_per_kind,
+                               sensor=cfg.sensor)
     with atomic_dir(out) as tmp:
         summary = write_scenes(tmp, scenes, intr, seed)
     typer.echo(f"wrote {summary['count']} scenes to {out}")

@@ -4,13 +4,14 @@ A scene is a set of planar convex polygons in the level frame (X right, Y forwar
 camera at the origin). Each pixel's ray (``negobs.camera.intrinsics.pixel_rays``, Z = 1 in
 the camera frame, so the hit parameter is the depth) is rotated into the level frame by
 the camera's attitude and intersected with every polygon; the nearest hit is the depth.
-D435i-like noise comes from ``negobs.synth.depth_noise``.
+D435i-like noise comes from ``negobs.synth.depth_noise``; the held-out scenes
+(:func:`held_out_scenes`, their own ``eval_seed``) use its harder D4xx ``SensorModel``.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +22,7 @@ from negobs.errors import InputError
 from negobs.geometry.cloud import cached_rays
 from negobs.geometry.imu import ImuReading, camera_to_level
 from negobs.params import between
-from negobs.synth.depth_noise import apply_d435i_noise
+from negobs.synth.depth_noise import SensorModel, apply_d4xx_noise, apply_d435i_noise
 
 FAR_M = 14.0  # extent of the synthetic world
 
@@ -33,6 +34,9 @@ class SceneGrid:
     widths_per_angle: int = between(3, lo=1)  # ramps: 16 angles x up/down x pre x this
     edge_step_m: float = between(0.1, lo=0.01)  # curbs and stair tops every this from 0.5 m
     hazard_step_m: float = between(0.2, lo=0.01)  # hazard scenes every this from 0.6 m
+    eval_seed: int = 20190419  # the held-out scenes' own seed (never the tuned-on `seed`)
+    held_out_per_kind: int = between(40, lo=0)  # held-out scenes per HELD_OUT_KINDS family
+    sensor: SensorModel = field(default_factory=SensorModel)  # their D4xx sensor model
 
 
 def _quad(y0: float, z0: float, y1: float, z1: float, x0: float, x1: float) -> np.ndarray:
@@ -138,6 +142,12 @@ class SceneTruth:
     # forward distance of the nearest one in the corridor (None: the path is clear)
     hazards: list[dict[str, Any]] = field(default_factory=list)
     hazard_distance_m: float | None = None
+    # held-out scenes (``geometry.scenes.eval_seed``): the sensor's depth scale error, the
+    # error added to the IMU pitch given to the assessor, the sensor model
+    held_out: bool = False
+    depth_scale_error: float = 1.0
+    imu_pitch_error_deg: float = 0.0
+    sensor: str = "d435i"
 
 
 @dataclass
@@ -149,6 +159,10 @@ class Scene:
     # ground rectangles (x0, x1, y0, y1, level frame) that return no depth (a puddle's
     # specular return): the ground continues there, the camera just cannot see it
     no_return: list[tuple[float, float, float, float]] = field(default_factory=list)
+    sensor: SensorModel | None = None  # None: the D435i model (apply_d435i_noise)
+    depth_scale: float = 1.0  # the sensor's depth reads this times the true depth
+    noise_seed: tuple[int, ...] | None = None  # own noise generator (None: write_scenes')
+    mount_height_m: float | None = None  # the camera height the chair is configured with
 
 
 def _ground_z(h: float, pre_deg: float):
@@ -228,7 +242,8 @@ def hole_polygons(x0: float, x1: float, y0: float, y1: float, depth_m: float, *,
 
 
 def render(scene: Scene, intr: Intrinsics, rng: np.random.Generator | None) -> np.ndarray:
-    """The scene's depth frame (m): exact if ``rng`` is None, else with D435i-like noise."""
+    """The scene's depth frame (m) times its ``depth_scale``: exact if ``rng`` is None, else
+    with the scene's sensor noise (D4xx model) or D435i-like noise."""
     t = scene.truth
     true_imu = ImuReading(t.pitch_deg, t.roll_deg, 0.0)
     depth = raycast_depth(intr, true_imu, scene.polygons)
@@ -237,8 +252,12 @@ def render(scene: Scene, intr: Intrinsics, rng: np.random.Generator | None) -> n
         x, y = rays[..., 0] * depth, rays[..., 1] * depth
         for x0, x1, y0, y1 in scene.no_return:
             depth[(x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)] = 0.0
+    if scene.depth_scale != 1.0:
+        depth = depth * scene.depth_scale
     if rng is None:
         return depth
+    if scene.sensor is not None:
+        return apply_d4xx_noise(depth, rng, scene.sensor, focal_px=intr.fx)
     return apply_d435i_noise(depth, rng, focal_px=intr.fx)
 
 
@@ -366,12 +385,110 @@ def hazard_scene(name: str, distance_m: float, kind: str, *, mount: tuple[float,
     return Scene(name, truth, polys, imu, no_return)
 
 
+#: Held-out hazard families, generated with ``geometry.scenes.eval_seed`` (a seed nothing
+#: was tuned on), every scene through the D4xx sensor model (docs/geometry.md).
+HELD_OUT_KINDS = ("small_pit", "small_gap", "scale", "imu_pitch", "d4xx_flat", "low_mount")
+#: The depth scale errors of the ``scale`` family (the truth distances are the real ones).
+SCALE_ERRORS = (0.85, 1.1, 1.2)
+
+
+def _shaken(mount: tuple[float, float], rng: np.random.Generator) -> tuple[float, float]:
+    """The camera's true pitch and roll: the mount's tilt shaken like :func:`hazard_scene`."""
+    return mount[1] + float(rng.normal(0, 0.5)), float(rng.normal(0, 1.0))
+
+
+def small_patch_scene(name: str, distance_m: float, kind: str, *, mount: tuple[float, float],
+                      rng: np.random.Generator, corridor_half_m: float = 0.5) -> Scene:
+    """Flat ground with, ``distance_m`` ahead in the corridor, a 10-15 cm pit 5-8 cm deep
+    (``small_pit``) or a 10-15 cm patch of missing depth (``small_gap``: unknown)."""
+    h = mount[0]
+    pitch, roll = _shaken(mount, rng)
+    w, length = (float(v) for v in rng.uniform(0.10, 0.15, 2))
+    xc = float(rng.uniform(-0.3, 0.3))
+    x0, x1, y0, y1 = xc - w / 2, xc + w / 2, float(distance_m), float(distance_m) + length
+    no_return: list[tuple[float, float, float, float]] = []
+    if kind == "small_pit":
+        depth = float(rng.uniform(0.05, 0.08))
+        polys = hole_polygons(x0, x1, y0, y1, depth, height_m=h)
+        hz = _hazard_truth("depression", x0, x1, y0, y1, depth, h, corridor_half_m)
+    elif kind == "small_gap":
+        polys = [_quad(-2.0, -h, FAR_M, -h, -8.0, 8.0)]
+        no_return.append((x0, x1, y0, y1))
+        hz = _hazard_truth("unknown", x0, x1, y0, y1, None, h, corridor_half_m)
+    else:
+        raise InputError(f"unknown small patch kind {kind!r}", field="kind")
+    truth = SceneTruth(f"hazard_{kind}", h, pitch, roll, hazards=[hz],
+                       hazard_distance_m=hz["along_path_m"] if hz["in_corridor"] else None)
+    imu = ImuReading(pitch + float(rng.normal(0, 0.1)), roll + float(rng.normal(0, 0.1)), 0.0)
+    return Scene(name, truth, polys, imu, no_return)
+
+
+def floor_seen_from_m(mount: tuple[float, float], intr: Intrinsics) -> float:
+    """Forward distance where the lowest image row meets level ground (the blind zone)."""
+    down = mount[1] + intr.fov_deg()[1] / 2
+    return 0.0 if down >= 89.0 else mount[0] / math.tan(math.radians(down))
+
+
+def held_out_scene(kind: str, i: int, *, rng: np.random.Generator, intr: Intrinsics,
+                   sensor: SensorModel, noise_seed: tuple[int, ...]) -> Scene:
+    """The ``i``-th scene of a :data:`HELD_OUT_KINDS` family; odd ``i`` of the ``scale``,
+    ``imu_pitch`` and ``low_mount`` families are clear (flat) scenes, even ones hold a
+    pothole in the path 1.2-2.4 m ahead (farther than the low mount's blind zone)."""
+    if kind not in HELD_OUT_KINDS:
+        raise InputError(f"unknown held-out kind {kind!r}", field="kind")
+    pair = i // 2  # a hazard and a clear scene on each mount (and scale error)
+    mount = EDGE_MOUNTS[(pair + pair // 3) % len(EDGE_MOUNTS)]
+    scale, pitch_err = 1.0, 0.0
+    if kind in ("small_pit", "small_gap"):
+        s = small_patch_scene("", float(rng.uniform(1.0, 1.5)), kind, mount=mount, rng=rng)
+    elif kind == "d4xx_flat":
+        s = hazard_scene("", float(rng.uniform(0.6, 2.6)), "flat", mount=mount, rng=rng)
+    else:
+        near = 1.2
+        if kind == "low_mount":  # the real frames' mount first (0.34 m, 4 deg)
+            mount = (0.34, 4.0) if i < 2 else (round(float(rng.uniform(0.3, 0.6)), 3),
+                                               round(float(rng.uniform(4.0, 35.0)), 2))
+            near = max(near, floor_seen_from_m(mount, intr) + 0.3)
+        d = float(rng.uniform(near, max(near, 2.4)))
+        s = hazard_scene("", d, "flat" if i % 2 else "pothole", mount=mount, rng=rng)
+        if kind == "scale":
+            scale = SCALE_ERRORS[pair % len(SCALE_ERRORS)]  # with each of the mounts
+        elif kind == "imu_pitch":
+            pitch_err = (1.0 if pair % 2 == 0 else -1.0) * float(rng.uniform(2.0, 3.0))
+    truth = replace(s.truth, kind=f"hazard_{kind}", held_out=True, depth_scale_error=scale,
+                    imu_pitch_error_deg=round(pitch_err, 4), sensor="d4xx")
+    ahead = truth.hazard_distance_m
+    name = (f"heldout_{kind}_{i:02d}_{'clear' if ahead is None else f'{ahead:.2f}m'}"
+            f"_h{mount[0]:.2f}_tilt{mount[1]:.0f}")
+    name += f"_x{scale:.2f}" if scale != 1.0 else ""
+    name += f"_imu{pitch_err:+.1f}" if pitch_err else ""
+    return replace(s, name=name, truth=truth, sensor=sensor, depth_scale=scale,
+                   imu=replace(s.imu, pitch_deg=s.imu.pitch_deg + pitch_err),
+                   noise_seed=noise_seed, mount_height_m=mount[0])
+
+
+def held_out_scenes(eval_seed: int, per_kind: int, *, sensor: SensorModel | None = None,
+                    intr: Intrinsics | None = None) -> list[Scene]:
+    """``per_kind`` scenes of every :data:`HELD_OUT_KINDS` family, geometry and noise drawn
+    from ``eval_seed`` alone (each scene its own noise generator)."""
+    intr = intr or d435i_depth_intrinsics(848, 480)
+    sensor = sensor or SensorModel()
+    scenes = []
+    for k, kind in enumerate(HELD_OUT_KINDS):
+        rng = np.random.default_rng([eval_seed, 19, k])
+        scenes += [held_out_scene(kind, i, rng=rng, intr=intr, sensor=sensor,
+                                  noise_seed=(eval_seed, 20, k, i)) for i in range(per_kind)]
+    return scenes
+
+
 def evaluation_scenes(seed: int = 0, *, n_widths: int = 3, edge_step_m: float = 0.1,
-                      hazard_step_m: float = 0.2, intr: Intrinsics | None = None
-                      ) -> list[Scene]:
+                      hazard_step_m: float = 0.2, intr: Intrinsics | None = None,
+                      eval_seed: int | None = None, held_out_per_kind: int = 0,
+                      sensor: SensorModel | None = None) -> list[Scene]:
     """Ramps 2-17 deg (widths 0.5-2.6 m, up/down, with/without pre-inclination), curbs and
-    stair tops 0.5-2.5 m ahead with the thesis's mounts, and the hazard scenes
-    (:func:`hazard_scene`, every kind 0.6-2.6 m ahead in ``hazard_step_m`` steps)."""
+    stair tops 0.5-2.5 m ahead with the thesis's mounts, the hazard scenes
+    (:func:`hazard_scene`, every kind 0.6-2.6 m ahead in ``hazard_step_m`` steps), then
+    (with ``eval_seed``) ``held_out_per_kind`` of every :func:`held_out_scenes` family."""
     intr = intr or d435i_depth_intrinsics(848, 480)
     rng = np.random.default_rng(seed)
     widths = np.array([0.5, 0.7, 0.9, 0.95, 1.05, 1.1, 1.3, 1.6, 2.0, 2.3, 2.6])
@@ -404,12 +521,86 @@ def evaluation_scenes(seed: int = 0, *, n_widths: int = 3, edge_step_m: float = 
             mount = EDGE_MOUNTS[i % len(EDGE_MOUNTS)]
             scenes.append(hazard_scene(f"hazard_{kind}_{d:.2f}m_tilt{mount[1]:.0f}", float(d),
                                        kind, mount=mount, rng=hrng))
+    if eval_seed is not None and held_out_per_kind > 0:
+        if eval_seed == seed:
+            raise InputError("the held-out scenes' eval_seed must differ from the seed",
+                             field="geometry.scenes.eval_seed")
+        scenes += held_out_scenes(eval_seed, held_out_per_kind, sensor=sensor, intr=intr)
     return scenes
+
+
+#: A patch of ground the sensor lost that holds a square this wide (on the ground), reaching
+#: half as far into the corridor, within this range, is a hazard of the truth: unknown
+#: ground must bound a GO (a caster's hole could hide in it).
+SENSOR_GAP_WIDTH_M = 0.10
+SENSOR_GAP_RANGE_M = 2.0
+_GAP_CELL_M = 0.01
+
+
+def sensor_gaps(scene: Scene, exact: np.ndarray, noisy: np.ndarray, intr: Intrinsics,
+                corridor_half_m: float = 0.5) -> list[dict[str, Any]]:
+    """Truth records of the patches of ground the sensor model left without a reading
+    (``exact`` has one on the ground, ``noisy`` none or a wrong one) that hold a square of
+    :data:`SENSOR_GAP_WIDTH_M` inside the corridor within :data:`SENSOR_GAP_RANGE_M`: found
+    on a 1 cm grid of the ground from the exact geometry, not the assessor's way. A patch
+    touching the image's border (the sensor's invalid bands) narrows the field of view:
+    the blind zone (docs/hazards.md), not a gap in it."""
+    import cv2
+
+    t = scene.truth
+    pts = cached_rays(intr) @ camera_to_level(ImuReading(t.pitch_deg, t.roll_deg, 0.0)).T
+    true_z = exact / scene.depth_scale
+    x, y, z = (pts[..., i] * true_z for i in range(3))
+    lat = corridor_half_m + SENSOR_GAP_WIDTH_M
+    on_ground = (exact > 0) & (np.abs(z + t.camera_height_m) < 0.02) & (
+        y <= SENSOR_GAP_RANGE_M) & (np.abs(x) <= lat)
+    lost = on_ground & ~(np.abs(noisy - exact) <= 0.1 * exact)
+    n, comp = cv2.connectedComponents(lost.astype(np.uint8), connectivity=8)
+    border = np.unique(np.concatenate([comp[:, 0], comp[:, -1], comp[-1], comp[0]]))
+    lost &= ~np.isin(comp, border[border > 0])
+    nx, ny = int(2 * lat / _GAP_CELL_M) + 1, int(SENSOR_GAP_RANGE_M / _GAP_CELL_M) + 1
+    ix = np.clip(((x + lat) / _GAP_CELL_M).astype(np.int64), 0, nx - 1)
+    iy = np.clip((y / _GAP_CELL_M).astype(np.int64), 0, ny - 1)
+    cell = iy * nx + ix
+    seen = np.bincount(cell[on_ground & ~lost], minlength=nx * ny).reshape(ny, nx) > 0
+    gone = np.bincount(cell[lost], minlength=nx * ny).reshape(ny, nx) > 0
+    gone = cv2.morphologyEx(gone.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+    free = (gone > 0) & ~seen  # cells between pixel samples take their neighbours' state
+    side = np.ones((int(round(SENSOR_GAP_WIDTH_M / _GAP_CELL_M)),) * 2, np.uint8)
+    fits = cv2.morphologyEx(free.astype(np.uint8), cv2.MORPH_OPEN, side)  # the squares' union
+    k, regions = cv2.connectedComponents(fits, connectivity=8)
+    out = []
+    for r in range(1, k):
+        ry, rx = np.nonzero(regions == r)
+        x0, x1 = rx.min() * _GAP_CELL_M - lat, (rx.max() + 1) * _GAP_CELL_M - lat
+        y0, y1 = ry.min() * _GAP_CELL_M, (ry.max() + 1) * _GAP_CELL_M
+        if min(x1, corridor_half_m) - max(x0, -corridor_half_m) >= SENSOR_GAP_WIDTH_M / 2:
+            gap = _hazard_truth("unknown", float(x0), float(x1), float(max(0.0, y0)),
+                                float(y1), None, t.camera_height_m, corridor_half_m)
+            out.append({**gap, "source": "sensor"})
+    return out
+
+
+def _with_sensor_gaps(scene: Scene, noisy: np.ndarray, intr: Intrinsics) -> Scene:
+    """A held-out hazard scene whose truth holds the sensor's own gaps too."""
+    if not scene.truth.held_out or not scene.truth.kind.startswith("hazard"):
+        return scene
+    gaps = sensor_gaps(scene, render(scene, intr, None), noisy, intr)
+    if not gaps:
+        return scene
+    near = [g["along_path_m"] for g in gaps]
+    if scene.truth.hazard_distance_m is not None:
+        near.append(scene.truth.hazard_distance_m)
+    truth = replace(scene.truth, hazards=[*scene.truth.hazards, *gaps],
+                    hazard_distance_m=min(near))
+    return replace(scene, truth=truth)
 
 
 def write_scenes(out: Path, scenes: list[Scene], intr: Intrinsics, seed: int) -> dict[str, Any]:
     """Render every scene with noise to ``out``: ``<name>.png`` (16-bit mm), ``<name>.json``
-    (truth + the IMU reading), ``intrinsics.json`` and ``scenes.json`` (the index)."""
+    (truth + the IMU reading + the configured camera height, if the scene has one),
+    ``intrinsics.json`` and ``scenes.json`` (the index). A scene with a ``noise_seed`` draws
+    its noise from it, the others from one generator seeded ``seed + 1``."""
     from PIL import Image
 
     from negobs.io import atomic_write_json
@@ -418,13 +609,17 @@ def write_scenes(out: Path, scenes: list[Scene], intr: Intrinsics, seed: int) ->
     atomic_write_json(out / "intrinsics.json", intr.to_dict())
     index = []
     for scene in scenes:
-        depth = render(scene, intr, rng)
+        own = None if scene.noise_seed is None else np.random.default_rng(scene.noise_seed)
+        depth = render(scene, intr, rng if own is None else own)
+        scene = _with_sensor_gaps(scene, depth, intr)
         units = np.round(depth / intr.depth_scale)
         if units.max() > 65535:
             raise InputError(f"scene {scene.name}: depth beyond the 16-bit range")
         Image.fromarray(units.astype(np.uint16)).save(out / f"{scene.name}.png", compress_level=1)
         meta = {"name": scene.name, "depth": f"{scene.name}.png",
                 "imu": asdict(scene.imu), "truth": asdict(scene.truth)}
+        if scene.mount_height_m is not None:
+            meta["mount_height_m"] = scene.mount_height_m
         atomic_write_json(out / f"{scene.name}.json", meta)
         index.append(meta)
     summary = {"seed": seed, "count": len(index), "intrinsics": "intrinsics.json",

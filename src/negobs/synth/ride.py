@@ -9,8 +9,9 @@ drives over an obstacle; time and distance run on across segments.
 
 Depth (848x480, D435i-like noise) and colour (640x480, a road texture sampled where each
 ray hits) share one optical centre; the folder is written in the layout `negobs ride` reads
-(docs/ride.md), with ``truth.json``: per frame, the forward distance from the camera's foot
-to the segment's obstacle.
+(docs/ride.md), with the chair's odometry per frame (``odometry_m``, ``heading_deg``: it
+drives straight; ``segment``: its index, a change is a new start) and ``truth.json``: per
+frame, the forward distance from the camera's foot to the segment's obstacle.
 """
 
 from __future__ import annotations
@@ -172,7 +173,7 @@ def ride_frames(cfg: RideConfig):
                            "asphalt", tex_res)
     frame, odo = 0, 0.0
     counts: dict[str, int] = {}
-    for kind, length in zip(cfg.segments, lengths, strict=True):
+    for seg, (kind, length) in enumerate(zip(cfg.segments, lengths, strict=True)):
         counts[kind] = counts.get(kind, 0) + 1
         ob_id = None if kind == "flat" else f"{kind}_{counts[kind]}"
         spec = _spec(kind, rng)
@@ -193,6 +194,7 @@ def ride_frames(cfg: RideConfig):
             record = {
                 "frame": frame, "t": round(frame / cfg.fps, 4),
                 "odometer_m": round(odo + travelled, 4), "segment": kind,
+                "segment_index": seg, "heading_deg": 0.0,
                 "obstacle": ob_id,
                 "obstacle_distance_m": None if distance is None else round(distance, 4),
                 "pitch_deg": round(pitch + float(rng.normal(0, cfg.imu_noise_deg)), 4),
@@ -219,13 +221,17 @@ def write_ride(out: Path, cfg: RideConfig) -> dict[str, Any]:
         (tmp / "depth").mkdir()
         table = io.StringIO()
         writer = csv.writer(table, lineterminator="\n")
-        writer.writerow(["frame", "t", "pitch_deg", "roll_deg"])
+        # odometry (docs/ride.md): distance and heading driven; each segment is its own
+        # world, so the segment column says the chair was moved (a new start)
+        writer.writerow(["frame", "t", "pitch_deg", "roll_deg", "odometry_m", "heading_deg",
+                         "segment"])
         for rec, spec, color, depth in ride_frames(cfg):
             stem = f"{rec['frame']:06d}"
             cv2.imwrite(str(tmp / "color" / f"{stem}.png"), color[..., ::-1])
             units = np.clip(np.round(depth / 0.001), 0, 65535).astype(np.uint16)
             cv2.imwrite(str(tmp / "depth" / f"{stem}.png"), units)
-            writer.writerow([rec["frame"], rec["t"], rec["pitch_deg"], rec["roll_deg"]])
+            writer.writerow([rec["frame"], rec["t"], rec["pitch_deg"], rec["roll_deg"],
+                             rec["odometer_m"], rec["heading_deg"], rec["segment_index"]])
             frames.append(rec)
             if rec["obstacle"] and rec["obstacle"] not in obstacles:
                 obstacles[rec["obstacle"]] = {"id": rec["obstacle"], "kind": rec["segment"],

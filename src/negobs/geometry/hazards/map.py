@@ -1,25 +1,39 @@
-"""The hazard map of one depth frame: what lies on the ground ahead, cell by cell.
+"""The hazard map of one depth frame: what lies on the ground ahead, cell by cell and pixel
+by pixel.
 
 1. Deproject every ``pixel_stride``-th pixel (``negobs.camera``) and level it with the IMU
    (``negobs.geometry.imu``), as the geometry assessors do. Missing depth is never a point.
+   Bands at the image's edges that hold no depth (a D4xx's invalid bands) are out of view,
+   not unknown ground (:func:`negobs.geometry.hazards.evidence.side_bands`).
 2. The walkable ground: the most common height among the nearest ground-like points (about
    ``camera_height_m`` below the camera), then a 3-sigma trimmed least-squares plane
    (``negobs.geometry.cloud.fit_plane_trimmed``) through the points near that height,
    refitted once. It must lie ``camera_height_m`` +- ``ground_height_tol_m`` below the
    camera and tilt at most ``max_ground_tilt_deg``, else the frame cannot be assessed.
+   Every distance the map reports is then shrunk by ``(camera_height_m -
+   mount_height_tol_m) / measured height`` (at most 1): a depth scale that reads too far
+   reads the ground too low as well, and never moves a hazard away.
 3. A grid of ``cell_m`` cells on that plane, ``range_m`` ahead and ``lateral_m`` to each
    side. Each pixel ray is intersected with the ground plane: the cells it reaches are *in
    view* (``min_expected`` rays at least), the others *unseen*. Per cell, the valid readings
-   that land in it give a count and the mean height above the plane, with the mean's
-   standard error from the D435i noise model (``negobs.camera.stereo``).
-4. Cell kinds: *unknown* (fewer than ``min_valid_fraction`` of the expected readings: a
-   missing-depth region or an occlusion shadow; 1 % scattered dropouts leave it well above),
-   *low* (mean below the ground by more than ``depression_m`` and ``noise_sigmas`` standard
-   errors), *raised* (above by ``raised_m`` and the same sigmas), else *ground*.
+   that land in it give a count, the mean height above the plane and the surface they show
+   above ``raised_m``. The noise of a cell's mean is the frame's own: the robust spread of
+   the ground cells' means at that range (``noise_bin_m`` bins), never a sensor model.
+4. Cell kinds: *unknown* (fewer than ``min_valid_fraction`` of the expected readings),
+   *low* (mean below the ground by more than ``depression_m`` and ``noise_sigmas`` of that
+   noise), *raised* (at least ``raised_min_area_m2`` of surface above ``raised_m``: flying
+   pixels show almost none), else *ground*.
 5. Connected hazard cells (8-connected; low and unknown cells join, so a pothole's
    occlusion shadow belongs to it) of at least ``min_hazard_cells`` become :class:`Hazard`
    records. A low group is a *drop* (curb, stair) when the ground does not continue behind
    it, else a *depression*; a group of unknown cells alone is *unknown*.
+6. Sub-cell evidence (``negobs.geometry.hazards.evidence``) adds what a cell averages away
+   within ``pit_range_m``: pits (a reading that jumps beyond the ground from one image row
+   to the next) and patches of missing depth ``hole_min_width_m`` across.
+7. A hazard is *in the corridor* when one of its cells (or its footprint) reaches into it:
+   ``corridor_half_width_m`` for holes, drops and unknown ground, ``raised_half_width_m``
+   for raised obstacles, centred on the chair (``lateral_offset_m`` of the camera); its
+   distances are those of its part in the corridor.
 
 Everything is numpy (``np.bincount``) and OpenCV (``cv2.connectedComponentsWithStats``).
 Nothing here imports torch or ``negobs.synth``.
@@ -35,9 +49,9 @@ from typing import Any
 import numpy as np
 
 from negobs.camera.intrinsics import Intrinsics
-from negobs.camera.stereo import depth_rms_m
 from negobs.errors import NegobsError
 from negobs.geometry.cloud import Plane, cached_rays, check_depth, fit_plane_trimmed
+from negobs.geometry.hazards import evidence
 from negobs.geometry.hazards.params import HazardParams
 from negobs.geometry.imu import ImuReading, camera_to_level
 
@@ -104,7 +118,11 @@ class HazardMap:
     stride: int = 1
     ground_plane: Plane | None = None
     seen_to_m: float | None = None  # the corridor's ground is in view up to here (forward)
+    seen_from_m: float | None = None  # ... from here: nearer is the blind zone (never seen)
     valid_fraction: float = 0.0  # valid depth readings among the frame's (strided) pixels
+    distance_scale: float = 1.0  # every distance was multiplied by this (<= 1, see step 2)
+    in_view: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), bool), repr=False)
+    noise_m: list[float] = field(default_factory=list)  # the cells' noise per noise_bin_m
 
     @property
     def ok(self) -> bool:
@@ -167,7 +185,10 @@ class HazardMap:
             "hazards": [z.to_dict() for z in self.hazards],
             "cell_counts": counts, "cell_m": self.params.cell_m,
             "seen_to_m": None if self.seen_to_m is None else round(self.seen_to_m, 4),
+            "seen_from_m": None if self.seen_from_m is None else round(self.seen_from_m, 4),
             "valid_fraction": round(self.valid_fraction, 4),
+            "distance_scale": round(self.distance_scale, 4),
+            "noise_m": [round(v, 4) for v in self.noise_m],
             "ground_plane": None if plane is None else {
                 "normal": [round(v, 6) for v in plane.normal], "offset": round(plane.offset, 6),
                 "tilt_deg": round(plane.tilt_deg, 4)},
@@ -241,6 +262,42 @@ def _fit_ground(pts: np.ndarray, params: HazardParams) -> tuple[Plane | None, st
     return plane, ""
 
 
+@dataclass
+class _Pixels:
+    """The strided pixels of one frame in the level frame (flat arrays)."""
+
+    grid: tuple[int, int]  # (rows, columns) of the strided grid
+    depth: np.ndarray  # metres, 0 where not valid
+    valid: np.ndarray
+    ray: tuple[np.ndarray, np.ndarray, np.ndarray]  # level-frame rays (camera Z = 1)
+    sight: np.ndarray  # not in a side band
+
+    @property
+    def point(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        lx, ly, lz = self.ray
+        return lx * self.depth, ly * self.depth, lz * self.depth
+
+
+def _level_pixels(depth: np.ndarray, intrinsics: Intrinsics, imu: ImuReading,
+                  params: HazardParams) -> _Pixels:
+    s = int(params.pixel_stride)
+    grid = depth[::s, ::s]
+    d = grid.reshape(-1)
+    rx, ry = _strided_rays(intrinsics, s)
+    rot = camera_to_level(imu)
+    ray = tuple(rot[i, 0] * rx + rot[i, 1] * ry + rot[i, 2] for i in range(3))
+    with np.errstate(invalid="ignore"):
+        valid = (d >= params.depth_min_m) & (d <= params.depth_max_m)  # NaN: False
+    sight = ~evidence.side_bands(valid.reshape(grid.shape), params).reshape(-1)
+    return _Pixels(grid.shape, np.where(valid, d, 0.0), valid, ray, sight)  # type: ignore[arg-type]
+
+
+def _distance_scale(plane: Plane, params: HazardParams) -> float:
+    """Step 2's shrink factor: no depth scale error makes a hazard look farther."""
+    return min(1.0, (params.camera_height_m - params.mount_height_tol_m)
+               / max(plane.distance_to_camera, 1e-9))
+
+
 def build_hazard_map(depth_m: np.ndarray, intrinsics: Intrinsics, imu: ImuReading | Any,
                      params: HazardParams | None = None) -> HazardMap:
     """The hazard map of one depth frame (metres, 0/NaN = no reading) seen with attitude
@@ -256,82 +313,131 @@ def build_hazard_map(depth_m: np.ndarray, intrinsics: Intrinsics, imu: ImuReadin
         depth = check_depth(depth_m, intrinsics)
     except NegobsError as exc:
         return cannot_assess(str(exc), params, shape)
-    s = int(params.pixel_stride)
-    d = depth[::s, ::s].reshape(-1)
-    rx, ry = _strided_rays(intrinsics, s)
-    rot = camera_to_level(imu)
-    # level-frame ray of every strided pixel (camera Z = 1, so a ray times depth is the point)
-    lx, ly, lz = (rot[i, 0] * rx + rot[i, 1] * ry + rot[i, 2] for i in range(3))
-    with np.errstate(invalid="ignore"):
-        valid = (d >= params.depth_min_m) & (d <= params.depth_max_m)  # NaN: False
-    n_valid = int(np.count_nonzero(valid))
-    frac = n_valid / max(1, d.size)
+    pix = _level_pixels(depth, intrinsics, imu, params)
+    n_valid = int(np.count_nonzero(pix.valid))
+    frac = n_valid / max(1, pix.valid.size)
     if n_valid < params.min_ground_points:
         return cannot_assess(
             f"only {n_valid} depth readings within [{params.depth_min_m:g}, "
             f"{params.depth_max_m:g}] m (all-zero frame, or a depth scale that puts the ground "
             f"out of range?)", params, shape, frac)
-    z = np.where(valid, d, 0.0)
-    px, py, pz = lx * z, ly * z, lz * z
-    sub = np.flatnonzero(valid[::4]) * 4  # a plane needs no more points
+    px, py, pz = pix.point
+    sub = np.flatnonzero(pix.valid[::4]) * 4  # a plane needs no more points
     plane, why = _fit_ground(np.stack([px[sub], py[sub], pz[sub]], axis=1), params)
     if plane is None:
         return cannot_assess(why, params, shape, frac)
+    hmap = _map_on_ground(pix, plane, intrinsics, params, shape)
+    hmap.valid_fraction = frac
+    return _finish_map(hmap, _distance_scale(plane, params))
+
+
+def _map_on_ground(pix: _Pixels, plane: Plane, intrinsics: Intrinsics,
+                   params: HazardParams, shape: tuple[int, int]) -> HazardMap:
+    """Steps 3-7 once the ground is known."""
+    lx, ly, lz = pix.ray
+    px, py, pz = pix.point
     n0, n1, n2 = plane.normal
     height = n0 * px + n1 * py + n2 * pz + plane.offset  # above the ground, metres
-
     nx, ny = _grid_shape(params)
     size = nx * ny  # bin `size` collects everything off the grid
     # where every ray meets the ground plane: the cells the frame could see
     denom = n0 * lx + n1 * ly + n2 * lz
     with np.errstate(divide="ignore", invalid="ignore"):
         t = -plane.offset / np.where(denom < -1e-9, denom, -1e-30)
-    reach = (t >= params.depth_min_m) & (t <= params.depth_max_m)
+    reach = (t >= params.depth_min_m) & (t <= params.depth_max_m) & pix.sight
     t = np.where(reach, t, 0.0)
-    pred_cell = _cell_index(lx * t, ly * t, reach, params)
+    cross_x, cross_y = lx * t, ly * t
+    pred_cell = _cell_index(cross_x, cross_y, reach, params)
     expected = np.bincount(pred_cell, minlength=size + 1)[:size]
-    # what the valid readings measured, per cell (where they really landed)
-    meas_cell = _cell_index(px, py, valid, params)
+    # rays expected in a cell that read nothing or met something off the ground (a hole's
+    # far wall, an object): what makes a cell unknown, unlike readings that noise moved
+    # into the next cell
+    off_ground = ~pix.valid | (np.abs(height) > params.ground_band_m)
+    lost = np.bincount(pred_cell, off_ground.astype(np.float64), minlength=size + 1)[:size]
+    meas_cell = _cell_index(px, py, pix.valid, params)
     count = np.bincount(meas_cell, minlength=size + 1)[:size]
-    hsum = np.bincount(meas_cell, height, minlength=size + 1)[:size]
-    sigma_pt = depth_rms_m(z, focal_px=intrinsics.fx, baseline_m=params.stereo_baseline_m,
-                           subpixel=params.stereo_subpixel) * lz
-    var_sum = np.bincount(meas_cell, sigma_pt * sigma_pt, minlength=size + 1)[:size]
     with np.errstate(invalid="ignore", divide="ignore"):
-        mean = hsum / count
-        sem = np.sqrt(var_sum) / count + params.height_sigma_floor_m
-    kinds, rim = _classify_cells(expected, count, mean, sem, params)
-    kinds = kinds.reshape(ny, nx)
-    mean = mean.reshape(ny, nx)
+        mean = np.bincount(meas_cell, height, minlength=size + 1)[:size] / count
+    # the surface (m2) each reading shows, perpendicular to its ray, above raised_m
+    s = params.pixel_stride
+    seen_area = (pix.depth * s) ** 2 / (intrinsics.fx * intrinsics.fy)
+    raised_area = np.bincount(meas_cell, seen_area * (height > params.raised_m),
+                              minlength=size + 1)[:size]
+    in_view = expected >= params.min_expected
+    noise = _cell_noise(mean, count, expected, in_view, params)
+    kinds, rim = _classify_cells(expected, count, lost, mean, noise, raised_area, params)
+    kinds, mean = kinds.reshape(ny, nx), mean.reshape(ny, nx)
     labels, hazards = _hazards(kinds, mean, rim.reshape(ny, nx), plane, params)
     # pixels -> hazard ids: valid pixels where they landed, others where their ray meets ground
     flat_labels = np.append(labels.reshape(-1), 0).astype(np.int32)
-    pix_cell = np.where(valid, meas_cell, pred_cell)
-    image_labels = flat_labels[pix_cell].reshape(depth[::s, ::s].shape)
+    image_labels = flat_labels[np.where(pix.valid, meas_cell, pred_cell)]
     # a negative hazard begins where the line of sight of its first pixel that reads no
     # depth or a point below the ground crosses the ground (a rim cell half on the ground
     # would put it up to a cell too far)
-    pix = image_labels.reshape(-1)
-    sight = (pix > 0) & reach & (~valid | (height < -params.rim_fraction * params.depression_m))
+    sight = (image_labels > 0) & reach & (~pix.valid | (
+        height < -params.rim_fraction * params.depression_m))
     near = np.flatnonzero(sight)
-    tn = t[near]
-    cross = (pix[near], tn * np.sqrt(lx[near] ** 2 + ly[near] ** 2 + lz[near] ** 2),
-             ly[near] * tn)
+    cross = (image_labels[near], t[near] * np.sqrt(lx[near] ** 2 + ly[near] ** 2 + lz[near] ** 2),
+             cross_y[near])
+    image_labels = image_labels.reshape(pix.grid)
     hazards = _with_pixels(hazards, image_labels, s, shape, cross)
-    return _finish_map(HazardMap(OK, "", params, hazards, kinds, mean, labels, image_labels,
-                                 shape, s, plane, valid_fraction=frac))
+    patches = evidence.pits(np.where(pix.valid, pix.depth - t, 0.0), pix.valid & reach,
+                            ~pix.valid & reach, height, (cross_x, cross_y), (px, py), pix.grid,
+                            params)
+    # the ground read (where its rays meet the plane: depth noise moves no reading into a
+    # gap) or what stands on it (where it stands); a reading below the ground shows no ground
+    on_ground = pix.valid & reach & (np.abs(height) <= params.ground_band_m)
+    above = pix.valid & (height > params.ground_band_m)
+    patches += evidence.holes(~pix.valid & reach, on_ground | above, (cross_x, cross_y),
+                              (np.where(above, px, cross_x), np.where(above, py, cross_y)),
+                              params)
+    hazards = _patch_hazards(patches, hazards, _next_to(labels, pix.valid, meas_cell, pred_cell),
+                             image_labels, plane, params, shape)
+    return HazardMap(OK, "", params, hazards, kinds, mean, labels, image_labels, shape, s,
+                     plane, in_view=in_view.reshape(ny, nx), noise_m=[float(v) for v in noise])
 
 
-def _finish_map(hmap: HazardMap) -> HazardMap:
-    """``hmap`` with how far ground is in view and its reason (or why it cannot assess)."""
-    hmap.seen_to_m = _seen_to(hmap.cells, hmap.params)
-    if hmap.seen_to_m is None:
+def _cell_noise(mean: np.ndarray, count: np.ndarray, expected: np.ndarray, in_view: np.ndarray,
+                params: HazardParams) -> np.ndarray:
+    """The frame's own noise of a cell's mean height per ``noise_bin_m`` of forward range:
+    the robust spread of the means of the cells that look like ground (step 3)."""
+    nx, ny = _grid_shape(params)
+    n_bins = max(1, int(math.ceil(params.range_m / params.noise_bin_m)))
+    rows = np.arange(nx * ny) // nx
+    bins = np.minimum(((rows + 0.5) * params.cell_m / params.noise_bin_m).astype(np.int64),
+                      n_bins - 1)
+    with np.errstate(invalid="ignore"):
+        ok = in_view & (count >= params.min_valid_fraction * expected) & (count > 0) & (
+            np.abs(mean) < params.raised_m)
+    sigma = evidence.robust_sigma_by_bin(mean[ok], bins[ok], n_bins)
+    sigma = np.where(np.isfinite(sigma), sigma, params.height_sigma_floor_m)
+    return np.maximum(sigma, params.height_sigma_floor_m)
+
+
+def _finish_map(hmap: HazardMap, scale: float = 1.0) -> HazardMap:
+    """``hmap`` with how far ground is in view, every distance times ``scale``, and its
+    reason (or why it cannot assess)."""
+    from dataclasses import replace
+
+    seen = _seen_range(hmap.in_view if hmap.in_view.size else hmap.cells != UNSEEN, hmap.params)
+    hmap.distance_scale = scale
+    if seen is None:
         hmap.status = CANNOT_ASSESS
         hmap.reason = "the chair's corridor ahead is outside the field of view"
-    else:
-        n_h = len(hmap.hazards)
-        hmap.reason = (f"{n_h} hazard{'s' if n_h != 1 else ''}; ground in view to "
-                       f"{hmap.seen_to_m:.2f} m")
+        return hmap
+    p = hmap.params
+    grow = max(1.0, (p.camera_height_m + p.mount_height_tol_m) / max(
+        hmap.ground_plane.distance_to_camera if hmap.ground_plane else p.camera_height_m, 1e-9))
+    hmap.seen_from_m, hmap.seen_to_m = seen[0] * grow, seen[1] * scale
+    hmap.hazards = [replace(h, along_path_m=h.along_path_m * scale,
+                            distance_m=h.distance_m * scale) for h in hmap.hazards]
+    n_h = len(hmap.hazards)
+    hmap.reason = (f"{n_h} hazard{'s' if n_h != 1 else ''}; ground in view from "
+                   f"{hmap.seen_from_m:.2f} to {hmap.seen_to_m:.2f} m")
+    if scale < 0.995:
+        hmap.reason += (f"; distances x{scale:.2f}: the ground lies "
+                        f"{hmap.ground_plane.distance_to_camera:.2f} m below the camera, the "
+                        f"mount says {p.camera_height_m:g} m")
     return hmap
 
 
@@ -352,19 +458,27 @@ def _cell_index(x: np.ndarray, y: np.ndarray, ok: np.ndarray,
     return np.where(ok, iy * nx + ix, nx * ny)
 
 
-def _classify_cells(expected: np.ndarray, count: np.ndarray, mean: np.ndarray,
-                    sem: np.ndarray, params: HazardParams) -> tuple[np.ndarray, np.ndarray]:
-    """(kind of every flat cell, rim mask) from expected/measured counts and mean heights."""
+def _classify_cells(expected: np.ndarray, count: np.ndarray, lost: np.ndarray,
+                    mean: np.ndarray, noise: np.ndarray, raised_area: np.ndarray,
+                    params: HazardParams) -> tuple[np.ndarray, np.ndarray]:
+    """(kind of every flat cell, rim mask) from expected/measured/lost ray counts, mean
+    heights, the frame's noise per range bin and the raised surface per cell (step 4)."""
+    nx, _ = _grid_shape(params)
+    rows = np.arange(expected.size) // nx
+    bins = np.minimum(((rows + 0.5) * params.cell_m / params.noise_bin_m).astype(np.int64),
+                      len(noise) - 1)
+    low_m = np.maximum(params.depression_m, params.noise_sigmas * noise[bins])
     in_view = expected >= params.min_expected
     kinds = np.full(expected.size, UNSEEN, dtype=np.uint8)
     kinds[in_view] = GROUND
-    unknown = in_view & (count < params.min_valid_fraction * expected)
+    few = count < params.min_valid_fraction * expected
+    unknown = in_view & few & (lost > (1 - params.min_valid_fraction) * expected)
     measured = (count > 0) & ~unknown
-    low = measured & (mean < -np.maximum(params.depression_m, params.noise_sigmas * sem))
-    # hysteresis: cells half as low that touch a low cell (a pothole's rim) join it
-    rim = measured & ~low & (mean < -params.rim_fraction * np.maximum(
-        params.depression_m, params.noise_sigmas * sem))
-    high = measured & (mean > np.maximum(params.raised_m, params.noise_sigmas * sem))
+    with np.errstate(invalid="ignore"):
+        low = measured & (mean < -low_m)
+        # hysteresis: cells half as low that touch a low cell (a pothole's rim) join it
+        rim = measured & ~low & (mean < -params.rim_fraction * low_m)
+    high = (count > 0) & (raised_area >= params.raised_min_area_m2)
     # measured cells out of view (e.g. the floor of a hole beyond the ground's view) count too
     kinds[measured & ~in_view] = GROUND
     kinds[unknown] = UNKNOWN
@@ -373,27 +487,36 @@ def _classify_cells(expected: np.ndarray, count: np.ndarray, mean: np.ndarray,
     return kinds, rim
 
 
-def corridor_columns(params: HazardParams) -> np.ndarray:
-    """Grid columns that overlap the chair's corridor ``|X| <= corridor_half_width_m``."""
+def _corridor_mask(params: HazardParams, raised: bool = False) -> np.ndarray:
+    """Boolean over the grid columns: does the column overlap the chair's corridor? The
+    chair's centre lies ``lateral_offset_m`` left of the camera."""
     c, lat = params.cell_m, params.lateral_m
     nx = int(math.ceil(2 * lat / c))
     left = np.arange(nx) * c - lat
-    half = params.corridor_half_width_m
-    return np.flatnonzero((left < half) & (left + c > -half))
+    half = params.raised_half_width_m if raised else params.corridor_half_width_m
+    centre = -params.lateral_offset_m
+    return (left < centre + half) & (left + c > centre - half)
 
 
-def _seen_to(kinds: np.ndarray, params: HazardParams) -> float | None:
-    """Forward distance to which every corridor column is in view without a gap, from the
-    first row it sees (the ground under the camera's near field of view is behind it)."""
-    ends = []
+def corridor_columns(params: HazardParams) -> np.ndarray:
+    """Grid columns that overlap the chair's corridor (``corridor_half_width_m`` each side
+    of the chair's centre)."""
+    return np.flatnonzero(_corridor_mask(params))
+
+
+def _seen_range(view: np.ndarray, params: HazardParams) -> tuple[float, float] | None:
+    """(from, to): the forward distances between which every corridor column is in view
+    without a gap; nearer than ``from`` is the blind zone."""
+    starts, ends = [], []
     for ix in corridor_columns(params):
-        col = kinds[:, ix] != UNSEEN
+        col = view[:, ix]
         first = np.flatnonzero(col)
         if not first.size:
             continue  # a column the camera never sees (the near corners)
         gap = np.flatnonzero(~col[first[0]:])
+        starts.append(first[0] * params.cell_m)
         ends.append((first[0] + (gap[0] if gap.size else len(col) - first[0])) * params.cell_m)
-    return float(min(ends)) if ends else None
+    return (float(max(starts)), float(min(ends))) if ends else None
 
 
 def _hazards(kinds: np.ndarray, mean: np.ndarray, rim: np.ndarray, plane: Plane,
@@ -403,17 +526,15 @@ def _hazards(kinds: np.ndarray, mean: np.ndarray, rim: np.ndarray, plane: Plane,
     import cv2
 
     ny, nx = kinds.shape
-    c, lat = params.cell_m, params.lateral_m
     labels = np.zeros((ny, nx), np.int32)
     out: list[Hazard] = []
-    half = params.corridor_half_width_m
-    h = plane.distance_to_camera
     for group in ((DEPRESSION, UNKNOWN), (RAISED,)):
         mask = np.isin(kinds, group)
         if DEPRESSION in group:
             mask |= rim
         count, comp, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8),
                                                                  connectivity=8)
+        corridor = _corridor_mask(params, raised=RAISED in group)
         for k in range(1, count):
             if DEPRESSION in group:
                 part = comp == k
@@ -431,8 +552,8 @@ def _hazards(kinds: np.ndarray, mean: np.ndarray, rim: np.ndarray, plane: Plane,
             iy, ix = np.nonzero(comp == k)
             ck = kinds[iy, ix]
             if RAISED in group:
-                kind = "raised"
-                depth = -float(mean[iy, ix].max())
+                kind, depth = "raised", -float(mean[iy, ix][np.isfinite(mean[iy, ix])].max(
+                    initial=params.raised_m))
             elif (ck == DEPRESSION).any():
                 lowc = ck == DEPRESSION
                 depth = -float(mean[iy[lowc], ix[lowc]].min())
@@ -441,25 +562,95 @@ def _hazards(kinds: np.ndarray, mean: np.ndarray, rim: np.ndarray, plane: Plane,
                     kinds[iy[lowc], ix[lowc]] = DROP
             else:
                 kind, depth = "unknown", None
-            hid = len(out) + 1
-            labels[iy, ix] = hid
-            x0, x1 = ix.min() * c - lat, (ix.max() + 1) * c - lat
-            y0, y1 = iy.min() * c, (iy.max() + 1) * c
-            # nearest point of its cells to the camera's foot, then to the camera
-            cx0, cy0 = ix * c - lat, iy * c
-            dx = np.clip(0.0, cx0, cx0 + c)
-            dy = np.clip(0.0, cy0, cy0 + c)
-            dist = float(np.sqrt(dx * dx + dy * dy + h * h).min())
-            corners = np.concatenate([np.stack([cx0 + a, cy0 + b], 1)
-                                      for a in (0, c) for b in (0, c)]).astype(np.float32)
-            hull = cv2.convexHull(corners).reshape(-1, 2)
-            out.append(Hazard(
-                hid, kind, int(len(iy)), float(len(iy) * c * c),
-                tuple((float(x), float(y)) for x, y in hull), (float(x0), float(x1)),
-                (float(y0), float(y1)), dist, float(y0), depth, None, 0,
-                bool(x0 < half and x1 > -half),
-            ))
+            labels[iy, ix] = len(out) + 1
+            out.append(_cell_hazard(len(out) + 1, kind, depth, iy, ix, corridor[ix], plane,
+                                    params))
     return labels, out
+
+
+def _cell_hazard(hid: int, kind: str, depth: float | None, iy: np.ndarray, ix: np.ndarray,
+                 inside: np.ndarray, plane: Plane, params: HazardParams) -> Hazard:
+    """The record of one group of cells; its distances are those of its cells in the
+    corridor (``inside``) when it reaches into it."""
+    import cv2
+
+    c, lat, h = params.cell_m, params.lateral_m, plane.distance_to_camera
+    x0, x1 = ix.min() * c - lat, (ix.max() + 1) * c - lat
+    y0 = iy.min() * c
+    near_iy, near_ix = (iy[inside], ix[inside]) if inside.any() else (iy, ix)
+    # nearest point of those cells to the camera's foot, then to the camera
+    cx0, cy0 = near_ix * c - lat, near_iy * c
+    dx = np.clip(0.0, cx0, cx0 + c)
+    dy = np.clip(0.0, cy0, cy0 + c)
+    dist = float(np.sqrt(dx * dx + dy * dy + h * h).min())
+    gx0, gy0 = ix * c - lat, iy * c
+    corners = np.concatenate([np.stack([gx0 + a, gy0 + b], 1)
+                              for a in (0, c) for b in (0, c)]).astype(np.float32)
+    hull = cv2.convexHull(corners).reshape(-1, 2)
+    return Hazard(hid, kind, int(len(iy)), float(len(iy) * c * c),
+                  tuple((float(x), float(y)) for x, y in hull), (float(x0), float(x1)),
+                  (float(y0), float((iy.max() + 1) * c)), dist, float(near_iy.min() * c),
+                  depth, None, 0, bool(inside.any()))
+
+
+def _reaches_in(x0: float, x1: float, centre: float, half: float,
+                patch: evidence.PixelPatch, params: HazardParams) -> bool:
+    """Does a patch reach into the corridor by half its least width (``pit_min_width_m``,
+    ``hole_min_width_m``)? Less could not hold a caster's wheel."""
+    overlap = min(x1, centre + half) - max(x0, centre - half)
+    least = params.hole_min_width_m if patch.kind == "unknown" else params.pit_min_width_m
+    return overlap >= least / 2
+
+
+def _next_to(labels: np.ndarray, valid: np.ndarray, meas_cell: np.ndarray,
+             pred_cell: np.ndarray) -> np.ndarray:
+    """Per strided pixel: the id of a cell hazard in or next to (8-neighbourhood) the cell the
+    pixel shows (valid: where it landed, else where its ray meets the ground), else 0."""
+    import cv2
+
+    grown = cv2.dilate(labels.astype(np.float32), np.ones((3, 3), np.uint8))
+    flat = np.append(grown.reshape(-1), 0).astype(np.int32)
+    return flat[np.where(valid, meas_cell, pred_cell)]
+
+
+def _patch_hazards(patches: list[evidence.PixelPatch], hazards: list[Hazard],
+                   near_ids: np.ndarray, image_labels: np.ndarray, plane: Plane,
+                   params: HazardParams, shape: tuple[int, int]) -> list[Hazard]:
+    """``hazards`` with the sub-cell evidence (step 6): a patch whose pixels mostly show a
+    negative hazard of the cells, or its neighbour cells (``near_ids``, per pixel), joins it
+    (its nearest distance counts); any other becomes a hazard of its own, its pixels
+    labelled with its id in ``image_labels`` (strided grid, modified)."""
+    from dataclasses import replace
+
+    out = list(hazards)
+    s, (h, w) = params.pixel_stride, shape
+    centre, half = -params.lateral_offset_m, params.corridor_half_width_m
+    cam_h = plane.distance_to_camera
+    flat = image_labels.reshape(-1)
+    for p in patches:
+        (x0, x1), (y0, y1) = p.x_range_m, p.y_range_m
+        dx = 0.0 if x0 <= centre <= x1 else min(abs(x0 - centre), abs(x1 - centre))
+        dist = float(math.sqrt(y0 * y0 + dx * dx + cam_h * cam_h))
+        inside = _reaches_in(x0, x1, centre, half, p, params)
+        own = near_ids[p.pixels]
+        own = own[(own > 0) & (own <= len(hazards))]
+        if own.size * 2 >= len(p.pixels):
+            k = int(np.bincount(own).argmax()) - 1
+            if out[k].kind in NEGATIVE_KINDS:
+                hz = out[k]
+                out[k] = replace(hz, along_path_m=min(hz.along_path_m, y0) if inside else
+                                 hz.along_path_m, distance_m=min(hz.distance_m, dist),
+                                 in_corridor=hz.in_corridor or inside)
+                continue
+        hid = len(out) + 1
+        flat[p.pixels] = hid
+        rows, cols = np.divmod(p.pixels, image_labels.shape[1])
+        out.append(Hazard(
+            hid, p.kind, 0, float((x1 - x0) * (y1 - y0)),
+            ((x0, y0), (x1, y0), (x1, y1), (x0, y1)), (x0, x1), (y0, y1), dist, y0, p.depth_m,
+            (int(cols.min() * s), int(rows.min() * s), int(min(w, (cols.max() + 1) * s)),
+             int(min(h, (rows.max() + 1) * s))), int(len(p.pixels)) * s * s, inside))
+    return out
 
 
 def _ground_behind(kinds: np.ndarray, iy: np.ndarray, ix: np.ndarray) -> bool:

@@ -34,6 +34,7 @@ class PathDecision:
     bound: str | None  # hazard | view_end | None (cannot assess)
     hazard: Hazard | None  # the nearest hazard in the corridor, if it is the bound
     margin_m: float
+    blind_m: float | None = None  # ground from the camera's foot to here was not seen
 
     @property
     def go(self) -> bool:
@@ -44,6 +45,7 @@ class PathDecision:
                 "distance_m": None if self.distance_m is None else round(self.distance_m, 4),
                 "limit_m": None if self.limit_m is None else round(self.limit_m, 4),
                 "bound": self.bound, "margin_m": self.margin_m,
+                "blind_m": None if self.blind_m is None else round(self.blind_m, 4),
                 "hazard": None if self.hazard is None else self.hazard.to_dict()}
 
 
@@ -73,7 +75,7 @@ def decide_path(hazard_map: HazardMap, params: HazardParams | None = None) -> Pa
     m = params.margin_m
     if not hazard_map.ok or hazard_map.seen_to_m is None:
         return PathDecision(CANNOT_ASSESS, "STOP", f"cannot assess: {hazard_map.reason}",
-                            None, None, None, None, m)
+                            None, None, None, None, m, blind_m=hazard_map.seen_from_m)
     ahead = corridor_hazards(hazard_map)
     if ahead and ahead[0].along_path_m <= hazard_map.seen_to_m:
         h = ahead[0]
@@ -85,6 +87,6 @@ def decide_path(hazard_map: HazardMap, params: HazardParams | None = None) -> Pa
     travel = limit - m
     if travel <= 0:
         return PathDecision(NOT_TRAVERSABLE, "STOP", f"{what}: within the {m:g} m margin",
-                            None, limit, bound, h, m)
+                            None, limit, bound, h, m, blind_m=hazard_map.seen_from_m)
     return PathDecision(TRAVERSABLE, f"GO {travel:.2f} m", f"{what}: {travel:.2f} m may be driven",
-                        travel, limit, bound, h, m)
+                        travel, limit, bound, h, m, blind_m=hazard_map.seen_from_m)
