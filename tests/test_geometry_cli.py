@@ -131,3 +131,22 @@ def test_evaluate_and_reproduce(tmp_path: Path, capsys) -> None:
     assert "97.7142 %" in text and "108.22 %" in text
     assert any("7/52" in f["ours"] for f in json.loads(rep.read_text())["figures"])
     assert main(["geometry", "evaluate", "--scenes", str(tmp_path / "none")]) == 3
+
+
+def test_edge_refuses_bad_depth_with_a_clear_message(frame, tmp_path: Path, capsys) -> None:
+    """8-bit or colour depth, a frame of another size than the intrinsics, a frame without
+    any depth: exit 3 naming the file and the problem, never a traceback, never a GO."""
+    eight = tmp_path / "eight.png"
+    Image.fromarray(np.full((INTR.height, INTR.width), 120, np.uint8)).save(eight)
+    small = tmp_path / "small.png"
+    Image.fromarray(np.full((60, 106), 1500, np.uint16)).save(small)
+    empty = tmp_path / "empty.npy"
+    np.save(empty, np.full((INTR.height, INTR.width), np.nan))
+    base = ["--intrinsics", str(frame["intr"]), "--pitch", "30", "--params",
+            str(frame["params"])]
+    for bad, what in ((eight, "8-bit"), (small, "106x60"), (empty, "no valid depth")):
+        capsys.readouterr()
+        assert main(["edge", str(bad), *base]) == 3
+        captured = capsys.readouterr()
+        assert str(bad.name) in captured.err and what in captured.err
+        assert "Traceback" not in captured.err and "GO" not in captured.out

@@ -87,6 +87,15 @@ def _inputs(depth: Path, intrinsics: Path | None, pitch: float | None, roll: flo
     if not depth.is_file():
         raise InputError("no such depth file", path=depth)
     depth_m = load_depth(depth, intr.depth_scale)
+    if depth_m.shape != (intr.height, intr.width):
+        raise InputError(f"depth frame is {depth_m.shape[1]}x{depth_m.shape[0]} but the "
+                         f"intrinsics ({intrinsics}) say {intr.width}x{intr.height}",
+                         path=depth)
+    import numpy as np
+
+    if not (np.isfinite(depth_m) & (depth_m > 0)).any():
+        raise InputError("no valid depth pixel (all zero / NaN): nothing to assess (STOP)",
+                         path=depth)
     return depth_m, intr, ImuReading(pitch, roll, yaw)
 
 

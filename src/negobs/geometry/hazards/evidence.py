@@ -85,6 +85,7 @@ def robust_sigma_by_bin(values: np.ndarray, bins: np.ndarray, n_bins: int,
     ends = np.searchsorted(b, np.arange(n_bins), side="right")
     for k in range(n_bins):
         seg = v[starts[k]:ends[k]]
+        seg = seg[:: max(1, len(seg) // 4000)]  # a robust spread needs no more
         if len(seg) >= min_count:
             out[k] = 1.4826 * np.median(np.abs(seg - np.median(seg)))
     filled = np.flatnonzero(np.isfinite(out))
@@ -102,12 +103,16 @@ def _components(mask: np.ndarray, min_pixels: int, connectivity: int = 8) -> lis
     if n <= 1:
         return []
     flat = comp.reshape(-1)
-    idx = np.flatnonzero(flat)
+    big = np.bincount(flat, minlength=n) >= min_pixels
+    big[0] = False
+    idx = np.flatnonzero(big[flat])
+    if not len(idx):
+        return []
     lab = flat[idx]
     order = np.argsort(lab, kind="stable")
     idx, lab = idx[order], lab[order]
     cuts = np.flatnonzero(np.diff(lab)) + 1
-    return [g for g in np.split(idx, cuts) if len(g) >= min_pixels]
+    return np.split(idx, cuts)
 
 
 def _extent(idx: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[tuple[float, float],

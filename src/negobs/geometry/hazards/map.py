@@ -272,8 +272,9 @@ class _Pixels:
     ray: tuple[np.ndarray, np.ndarray, np.ndarray]  # level-frame rays (camera Z = 1)
     sight: np.ndarray  # not in a side band
 
-    @property
+    @functools.cached_property
     def point(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Level-frame (x, y, z) of every reading (0 where none)."""
         lx, ly, lz = self.ray
         return lx * self.depth, ly * self.depth, lz * self.depth
 
