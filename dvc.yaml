@@ -450,10 +450,14 @@ stages:
       - eval/geometry/edge_error.png:
           cache: false
   ride:
-    # the whole perception loop on a synthetic ride with exact truth (docs/ride.md)
+    # the whole perception loop on a synthetic ride with exact truth (docs/ride.md), then the
+    # held-out rides of ride.evaluate (detector off); exit 1 on a late STOP or warning or an
+    # unsafe GO frame
     cmd: negobs synth ride --out data/ride
+      && negobs synth ride --held-out --out data/ride_held_out
       && negobs ride data/ride --model export/tinyyolo.onnx --out eval/ride/run --quiet
       && negobs ride evaluate data/ride --ride eval/ride/run --out eval/ride
+      --held-out data/ride_held_out --fail-on-unsafe
     deps:
       - export/tinyyolo.onnx
       - src/negobs/ride
@@ -485,9 +489,13 @@ stages:
       - mount
     outs:
       - data/ride
+      - data/ride_held_out
       - eval/ride/run
+      - eval/ride/held_out
     metrics:
       - eval/ride/metrics.json:
+          cache: false
+      - eval/ride/held_out.json:
           cache: false
     plots:
       - eval/ride/timeline.png:

@@ -283,6 +283,9 @@ bench:
   max_iterations: 2000
   int8_mode: static     # static (calibrated on train images) or dynamic
   int8_calib_images: 64
+  int8_calibration: percentile  # minmax | percentile | entropy: activation ranges (static mode);
+                                # chosen on val (demo model of 2026-12-22, AP50 change on val:
+                                # minmax -1.3, percentile -0.4, entropy -1.3 points)
   # `negobs quantize` fails (exit 1, the dvc stage stops) when the int8 model's AP50 on the
   # test split is more than this below the float model's (absolute AP50, same images, one run)
   int8_max_ap50_drop: 0.02
@@ -306,6 +309,11 @@ localize:
   margin_m: 0.05            # uncertainty margin: warn at nearest <= warn_distance_m + margin_m
   warn_on_invalid: true     # a point with no valid depth makes the detection invalid and warn
   conf_threshold: 0.60      # detections below this are not localised (thesis: > 60 %)
+  # `negobs localize evaluate`: a synthetic scene's depth channel reads the truth's attitude as
+  # an IMU would: pitch and roll each + gaussian noise of this sigma (deg), drawn from
+  # imu_noise_seed and the scene id (the same every run); scoring keeps the exact truth
+  imu_noise_deg: 0.5
+  imu_noise_seed: 0
   synth:                    # negobs synth rgbd
     count: 60
     mounts:                 # cycled over the scenes
@@ -315,6 +323,11 @@ localize:
     width_m: [0.2, 0.7]     # about the pothole's diameter
     depth_m: [0.03, 0.10]   # depth of the depression
     lateral_m: [-0.35, 0.35]
+    beside: 10              # then this many scenes with the pothole beside the chair's corridor:
+    beside_near_m: [0.4, 1.0]   # its near edge this far ahead (ground)
+    beside_gap_m: [0.1, 0.3]    # its inner side this far beyond the corridor's edge
+    beside_offset_m: 0.25       # their camera this far off the centreline, towards the pothole
+    corridor_half_width_m: 0.5  # their truth's corridor: hazards chair_width_m / 2 + corridor_margin_m
     dropout_rate: 0.01      # D435i-like noise: random dropouts, holes at depth edges
     edge_hole_px: 1
     noise: true
@@ -503,3 +516,7 @@ ride:
     approach_m: [4.0, 0.5]  # each obstacle from 4 m to 0.5 m ahead
     flat_m: 4.0             # the flat segment (false warnings)
     segments: [flat, pothole, ramp, curb, pothole]
+  evaluate:                 # negobs synth ride --held-out: rides no setting was chosen on
+    seeds: [1, 2, 3]        # (the default ride is seed 0 at 1 m/s)
+    speeds: [0.5, 1.0, 1.5] # m/s; the i-th seed at the i-th speed
+    product: false          # true: every seed at every speed

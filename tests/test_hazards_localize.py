@@ -1,5 +1,6 @@
 """The fused 1 m warning on the synthetic RGB-D scenes: the depth channel covers the potholes
-the detector misses (a detector that finds nothing here), with 0 late warnings."""
+the detector misses (a detector that finds nothing here), with 0 late warnings, and keeps
+silent on the potholes beside the chair's corridor."""
 
 from __future__ import annotations
 
@@ -28,7 +29,7 @@ class BlindDetector:
 @pytest.fixture(scope="module")
 def scenes(tmp_path_factory):
     out = tmp_path_factory.mktemp("rgbd") / "scenes"
-    write_scenes(out, SceneConfig(count=14, seed=3))
+    write_scenes(out, SceneConfig(count=14, seed=3, beside=4))
     return out
 
 
@@ -41,10 +42,14 @@ def test_fused_warning_has_no_late_even_when_the_detector_misses_all(scenes) -> 
     given = evaluate_scenes(scenes, cfg, None, HazardParams(), cache)["metrics"]["channels"]
     blind = evaluate_scenes(scenes, cfg, BlindDetector(), HazardParams(), cache)["metrics"]
     ch = blind["channels"]
-    within = ch["fused"]["timely"] + ch["fused"]["late"]
+    within = ch["fused"]["timely"] + ch["fused"]["late"]  # in the corridor, within 1 m
     assert within >= 3  # the set has potholes within 1 m
-    assert ch["detector"]["late"] == within  # the blind detector is late on every one
+    beside = blind["beside"]
+    assert beside["scenes"] == 4 and beside["within"] >= 2
+    # the blind detector is late on every one within 1 m, the thesis's way (beside too)
+    assert ch["detector"]["late"] == within + beside["within"]
     assert ch["depth"]["late"] == 0 and ch["fused"]["late"] == 0
+    assert beside["depth_warns"] == 0  # the depth channel sees them beside the corridor
     assert given["fused"]["late"] == 0 and given["depth"] == ch["depth"]
     # the depth channel does not cry wolf on most potholes beyond the distance
     assert ch["depth"]["early"] <= max(2, (ch["depth"]["early"] + ch["depth"]["clear"]) // 5)

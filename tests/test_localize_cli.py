@@ -22,7 +22,7 @@ from negobs.synth.rgbd import SceneConfig, cast_depth, write_scenes
 @pytest.fixture(scope="module")
 def scenes(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("rgbd") / "rgbd"
-    write_scenes(out, SceneConfig(count=6, seed=3))
+    write_scenes(out, SceneConfig(count=6, seed=3, beside=0))
     return out
 
 

@@ -40,10 +40,12 @@ def test_ride_a_folder_and_evaluate_it(ride_folder: Path, tmp_path: Path) -> Non
         assert r["decision"] in ("GO", "WARN", "STOP", "cannot_assess")
         assert {"incline", "edge", "hazards", "detector"} <= set(r["channels"])
         assert r["latency_ms"]["total"] > 0 and "edge" in r["latency_ms"]
-    # the curb: STOP when it is within 1 m, warned before
+    # the curb: STOP when it is within 1 m (0.2 m for the edge's measurement), warned before;
+    # a raw STOP is shown on its frame (the hysteresis never delays a STOP)
     near = [r for r, f in zip(rows, truth["frames"], strict=True)
             if f["obstacle_distance_m"] is not None and f["obstacle_distance_m"] <= 0.8]
-    assert near and all(r["decision"] in ("WARN", "STOP") for r in near)
+    assert near and all(r["decision"] == "STOP" for r in near)
+    assert all(r["decision"] == "STOP" for r in rows if r["raw_decision"] == "STOP")
     summary = json.loads((out / "summary.json").read_text())
     assert summary["frames"] == len(rows) and summary["stages"]["edge"]["fps"] > 0
     assert "| edge |" in (out / "summary.md").read_text()
@@ -58,6 +60,23 @@ def test_ride_a_folder_and_evaluate_it(ride_folder: Path, tmp_path: Path) -> Non
     assert metrics["late_warnings"] == 0
     assert metrics["obstacles"][0]["first_warning_m"] >= 1.0
     assert (ev / "timeline.png").stat().st_size > 0
+
+
+def test_ride_help_lists_every_option_of_a_ride(capsys) -> None:
+    """``negobs ride --help`` shows the ride's argument and options, and ``evaluate``."""
+    import typer.main
+
+    from negobs.cli import app
+
+    run = typer.main.get_command(app).commands["ride"].commands["run"]
+    opts = {o for p in run.params for o in [*p.opts, *p.secondary_opts] if o.startswith("--")}
+    assert {"--out", "--camera-height", "--no-video", "--model", "--budget"} <= opts
+    assert main(["ride", "--help"]) == 0
+    out = capsys.readouterr().out
+    missing = [o for o in sorted(opts) if o not in out]
+    assert not missing and "SOURCE" in out and "evaluate" in out, (missing, out)
+    assert main(["ride", "evaluate", "--help"]) == 0
+    assert "--ride" in capsys.readouterr().out
 
 
 def _copy(src: Path, dst: Path) -> Path:

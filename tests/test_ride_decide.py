@@ -35,34 +35,97 @@ def test_raw_decision_levels() -> None:
     assert r["decision"] == WARN and "no ground" in r["reason"]
 
 
-def _run(seq: list[str], p: RideParams = P) -> list[str]:
+MAKE = {GO: _chan(limit=3.0), WARN: _chan(1.5), STOP: _chan(0.5),
+        CANNOT: _chan(unknown="no depth")}
+
+
+def _shown(seq: list[str], p: RideParams = P) -> list[dict]:
     h = Hysteresis(p)
-    make = {GO: _chan(limit=3.0), WARN: _chan(1.5), STOP: _chan(0.5),
-            CANNOT: _chan(unknown="no depth")}
-    return [h.update(raw_decision(make[d], p))["decision"] for d in seq]
+    return [h.update(raw_decision(MAKE[d], p)) for d in seq]
+
+
+def _run(seq: list[str], p: RideParams = P) -> list[str]:
+    return [s["decision"] for s in _shown(seq, p)]
+
+
+WARM = [GO] * 4  # a ride under way: GO shown (the first GO needs clear_n of clear_m too)
 
 
 def test_one_noisy_frame_neither_raises_nor_clears() -> None:
-    assert _run([GO, WARN, GO, GO]) == [GO, GO, GO, GO]
+    assert _run([GO, GO, GO]) == [CANNOT, CANNOT, GO]  # GO needs 3 of the last 4 GO
+    # one WARN frame after a GO is not raised (not shown WARN): GO on, bounded by it
+    assert _run([*WARM, WARN, GO, GO])[4:] == [GO, GO, GO]
     shown = _run([WARN, WARN, GO, WARN, WARN])
     assert shown[1] == WARN and shown[2] == WARN  # one GO does not clear it
-    # clearing needs clear_n (3) GO of the last clear_m (4)
-    assert _run([WARN, WARN, GO, GO, GO]) == [GO, WARN, WARN, WARN, GO]
+    # clearing needs clear_n (3) GO of the last clear_m (4); a WARN on the first frame (no
+    # GO shown before it) is not GO
+    assert _run([WARN, WARN, GO, GO, GO]) == [CANNOT, WARN, WARN, WARN, GO]
+
+
+def test_a_raw_stop_is_shown_on_its_frame() -> None:
+    # was [GO, STOP, STOP]: the first STOP came one frame (15 cm at 1.5 m/s) late
+    assert _run([STOP, STOP, GO]) == [STOP, STOP, STOP]
+    assert _run([*WARM, STOP])[-1] == STOP and _run([*WARM, WARN, STOP])[-1] == STOP
+    # an obstacle seen on every third frame only: shown STOP throughout, never GO
+    assert _run([*WARM, *[STOP, GO, GO] * 4])[4:] == [STOP] * 12
+    # a STOP is held while a raw STOP is among the last clear_m (4) frames, then lowered
+    assert _run([STOP, WARN, WARN, WARN, WARN]) == [STOP] * 4 + [WARN]
+    assert _run([STOP, GO, GO, GO, GO]) == [STOP] * 4 + [GO]
+
+
+def test_a_held_alarm_says_what_holds_it() -> None:
+    shown = _shown([STOP, GO, CANNOT])
+    for s in shown[1:]:
+        assert s["held"] and s["decision"] == STOP and s["allowed_m"] is None
+        assert s["reason"].startswith("held STOP: pothole at 0.50 m (t)")
+        assert s["obstacle"]["distance_m"] == 0.5
+    assert "1 frame ago" in shown[1]["reason"] and "2 frames ago" in shown[2]["reason"]
+    assert "this frame: t: no depth" in shown[2]["reason"]
+    held = _shown([WARN, WARN, GO])[-1]
+    assert held["decision"] == WARN and held["held"]
+    assert held["reason"].startswith("held WARN: pothole at 1.50 m (t) (1 frame ago)")
+    assert "3 of the last 4 frames GO, 1 now" in held["reason"]
 
 
 def test_a_single_alarm_frame_bounds_the_go_distance() -> None:
+    shown = _shown([*WARM, WARN, GO, GO, GO, GO])
+    # the WARN frame itself: GO no farther than its obstacle less stop_m ...
+    assert shown[4]["decision"] == GO and shown[4]["allowed_m"] == pytest.approx(0.5)
+    assert "WARN not confirmed" in shown[4]["reason"] and "GO 0.50 m" in shown[4]["reason"]
+    # ... and the GOs whose clear window holds it reach no farther than it saw
+    for s in shown[5:8]:
+        assert s["decision"] == GO and s["allowed_m"] == pytest.approx(0.5)
+        assert "pothole at 1.50 m" in s["reason"]
+    assert shown[8]["allowed_m"] == pytest.approx(3.0)
+
+
+def test_an_alarm_with_an_unknown_is_never_go() -> None:
+    """A pothole at 1.6 m while the hazard map cannot assess: was shown "GO 0.60 m"."""
     h = Hysteresis(P)
-    h.update(raw_decision(_chan(limit=3.0), P))
-    shown = h.update(raw_decision(_chan(1.5), P))
-    assert shown["decision"] == GO and shown["allowed_m"] == pytest.approx(0.5)
+    for d in WARM:
+        h.update(raw_decision(MAKE[d], P))
+    both = {"detector": _chan(1.6)["t"], "hazards": _chan(unknown="no ground")["t"]}
+    shown = h.update(raw_decision(both, P))
+    assert shown["raw_decision"] == WARN and shown["decision"] == CANNOT
+    assert shown["allowed_m"] is None and "no ground" in shown["reason"]
+    assert h.update(raw_decision(both, P))["decision"] == WARN  # 2 of 3: raised
 
 
 def test_cannot_assess_never_counts_as_go() -> None:
     # WARN raised, then unknown frames: the warning is held, never cleared by them
-    assert _run([WARN, WARN, CANNOT, CANNOT, CANNOT, CANNOT]) == [GO, WARN] + [WARN] * 4
+    assert _run([WARN, WARN, CANNOT, CANNOT, CANNOT, CANNOT]) == [CANNOT, WARN] + [WARN] * 4
+    assert _run([STOP, CANNOT, CANNOT, CANNOT, CANNOT, CANNOT]) == [STOP] * 6
     # after unknown frames a GO needs clear_n GO frames first
     assert _run([CANNOT, GO, GO, GO]) == [CANNOT, CANNOT, CANNOT, GO]
-    assert _run([STOP, STOP, GO]) == [GO, STOP, STOP]
+    # a blind-zone refusal (raw cannot_assess with a bound) is never shown GO
+    from negobs.ride.blind import apply_blind_zone
+
+    h = Hysteresis(P)
+    for d in WARM:
+        h.update(raw_decision(MAKE[d], P))
+    refused = apply_blind_zone(raw_decision(_chan(limit=3.0), P),
+                               {"ok": False, "to_m": 0.3, "reason": "nothing seen yet"})
+    assert h.update(refused)["decision"] == CANNOT
 
 
 def test_params_are_validated() -> None:
@@ -207,3 +270,30 @@ def test_prefetched_keeps_order_bounds_and_raises() -> None:
     # leaving early stops the producer (the context returns)
     with prefetched(iter(range(10**6)), 2) as it:
         assert next(it) == 0
+
+
+def test_an_obstacle_at_no_number_is_a_stop_never_a_go() -> None:
+    """A channel's obstacle with a NaN distance (an incline near end of no number) fails
+    every ``<=`` test: it must not pass as GO, nor crash the timeline."""
+    nan = {"t": {"obstacles": [{"kind": "ramp", "channel": "incline",
+                                "distance_m": float("nan")}],
+                 "limits": [{"distance_m": 2.0, "why": "ground"}]}}
+    raw = raw_decision(nan, P)
+    assert raw["decision"] == STOP and "distance unknown" in raw["reason"]
+    lim = {"t": {"limits": [{"distance_m": float("nan"), "why": "ground"}]}}
+    assert raw_decision(lim, P)["decision"] == CANNOT
+
+
+def test_the_incline_channel_reports_no_number_as_none() -> None:
+    from types import SimpleNamespace
+
+    from negobs.geometry.incline import NOT_TRAVERSABLE
+    from negobs.ride.channels import incline_channel
+
+    res = SimpleNamespace(verdict=NOT_TRAVERSABLE, reason="too steep", near_end_m=float("nan"),
+                          angle_deg=float("nan"), width_m=None)
+    res.to_dict = lambda: {"angle_deg": res.angle_deg, "width_m": None,
+                           "near_end_m": res.near_end_m}
+    out = incline_channel(res)
+    assert out["near_end_m"] is None and out["angle_deg"] is None
+    assert out["obstacles"][0]["distance_m"] == 0.0

@@ -74,7 +74,8 @@ def quantize_cmd(
     mode, calib_images = bench.int8_mode, bench.int8_calib_images
     out = out or model.with_name(model.stem + ".int8.onnx")
     result = quantize_and_compare(
-        model, out, mode=mode, calib_split=calib, calib_images=calib_images, val_split=val,
+        model, out, mode=mode, calibration=bench.int8_calibration, calib_split=calib,
+        calib_images=calib_images, val_split=val,
         root=root, report_path=report, threads=threads, seconds=seconds,
         max_ap50_drop=bench.int8_max_ap50_drop,
     )

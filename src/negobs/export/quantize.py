@@ -102,14 +102,21 @@ def _pre_process(model: Path, out: Path) -> Path:
     return out
 
 
+#: ``bench.int8_calibration`` -> onnxruntime's calibration method
+_CALIBRATION = {"minmax": "MinMax", "percentile": "Percentile", "entropy": "Entropy"}
+
+
 def quantize_model(
     model: str | Path,
     out: str | Path,
     *,
     mode: str = "static",
     calib_images: Sequence[np.ndarray] = (),
+    calibration: str = "percentile",
 ) -> Path:
-    """Write the int8 version of ``model`` to ``out`` (metadata copied)."""
+    """Write the int8 version of ``model`` to ``out`` (metadata copied). ``calibration``
+    (static mode): how activation ranges are taken from the calibration images, ``minmax``,
+    ``percentile`` (99.999 %: one outlier does not stretch a range) or ``entropy``."""
     from onnxruntime.quantization import (
         CalibrationMethod,
         QuantFormat,
@@ -133,7 +140,8 @@ def quantize_model(
                 str(prepared), str(tmp_out), _Calibration(batches),
                 quant_format=QuantFormat.QDQ, nodes_to_exclude=float_tail(prepared),
                 per_channel=True, activation_type=QuantType.QUInt8,
-                weight_type=QuantType.QInt8, calibrate_method=CalibrationMethod.MinMax,
+                weight_type=QuantType.QInt8,
+                calibrate_method=getattr(CalibrationMethod, _CALIBRATION[calibration]),
             )
         elif mode == "dynamic":
             quantize_dynamic(str(model), str(tmp_out), weight_type=QuantType.QUInt8,
@@ -177,6 +185,7 @@ def quantize_and_compare(
     out: str | Path,
     *,
     mode: str = "static",
+    calibration: str = "percentile",
     calib_split: str | Path,
     calib_images: int = 64,
     val_split: str | Path,
@@ -197,8 +206,9 @@ def quantize_and_compare(
     calib = []
     if mode == "static":
         calib = [read_image_rgb(p) for p in _split_images(Path(calib_split), root, calib_images)]
-    quantize_model(model, out, mode=mode, calib_images=calib)
-    result: dict[str, Any] = {"mode": mode, "calibration_images": len(calib),
+    quantize_model(model, out, mode=mode, calib_images=calib, calibration=calibration)
+    result: dict[str, Any] = {"mode": mode, "calibration": calibration if calib else None,
+                              "calibration_images": len(calib),
                               "calibration_split": str(calib_split) if calib else None,
                               "val_split": str(val_split)}
     for key, path in (("fp32", model), ("int8", out)):

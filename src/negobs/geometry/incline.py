@@ -301,7 +301,8 @@ def assess_incline(depth_m: np.ndarray, intr: Intrinsics, imu: ImuReading,
     return InclineResult(
         verdict, reason, angle_deg=round(angle, 4), width_m=round(w["width"], 4),
         width_complete=w["complete"], direction=w["direction"],
-        near_end_m=round(w["near_end"], 4), plane=plane_d, width_ends=w["ends"],
+        near_end_m=round(w["near_end"], 4) if math.isfinite(w["near_end"]) else None,
+        plane=plane_d, width_ends=w["ends"],
         **common, **render,
     )
 

@@ -272,9 +272,15 @@ def _echo_metrics(metrics: dict[str, Any], cfg: Any) -> None:
                    f"{cfg.warn_distance_m} + margin {cfg.margin_m}; late with no detection: "
                    f"{m['decision']['late_missed']})")
         if m.get("channels"):
-            typer.echo("  1 m warning per channel (detector = the thesis's rule alone; depth = "
-                       "hazard map alone; fused = either):")
+            typer.echo("  1 m warning per channel (detector = the thesis's rule alone, any "
+                       "pothole; depth = hazard map alone, in the corridor; fused = either; "
+                       "depth and fused scored by the corridor):")
             typer.echo(channels_text(m["channels"]))
+            b = m.get("beside")
+            if b and b["scenes"]:
+                typer.echo(f"  beside the corridor: {b['scenes']} potholes ({b['within']} within "
+                           f"{cfg.warn_distance_m} m): detector warns {b['detector_warns']}, "
+                           f"depth {b['depth_warns']} (false), fused {b['fused_warns']}")
             late = m["channels"]["fused"]["late_scenes"]
             if late:
                 typer.echo(f"  fused LATE: {', '.join(late)}")

@@ -11,11 +11,19 @@ The 1 m decision is counted per true pothole: *timely* (both warn), *clear* (nei
 *early* (system warns, truth is beyond the safety distance) and *late* (the truth is within
 it and the system does not warn; a missed detection is a late warning too). It is counted
 for three systems side by side: the *detector* channel alone (the thesis's: a box's B, C or
-D within the distance), the *depth* channel alone (``negobs.localize.fusion``: a depression,
-drop or unknown region of the hazard map within it) and the *fused* warning (either).
+D within the distance, whatever the pothole's place), the *depth* channel alone
+(``negobs.localize.fusion``: a depression, drop or unknown region of the hazard map in the
+chair's corridor within it) and the *fused* warning (either). The depth and fused warnings
+are scored by the corridor: a pothole beside it (truth ``pothole.in_corridor`` false, from
+its footprint and the corridor the depth channel uses) is never to be warned, so a warning
+for it is *early*; a pothole without a footprint (real scenes) counts as in the corridor.
 The depth channel needs the camera's attitude: ``imu`` of the truth file, else its
 ``mount`` tilt (synthetic scenes), else ``<id>.imu.json`` / ``imu.json`` (``pitch_deg``,
-``roll_deg``, optional ``camera_height_m``); without one it cannot assess (and warns).
+``roll_deg``, optional ``camera_height_m``); without one it cannot assess (and warns). A
+synthetic truth's attitude is exact, so the depth channel gets it as an IMU would read it:
+plus gaussian noise of ``localize.imu_noise_deg`` on pitch and roll, drawn from
+``imu_noise_seed`` and the scene id (the same every run); an imu.json is a real reading and
+is used as it is. Scoring uses the exact truth.
 A scene's own camera height (imu.json, else the truth's ``mount``) wins over params.yaml's
 ``mount:`` (or the CLI's); a truth ``mount`` is the whole mount: its camera sits on the
 chair's centreline unless it gives ``lateral_offset_m``.
@@ -25,6 +33,7 @@ from __future__ import annotations
 
 import csv
 import json
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -64,17 +73,21 @@ def find_scenes(folder: str | Path) -> list[dict[str, Any]]:
             intr = folder / "intrinsics.json"
         truth_json = folder / f"{sid}.truth.json"
         imu, height = _read_imu(folder, sid)
+        imu_source = "file" if imu is not None else None
         lateral = None  # a synthetic scene's mount is whole: its camera's offset too (0)
+        pothole = None
         if truth_json.exists():
             try:
                 truth = json.loads(truth_json.read_text(encoding="utf-8"))
                 distances = {n: float(truth["points"][n]["distance"]) for n in POINT_NAMES}
                 box = [float(c) for c in truth["box"]]
                 mount = truth.get("mount") or {}
+                pothole = truth.get("pothole") if isinstance(truth.get("pothole"), dict) \
+                    else None
                 if imu is None and isinstance(truth.get("imu"), dict):
-                    imu = dict(truth["imu"])
+                    imu, imu_source = dict(truth["imu"]), "truth"
                 elif imu is None and "tilt_deg" in mount:
-                    imu = {"pitch_deg": float(mount["tilt_deg"])}
+                    imu, imu_source = {"pitch_deg": float(mount["tilt_deg"])}, "truth"
                 if height is None and "height_m" in mount:
                     height = float(mount["height_m"])
                     lateral = float(mount.get("lateral_offset_m", 0.0))
@@ -87,6 +100,7 @@ def find_scenes(folder: str | Path) -> list[dict[str, Any]]:
                              path=color)
         scenes.append({"id": sid, "color": color, "depth": depth, "labels": labels,
                        "intrinsics": intr, "truth": distances, "truth_box": box, "imu": imu,
+                       "imu_source": imu_source, "pothole": pothole,
                        "camera_height_m": height, "lateral_offset_m": lateral})
     if not scenes:
         raise InputError("no scenes (colour image + <id>.depth.png/.npy) in the folder",
@@ -135,6 +149,31 @@ def decision_case(truth_warn: bool, system_warn: bool) -> str:
     return "early" if system_warn else "clear"
 
 
+def noisy_imu(imu: dict[str, Any] | None, scene_id: str,
+              cfg: LocalizeConfig) -> dict[str, Any] | None:
+    """The IMU reading of an exact attitude: pitch and roll plus gaussian noise of
+    ``cfg.imu_noise_deg``, seeded by ``cfg.imu_noise_seed`` and the scene id (repeatable)."""
+    if imu is None or cfg.imu_noise_deg <= 0:
+        return imu
+    rng = np.random.default_rng([cfg.imu_noise_seed, zlib.crc32(scene_id.encode("utf-8"))])
+    dp, dr = rng.normal(0.0, cfg.imu_noise_deg, 2)
+    return dict(imu) | {"pitch_deg": round(float(imu["pitch_deg"]) + float(dp), 4),
+                        "roll_deg": round(float(imu.get("roll_deg", 0.0)) + float(dr), 4)}
+
+
+def truth_in_corridor(pothole: dict[str, Any] | None, hazards: Any) -> bool:
+    """Does the true pothole reach into the corridor the depth channel uses (``hazards``,
+    the scene's own mount applied)? From its footprint, else its truth's ``in_corridor``;
+    a pothole without either (real scenes) counts as in the corridor."""
+    if not pothole:
+        return True
+    foot = pothole.get("footprint_m")
+    if hazards is not None and isinstance(foot, list) and len(foot) == 4:
+        centre, half = -hazards.lateral_offset_m, hazards.corridor_half_width_m
+        return bool(foot[0] < centre + half and foot[1] > centre - half)
+    return bool(pothole.get("in_corridor", True))
+
+
 def _match(dets: list[dict[str, Any]], box: list[float] | None) -> dict[str, Any] | None:
     """The detection that best overlaps the true box (IoU >= 0.5), or the only one."""
     if not dets:
@@ -158,10 +197,6 @@ def evaluate_scenes(
     result per scene is kept in ``depth_cache``: it does not depend on the boxes).
     Returns the metrics and the per-case rows.
     """
-    from dataclasses import replace
-
-    from negobs.localize.fusion import depth_channel, fuse
-
     rows = []
     for scene in find_scenes(folder):
         intr: Intrinsics = load_intrinsics(scene["intrinsics"])
@@ -195,21 +230,37 @@ def evaluate_scenes(
         row["frame_decision"] = decision_case(truth_warn, row["frame_warning"])
         if hazards is not None:
             cache = depth_cache if depth_cache is not None else {}
-            if scene["id"] not in cache:
-                own = {k: scene[k] for k in ("camera_height_m", "lateral_offset_m")
-                       if scene.get(k) is not None}  # the scene's own mount wins
-                hp = replace(hazards, **own) if own else hazards
-                cache[scene["id"]] = depth_channel(depth, intr, scene["imu"], hp, cfg)
-            depth_result = cache[scene["id"]]
-            fused = fuse(row["warning"], depth_result)
-            row.update(depth_warning=depth_result["warning"],
-                       depth_nearest_m=depth_result["nearest_m"],
-                       depth_reason=depth_result["reason"], fused_warning=fused["warning"],
-                       channels=fused["channels"],
-                       decision_depth=decision_case(truth_warn, depth_result["warning"]),
-                       decision_fused=decision_case(truth_warn, fused["warning"]))
+            row.update(_depth_row(scene, depth, intr, cfg, hazards, cache, row["warning"],
+                                  truth_warn))
         rows.append(row)
     return {"metrics": summarize(rows, cfg), "cases": rows}
+
+
+def _depth_row(scene: dict[str, Any], depth: np.ndarray, intr: Intrinsics, cfg: LocalizeConfig,
+               hazards: Any, cache: dict[str, Any], detector_warning: bool,
+               truth_warn: bool) -> dict[str, Any]:
+    """The depth channel (cached per scene), the fusion and their decisions: scored by the
+    corridor (a pothole beside it is never to be warned)."""
+    from dataclasses import replace
+
+    from negobs.localize.fusion import depth_channel, fuse
+
+    own = {k: scene[k] for k in ("camera_height_m", "lateral_offset_m")
+           if scene.get(k) is not None}  # the scene's own mount wins
+    hp = replace(hazards, **own) if own else hazards
+    imu = (noisy_imu(scene["imu"], scene["id"], cfg) if scene.get("imu_source") == "truth"
+           else scene["imu"])
+    if scene["id"] not in cache:
+        cache[scene["id"]] = depth_channel(depth, intr, imu, hp, cfg)
+    depth_result = cache[scene["id"]]
+    fused = fuse(detector_warning, depth_result)
+    in_corridor = truth_in_corridor(scene.get("pothole"), hp)
+    return {"imu": imu, "truth_in_corridor": in_corridor,
+            "depth_warning": depth_result["warning"], "depth_nearest_m": depth_result["nearest_m"],
+            "depth_reason": depth_result["reason"], "fused_warning": fused["warning"],
+            "channels": fused["channels"],
+            "decision_depth": decision_case(truth_warn and in_corridor, depth_result["warning"]),
+            "decision_fused": decision_case(truth_warn and in_corridor, fused["warning"])}
 
 
 def point_errors(rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -256,6 +307,7 @@ def summarize(rows: list[dict[str, Any]], cfg: LocalizeConfig) -> dict[str, Any]
         "channels": ({name: _table(rows, key) for name, key in (
             ("detector", "decision"), ("depth", "decision_depth"), ("fused", "decision_fused"))}
             if rows and "decision_fused" in rows[0] else None),
+        "beside": beside_summary(rows, cfg) if rows and "truth_in_corridor" in rows[0] else None,
         "config": {"window_px": cfg.window_px, "min_valid_px": cfg.min_valid_px,
                    "warn_distance_m": cfg.warn_distance_m, "margin_m": cfg.margin_m,
                    "warn_on_invalid": cfg.warn_on_invalid, "conf_threshold": cfg.conf_threshold},
@@ -268,6 +320,18 @@ def _table(rows: list[dict[str, Any]], key: str) -> dict[str, Any]:
     table["late_scenes"] = [r["scene"] for r in rows if r[key] == "late"]
     table["early_scenes"] = [r["scene"] for r in rows if r[key] == "early"]
     return table
+
+
+def beside_summary(rows: list[dict[str, Any]], cfg: LocalizeConfig) -> dict[str, Any]:
+    """The potholes beside the corridor: how many, how many within the distance (the thesis's
+    truth) and how many each channel warned for (for the depth channel a false warning)."""
+    side = [r for r in rows if not r["truth_in_corridor"]]
+    return {"scenes": len(side),
+            "within": sum(1 for r in side if r["truth_nearest_bcd"] <= cfg.warn_distance_m),
+            "detector_warns": sum(1 for r in side if r["warning"]),
+            "depth_warns": sum(1 for r in side if r["depth_warning"]),
+            "fused_warns": sum(1 for r in side if r["fused_warning"]),
+            "depth_warned_scenes": [r["scene"] for r in side if r["depth_warning"]]}
 
 
 def channels_text(channels: dict[str, Any]) -> str:

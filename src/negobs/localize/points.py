@@ -39,6 +39,11 @@ class LocalizeConfig:
     margin_m: float = between(0.05, lo=0.0)
     warn_on_invalid: bool = True
     conf_threshold: float = between(0.60, lo=0.0, hi=1.0)
+    # `negobs localize evaluate`: the depth channel's IMU reading of a synthetic scene is the
+    # truth's attitude plus gaussian noise of this sigma (deg, pitch and roll each), drawn
+    # from imu_noise_seed and the scene id (repeatable); scoring keeps the exact truth
+    imu_noise_deg: float = between(0.5, lo=0.0, hi=10.0)
+    imu_noise_seed: int = 0
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None, *, path: Any = None) -> LocalizeConfig:

@@ -22,7 +22,8 @@ NO_RAMP = ("no inclined plane in view", "no inclined plane starts at the ground"
 
 
 def _r(x: float | None) -> float | None:
-    return None if x is None else round(float(x), 3)
+    """Rounded to the millimetre; None for no number (None, NaN, inf)."""
+    return None if x is None or not np.isfinite(x) else round(float(x), 3)
 
 
 def pothole_channel(loc: dict[str, Any], imu: ImuReading | None) -> dict[str, Any]:
@@ -47,9 +48,11 @@ def incline_channel(res: Any) -> dict[str, Any]:
     """A ramp that is not traversable is an obstacle at its near end."""
     d = res.to_dict()
     out: dict[str, Any] = {"verdict": res.verdict, "reason": res.reason, "obstacles": [],
-                           "unknowns": [], "angle_deg": d["angle_deg"], "width_m": d["width_m"],
-                           "near_end_m": d["near_end_m"]}
+                           "unknowns": [], "angle_deg": _r(d["angle_deg"]),
+                           "width_m": _r(d["width_m"]), "near_end_m": _r(d["near_end_m"])}
     near = res.near_end_m
+    if near is not None and not np.isfinite(near):
+        near = None  # no number: an unknown distance (the obstacle is then at 0 m)
     if res.verdict == NOT_TRAVERSABLE:
         out["obstacles"].append({"kind": "ramp", "channel": "incline",
                                  "distance_m": _r(max(near, 0.0)) if near is not None else 0.0,

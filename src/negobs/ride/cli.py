@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 
+import click
 import typer
 from typer.core import TyperGroup
 
@@ -20,6 +22,19 @@ class _RideGroup(TyperGroup):
         if args and args[0] not in self.commands and args[0] not in ("--help", "-h"):
             args = [self.default_command, *args]
         return super().parse_args(ctx, args)
+
+    def collect_usage_pieces(self, ctx: click.Context) -> list[str]:
+        """``negobs ride [OPTIONS] SOURCE | COMMAND [ARGS]...``."""
+        return ["[OPTIONS] SOURCE", "|", self.subcommand_metavar]
+
+    def format_help(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        """``negobs ride --help``: the ride's own argument and options (the hidden ``run``
+        command's) above the subcommands, as any other command shows its options."""
+        run = self.commands[self.default_command]
+        view = copy.copy(self)  # this group, showing run's parameters (parsing is untouched)
+        view.params = [*run.params, *self.params]
+        view.help = f"{self.help}\n\n{run.help}"
+        TyperGroup.format_help(view, ctx, formatter)
 
 
 ride_app = typer.Typer(cls=_RideGroup, no_args_is_help=True,
@@ -140,30 +155,47 @@ def evaluate_cmd(
                                                                 "folder of that ride"),
     out: Path = typer.Option(Path("eval/ride"), "--out", help="metrics.json + timeline plot"),
     params_file: Path = typer.Option(Path("params.yaml"), "--params", help="params file"),
+    held_out: Path = typer.Option(None, "--held-out", help="also ride and score the ride "
+                                  "folders in this folder (negobs synth ride --held-out): "
+                                  "held_out.json/.md"),
+    model: Path = typer.Option(None, "--model", help="the held-out rides' detector (default: "
+                                                     "off)"),
+    fail_on_unsafe: bool = typer.Option(False, "--fail-on-unsafe", help="exit 1 on any late "
+                                        "STOP, late warning or unsafe GO frame (held-out "
+                                        "rides too)"),
 ) -> None:
-    """Per obstacle: distance of the first warning, late warnings; false warnings per 100 m."""
+    """Per obstacle: first WARN/STOP, late STOPs and warnings, unsafe GO; false warnings."""
+    from negobs.io import atomic_write_json, atomic_write_text
     from negobs.params import load_params
+    from negobs.ride import evaluate as ev
     from negobs.ride.decide import RideParams
-    from negobs.ride.evaluate import evaluate_ride, plot_timeline
 
     p = RideParams.from_dict(load_params(params_file).get("ride"))
-    metrics = evaluate_ride(truth, ride, p)
-    from negobs.io import atomic_write_json
-
+    metrics = ev.evaluate_ride(truth, ride, p)
     atomic_write_json(out / "metrics.json", metrics)
-    plot_timeline(truth, ride, metrics, out / "timeline.png")
-    for ob in metrics["obstacles"]:
-        first = ob["first_warning_m"]
-        typer.echo(f"  {ob['id']:<12} {ob['kind']:<8} first warning at "
-                   f"{'never' if first is None else f'{first:.2f} m'}"
-                   f"{'  LATE' if ob['late'] else ''}")
-    typer.echo(f"late warnings {metrics['late_warnings']} of {len(metrics['obstacles'])}; "
-               f"false warnings {metrics['false_warnings']} over {metrics['distance_m']:.1f} m "
-               f"= {metrics['false_warnings_per_100m']:.2f} per 100 m; cannot-assess frames "
-               f"{metrics['cannot_assess_frames']} (start-up, blind zone not yet seen: "
-               f"{metrics['startup_frames']}; other {metrics['cannot_assess_other_frames']}; "
-               f"a warning held through a start-up: {metrics['startup_held_alarm_frames']}) "
-               f"-> {out}")
+    atomic_write_text(out / "summary.md", ev.summary_markdown(metrics))
+    ev.plot_timeline(truth, ride, metrics, out / "timeline.png")
+    for line in ev.report_lines(metrics):
+        typer.echo(line)
+    typer.echo(f"-> {out}")
+    unsafe = [f"{truth}: {u}" for u in ev.unsafe_findings(metrics)]
+    if held_out:
+        held = ev.held_out_rides(held_out, out, params_file, model)
+        atomic_write_json(out / "held_out.json", held)
+        atomic_write_text(out / "held_out.md", ev.held_out_markdown(held))
+        for r in held["rides"]:
+            typer.echo(f"held-out {r['name']} (seed {r['seed']}, {r['speed_mps']} m/s):")
+            for line in ([] if "error" in r else ev.report_lines(r)):
+                typer.echo(line)
+            unsafe += [f"held-out {r['name']}: {u}" for u in ev.unsafe_findings(r)]
+        typer.echo(f"-> {out / 'held_out.json'}, {out / 'held_out.md'}")
+    if unsafe:
+        typer.secho(f"UNSAFE: {len(unsafe)} obstacles with a late STOP, a late warning or "
+                    "unsafe GO frames:", fg=typer.colors.RED, err=True)
+        for u in unsafe:
+            typer.echo(f"  {u}", err=True)
+        if fail_on_unsafe:
+            raise typer.Exit(1)
 
 
 def register(app: typer.Typer, synth: typer.Typer) -> None:

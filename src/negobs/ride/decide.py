@@ -17,14 +17,17 @@ Y, the channel that saw it), *limits* (how far the path ahead is known to be cle
   the first image row that sees it) was not seen clear by earlier frames
   (:mod:`negobs.ride.blind`): that frame is cannot_assess.
 
-:class:`Hysteresis` turns raw decisions into shown ones: a warning is raised when
-``raise_n`` of the last ``raise_m`` raw frames are WARN/STOP and cleared back to GO only when
-``clear_n`` of the last ``clear_m`` are GO (and the current one is); cannot-assess frames
+:class:`Hysteresis` turns raw decisions into shown ones (the table in docs/ride.md): a raw
+STOP is shown on its frame; a WARN is shown when ``raise_n`` of the last ``raise_m`` raw
+frames are WARN/STOP (an unconfirmed one is shown cannot_assess, never GO); an alarm is
+cleared back to GO only when ``clear_n`` of the last ``clear_m`` are GO (and the current one
+is), and that GO reaches no farther than any of those frames' bounds; cannot-assess frames
 never count as GO.
 """
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -105,11 +108,17 @@ class RideParams:
 
 
 def raw_decision(channels: dict[str, dict[str, Any]], p: RideParams) -> dict[str, Any]:
-    """The frame's own decision from the channels' ``obstacles``/``limits``/``unknowns``."""
-    obstacles = [o for c in channels.values() for o in c.get("obstacles", [])]
+    """The frame's own decision from the channels' ``obstacles``/``limits``/``unknowns``:
+    ``decision``, ``allowed_m`` (a GO's distance), ``obstacle`` (the nearest), ``reason``, and
+    ``bound_m``/``bound_why``: the smallest obstacle distance less ``stop_m`` and limit of
+    any decision (None without either), which bounds every GO the frame takes part in."""
+    obstacles = [_finite(o) for c in channels.values() for o in c.get("obstacles", [])]
     unknowns = [f"{name}: {u}" for name, c in channels.items() for u in c.get("unknowns", [])]
+    unknowns += [f"{name}: a limit of no number ({lim['why']})" for name, c in channels.items()
+                 for lim in c.get("limits", []) if not _is_number(lim.get("distance_m"))]
     limits = [(lim["distance_m"], f"{name}: {lim['why']}")
-              for name, c in channels.items() for lim in c.get("limits", [])]
+              for name, c in channels.items() for lim in c.get("limits", [])
+              if _is_number(lim.get("distance_m"))]
     nearest = min(obstacles, key=lambda o: o["distance_m"]) if obstacles else None
     if nearest is not None and nearest["distance_m"] <= p.stop_m:
         decision = STOP
@@ -120,20 +129,23 @@ def raw_decision(channels: dict[str, dict[str, Any]], p: RideParams) -> dict[str
     else:
         decision = GO
     allowed = None
+    # the frame's bound, whatever its decision: no GO it takes part in may reach past it
+    cands = [(o["distance_m"] - p.stop_m, f"{o['channel']}: {o['kind']} at "
+              f"{o['distance_m']:.2f} m") for o in obstacles] + limits
+    bound, bound_why = min(cands) if cands else (None, None)
+    if bound is not None:
+        bound = round(max(bound, 0.0), 3)
     # a GO is a claim about this frame: a result reused from an earlier frame (a stage
     # skipped for the budget) may shorten it, never be its only bound
     fresh = any(c.get("obstacles") or c.get("limits")
                 for c in channels.values() if not c.get("skipped"))
     if decision == GO:
-        cands = [(o["distance_m"] - p.stop_m, f"{o['channel']}: {o['kind']} at "
-                  f"{o['distance_m']:.2f} m") for o in obstacles] + limits
         if cands and not fresh:
             decision, reason = CANNOT, ("only results reused from earlier frames bound the "
                                         "path (stages skipped for the budget)")
         elif cands:
-            allowed, why = min(cands)
-            allowed = round(max(allowed, 0.0), 3)
-            reason = f"GO {allowed:.2f} m ({why})"
+            allowed = bound
+            reason = f"GO {allowed:.2f} m ({bound_why})"
         else:
             reason = "GO: nothing bounds the path (no channel gave a limit)"
             decision, reason = CANNOT, "no channel assessed the path"
@@ -143,64 +155,143 @@ def raw_decision(channels: dict[str, dict[str, Any]], p: RideParams) -> dict[str
         reason = (f"{nearest['kind']} at {nearest['distance_m']:.2f} m ({nearest['channel']})")
         if unknowns:
             reason += "; also " + "; ".join(unknowns)
-    return {"decision": decision, "allowed_m": allowed, "obstacle": nearest, "reason": reason}
+    return {"decision": decision, "allowed_m": allowed, "obstacle": nearest, "reason": reason,
+            "bound_m": bound, "bound_why": bound_why, "unknown": bool(unknowns),
+            "fresh": fresh}
+
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _finite(obstacle: dict[str, Any]) -> dict[str, Any]:
+    """An obstacle whose distance is no number (NaN, None) is at an unknown distance: as
+    near as can be (0 m: a STOP, never a GO past it), as the detector's unknown depth."""
+    if _is_number(obstacle.get("distance_m")):
+        return obstacle
+    return {**obstacle, "distance_m": 0.0, "kind": f"{obstacle.get('kind', 'obstacle')} "
+            "(distance unknown)"}
+
+
+def _bound(raw: dict[str, Any], p: RideParams) -> tuple[float | None, str | None]:
+    """How far a GO may reach by this raw frame: its ``bound_m`` (:func:`raw_decision`), else
+    its GO distance or nearest obstacle less ``stop_m`` (a raw dict made elsewhere)."""
+    if "bound_m" in raw:
+        return raw["bound_m"], raw.get("bound_why")
+    if raw.get("allowed_m") is not None:
+        return raw["allowed_m"], raw["reason"]
+    ob = raw.get("obstacle")
+    if ob is None:
+        return None, None
+    return round(max(ob["distance_m"] - p.stop_m, 0.0), 3), raw["reason"]
+
+
+def _frames(k: int) -> str:
+    return "1 frame ago" if k == 1 else f"{k} frames ago"
 
 
 class Hysteresis:
-    """N-of-M raise and clear of warnings over the raw decisions (module docstring)."""
+    """What is shown from the raw decisions (module docstring; the table in docs/ride.md).
+
+    A raw STOP is shown on its frame. A raw WARN is shown once ``raise_n`` of the last
+    ``raise_m`` frames are WARN/STOP (or while an alarm is shown); before that it is shown
+    GO no farther than its obstacle less ``stop_m`` (and every bound of the clear window)
+    when the last frame was shown GO and no channel reports an unknown, else cannot_assess.
+    A shown STOP is held while a raw STOP is among the last ``clear_m`` frames or the frame
+    cannot assess, then lowered; a shown WARN is held until
+    GO clears it. GO is shown only on a raw GO with ``clear_n`` of the last ``clear_m`` frames
+    GO, never farther than any of those frames' bounds."""
 
     def __init__(self, p: RideParams) -> None:
         self.p = p
-        self.history: deque[str] = deque(maxlen=max(p.raise_m, p.clear_m))
-        self.shown = GO
-        self.held: dict[str, Any] | None = None  # the raw result that raised the shown alarm
+        self.history: deque[dict[str, Any]] = deque(maxlen=max(p.raise_m, p.clear_m))
+        self.shown = GO  # the last shown decision (GO and cannot_assess: no alarm shown)
+        self.n = 0  # frames seen
+        self.last_stop: tuple[int, dict[str, Any]] | None = None  # (frame count, raw)
+        self.last_alarm: tuple[int, dict[str, Any]] | None = None  # WARN or STOP
+        self.last_shown: str | None = None  # what the last frame showed (None: no frame yet)
 
-    def _last(self, m: int) -> list[str]:
-        return list(self.history)[-m:]
+    def _rule(self, raw: dict[str, Any], window: list[str], alarms: int) -> tuple[str, str]:
+        """(shown decision, why): ``own``, ``held``, ``unconfirmed``, ``waiting`` or ``go``."""
+        p = self.p
+        d = raw["decision"]
+        cleared = d == GO and window.count(GO) >= p.clear_n
+        if d == STOP:
+            return STOP, "own"
+        if self.shown == STOP and (STOP in window or d == CANNOT):
+            return STOP, "held"
+        if self.shown in ALARMS:  # a WARN shown, or a STOP lowered to one
+            if d == WARN:
+                return WARN, "own"
+            return (GO, "go") if cleared else (WARN, "held")
+        if d == WARN:
+            if alarms >= p.raise_n:
+                return WARN, "own"
+            # not confirmed: GO on, no farther than this frame's obstacle less stop_m (and
+            # every bound of the window), if GO was shown and nothing is unknown
+            calm = self.last_shown == GO and not raw.get("unknown", True) and raw.get("fresh")
+            return (GO, "go") if calm and raw.get("bound_m") else (CANNOT, "unconfirmed")
+        if cleared:
+            return GO, "go"
+        return (CANNOT, "waiting") if d == GO else (CANNOT, "own")
 
     def update(self, raw: dict[str, Any]) -> dict[str, Any]:
-        """The shown decision for this frame (``raw`` plus ``decision``/``held``)."""
+        """The shown decision for this frame (``raw`` plus ``decision``/``raw_decision``/
+        ``held``; ``allowed_m``, ``obstacle`` and ``reason`` of what is shown)."""
         p = self.p
-        self.history.append(raw["decision"])
-        recent = self._last(p.raise_m)
-        alarms = sum(d in ALARMS for d in recent)
-        stops = sum(d == STOP for d in recent)
-        clear = self._last(p.clear_m)
-        cleared = raw["decision"] == GO and sum(d == GO for d in clear) >= p.clear_n
-        out = dict(raw)
-        out["raw_decision"] = raw["decision"]
-        out["held"] = False
-        if alarms >= p.raise_n:
-            self.shown = STOP if stops >= p.raise_n else WARN
-            if raw["decision"] in ALARMS:
-                self.held = raw
-            out["decision"] = self.shown
-            if raw["decision"] not in ALARMS:
-                out.update(self._held(raw))
-            return out
-        if self.shown in ALARMS and not cleared:
-            out.update(decision=self.shown, **self._held(raw))
-            return out
-        if raw["decision"] == CANNOT:
-            self.shown = CANNOT
-            return out
-        if raw["decision"] == GO:
-            if self.shown == GO or cleared:
-                self.shown = GO
-                return out
-            out.update(decision=CANNOT, held=True, allowed_m=None,
-                       reason=f"waiting for {p.clear_n} of {p.clear_m} clear frames "
-                              f"({raw['reason']})")
-            return out
-        # one alarm frame: not raised yet, but a GO never reaches past what it saw
-        out["decision"] = self.shown
-        out["reason"] = (f"{raw['reason']} (1 frame: not raised, needs {p.raise_n} of "
-                         f"{p.raise_m})")
-        if self.shown == GO:
-            out["allowed_m"] = round(max(0.0, raw["obstacle"]["distance_m"] - p.stop_m), 3)
+        d = raw["decision"]
+        self.n += 1
+        self.history.append(raw)
+        if d == STOP:
+            self.last_stop = (self.n, raw)
+        if d in ALARMS:
+            self.last_alarm = (self.n, raw)
+        recent = list(self.history)
+        window = [r["decision"] for r in recent[-p.clear_m:]]
+        alarms = sum(r["decision"] in ALARMS for r in recent[-p.raise_m:])
+        shown, why = self._rule(raw, window, alarms)
+        self.shown = self.last_shown = shown
+        out = dict(raw, decision=shown, raw_decision=d, held=why in ("held", "waiting"))
+        if why == "go":
+            out.update(self._go(raw, recent[-p.clear_m:]))
+            if d == WARN:
+                out["reason"] = (f"GO {out['allowed_m']:.2f} m: WARN not confirmed ({alarms} of "
+                                 f"the last {p.raise_m} frames, {p.raise_n} needed; "
+                                 f"{out['reason']})")
+        elif why == "held":
+            out.update(self._held(shown, raw, window.count(GO)))
+        elif why == "unconfirmed":
+            out.update(allowed_m=None, reason=(
+                f"WARN not confirmed: {alarms} of the last {p.raise_m} frames warn, "
+                f"{p.raise_n} needed; not GO ({raw['reason']})"))
+        elif why == "waiting":
+            out.update(allowed_m=None, reason=(
+                f"waiting for {p.clear_n} of the last {p.clear_m} frames GO, "
+                f"{window.count(GO)} now ({raw['reason']})"))
         return out
 
-    def _held(self, raw: dict[str, Any]) -> dict[str, Any]:
-        h = self.held or raw
-        return {"held": True, "obstacle": h.get("obstacle"), "allowed_m": None,
-                "reason": f"held: {h['reason']} (this frame: {raw['reason']})"}
+    def _go(self, raw: dict[str, Any], frames: list[dict[str, Any]]) -> dict[str, Any]:
+        """A GO no farther than any bound of the frames it summarises (the clear window)."""
+        bounds = [(b, len(frames) - 1 - k, why) for k, r in enumerate(frames)
+                  for b, why in [_bound(r, self.p)] if b is not None]
+        if not bounds:  # (raw_decision never makes a GO without a bound)
+            return {"allowed_m": raw.get("allowed_m"), "reason": raw["reason"]}
+        allowed, age, why = min(bounds)
+        if age == 0:
+            return {"allowed_m": allowed, "reason": raw["reason"]}
+        return {"allowed_m": allowed,
+                "reason": f"GO {allowed:.2f} m (as seen {_frames(age)}: {why}; this frame: "
+                          f"{raw['reason']})"}
+
+    def _held(self, shown: str, raw: dict[str, Any], gos: int) -> dict[str, Any]:
+        """A held alarm: the raw frame that holds it, and what clears it."""
+        p = self.p
+        n, h = (self.last_stop if shown == STOP else self.last_alarm) or (self.n, raw)
+        if shown == STOP:
+            until = (f"held while a STOP is among the last {p.clear_m} frames, and through "
+                     "frames that cannot assess")
+        else:
+            until = f"clears on {p.clear_n} of the last {p.clear_m} frames GO, {gos} now"
+        return {"obstacle": h.get("obstacle"), "allowed_m": None,
+                "reason": f"held {shown}: {h['reason']} ({_frames(self.n - n)}); {until} "
+                          f"(this frame: {raw['reason']})"}

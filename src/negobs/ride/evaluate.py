@@ -1,16 +1,21 @@
 """`negobs ride evaluate`: a ride's decisions against the synthetic ride's exact truth.
 
 Reads the ride folder's ``truth.json`` (written by `negobs synth ride`) and the ride's
-``timeline.jsonl``; never imports the generator. Per obstacle: the true distance at the
-first shown WARN/STOP of its approach (within ``warn_m + match_margin_m``) and whether it
-was *late* (no warning before the obstacle came within ``stop_m``); GO frames whose allowed
-distance reaches past ``obstacle - stop_m``; false warnings (a warning raised while no
-obstacle lies within that window) per 100 m driven; cannot-assess frames. *Start-up*
-frames (:func:`startup_flags`: after a new start, the ride's start or a segment change,
-until the first shown GO, the frames not GO because the blind zone was not seen yet, or
-because the hysteresis waits for clear frames after them) are counted apart: cannot-assess
-ones as ``startup_frames``, not as other cannot-assess frames; a warning held from before
-the new start through them (``startup_held_alarm_frames``) is not a false warning.
+``timeline.jsonl``; never imports the generator (`negobs synth ride --held-out` writes the
+held-out rides, :func:`held_out_rides` rides and scores them). Per obstacle (docs/ride.md
+"The synthetic ride and its evaluation"): the true distance at the first shown WARN/STOP,
+WARN and STOP of its approach (within ``warn_m + match_margin_m``); *late* (no warning
+before the obstacle came within ``stop_m``); *stop_late* (no STOP shown, or the first shown
+on a frame after the first one with the obstacle within ``stop_m``); *unsafe GO* frames
+(shown GO while the obstacle is within ``stop_m``, or whose allowed distance reaches past
+``obstacle - stop_m``). False warnings (a warning raised while no obstacle lies within that
+window) per 100 m of the road where none does (the only road that can hold one); cannot-
+assess frames. *Start-up* frames (:func:`startup_flags`: after a new start, the ride's start
+or a segment change, until the first shown GO, the frames not GO because the blind zone was
+not seen yet, or because the hysteresis waits for clear frames after them) are counted
+apart: cannot-assess ones as ``startup_frames``, not as other cannot-assess frames; a
+warning held from before the new start through them (``startup_held_alarm_frames``) is not a
+false warning.
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from negobs.errors import InputError
-from negobs.ride.decide import ALARMS, RideParams
+from negobs.ride.decide import ALARMS, GO, STOP, WARN, RideParams
 
 MATCH_MARGIN_M = 1.0  # a warning this far beyond warn_m still belongs to the obstacle
 GO_TOLERANCE_M = 0.05
@@ -55,61 +60,132 @@ def read_timeline(ride: Path) -> dict[int, dict[str, Any]]:
 
 
 def evaluate_ride(truth_dir: Path, ride: Path, p: RideParams) -> dict[str, Any]:
+    """The ride's metrics (module docstring; docs/ride.md "The synthetic ride and its
+    evaluation"): per obstacle, then the whole ride."""
     truth = read_truth(truth_dir)
     rows = read_timeline(ride)
-    missing = [f["frame"] for f in truth["frames"] if f["frame"] not in rows]
+    frames = truth["frames"]
+    missing = [f["frame"] for f in frames if f["frame"] not in rows]
     if missing:
         raise InputError(f"the timeline lacks {len(missing)} frames of the ride (first "
                          f"{missing[:5]}): ride the whole folder", path=ride / "timeline.jsonl")
     window = p.warn_m + MATCH_MARGIN_M
-    per: list[dict[str, Any]] = []
-    for ob in truth["obstacles"]:
-        frames = [f for f in truth["frames"] if f["obstacle"] == ob["id"]]
-        first = None
-        unsafe_go = 0
-        for f in frames:
-            d, row = f["obstacle_distance_m"], rows[f["frame"]]
-            if first is None and row["decision"] in ALARMS and d <= window:
-                first = d
-            if (row["decision"] == "GO" and row["allowed_m"] is not None
-                    and row["allowed_m"] > d - p.stop_m + GO_TOLERANCE_M):
-                unsafe_go += 1
-        per.append({"id": ob["id"], "kind": ob["kind"], "first_warning_m": first,
-                    "late": first is None or first < p.stop_m, "unsafe_go_frames": unsafe_go,
-                    "closest_m": min(f["obstacle_distance_m"] for f in frames)})
+    per = [score_obstacle(ob, [f for f in frames if f["obstacle"] == ob["id"]], rows, p)
+           for ob in truth["obstacles"]]
     cannot = sum(r["decision"] == "cannot_assess" for r in rows.values())
-    flags = startup_flags([rows[f["frame"]] for f in truth["frames"]])
-    startup = {f["frame"] for f, on in zip(truth["frames"], flags, strict=True) if on}
+    flags = startup_flags([rows[f["frame"]] for f in frames])
+    startup = {f["frame"] for f, on in zip(frames, flags, strict=True) if on}
     held = sum(rows[n]["decision"] in ALARMS for n in startup)
-    false_events, false_frames, prev_alarm = 0, 0, False
-    for f in truth["frames"]:
-        row = rows[f["frame"]]
-        alarm = row["decision"] in ALARMS
-        d = f["obstacle_distance_m"]
-        unexplained = (d is None or d > window) and f["frame"] not in startup
-        if alarm and unexplained:
-            false_frames += 1
-            if not prev_alarm:
-                false_events += 1
-        prev_alarm = alarm
+    false_events, false_frames = false_warnings(frames, rows, startup, window)
     dist = float(truth.get("distance_m") or 0.0)
+    road = warnable_road_m(frames, window)
+    config = truth.get("config") or {}
     return {
         "obstacles": per,
         "late_warnings": sum(o["late"] for o in per),
+        "stop_late": sum(o["stop_late"] for o in per),
         "unsafe_go_frames": sum(o["unsafe_go_frames"] for o in per),
+        "go_within_stop_frames": sum(o["go_within_stop_frames"] for o in per),
+        "go_past_frames": sum(o["go_past_frames"] for o in per),
+        "within_stop_not_stop_frames": sum(o["within_stop_not_stop_frames"] for o in per),
         "false_warnings": false_events,
         "false_warning_frames": false_frames,
         "distance_m": dist,
-        "false_warnings_per_100m": round(100.0 * false_events / dist, 3) if dist > 0 else None,
+        "false_warning_road_m": road,  # road where no obstacle is within match_window_m
+        "false_warnings_per_100m": round(100.0 * false_events / road, 3) if road > 0 else None,
+        "false_warnings_per_100m_driven": (round(100.0 * false_events / dist, 3) if dist > 0
+                                           else None),
         "cannot_assess_frames": cannot,
         "startup_frames": len(startup) - held,  # of them: blind zone not seen since a start
         "cannot_assess_other_frames": cannot - (len(startup) - held),
         "startup_held_alarm_frames": held,  # a warning held from before the start
         "blind_zone_refused_frames": sum(bool((r.get("blind_zone") or {}).get("refused_go"))
                                          for r in rows.values()),
-        "frames": len(truth["frames"]),
+        "frames": len(frames),
+        "seed": config.get("seed"), "speed_mps": config.get("speed_mps"),
         "warn_m": p.warn_m, "stop_m": p.stop_m, "match_window_m": window,
     }
+
+
+def score_obstacle(ob: dict[str, Any], frames: list[dict[str, Any]],
+                   rows: dict[int, dict[str, Any]], p: RideParams) -> dict[str, Any]:
+    """One obstacle's approach (its frames in ride order) against the shown decisions."""
+    window = p.warn_m + MATCH_MARGIN_M
+    first = first_warn = first_stop = stop_frame = None
+    within_go = past_go = not_stop = 0
+    for f in frames:
+        d, row = f["obstacle_distance_m"], rows[f["frame"]]
+        shown = row["decision"]
+        if d <= window:
+            first = d if first is None and shown in ALARMS else first
+            first_warn = d if first_warn is None and shown == WARN else first_warn
+            first_stop = d if first_stop is None and shown == STOP else first_stop
+        if d <= p.stop_m:
+            stop_frame = d if stop_frame is None else stop_frame
+            not_stop += shown != STOP
+        if shown == GO and d <= p.stop_m:
+            within_go += 1
+        elif shown == GO and (row.get("allowed_m") is None
+                              or row["allowed_m"] > d - p.stop_m + GO_TOLERANCE_M):
+            past_go += 1
+    # late STOP: none shown, or first shown on a frame after the first one within stop_m
+    stop_late = first_stop is None or (stop_frame is not None and first_stop < stop_frame)
+    return {"id": ob["id"], "kind": ob["kind"], "first_warning_m": first,
+            "first_warn_m": first_warn, "first_stop_m": first_stop,
+            "stop_frame_m": stop_frame, "late": first is None or first < p.stop_m,
+            "stop_late": stop_late,
+            "stop_inside_m": (None if first_stop is None
+                              else round(max(0.0, p.stop_m - first_stop), 4)),
+            "unsafe_go_frames": within_go + past_go, "go_within_stop_frames": within_go,
+            "go_past_frames": past_go, "within_stop_not_stop_frames": not_stop,
+            "closest_m": min(f["obstacle_distance_m"] for f in frames)}
+
+
+def false_warnings(frames: list[dict[str, Any]], rows: dict[int, dict[str, Any]],
+                   startup: set[int], window: float) -> tuple[int, int]:
+    """(warnings raised, frames shown WARN/STOP) while no obstacle lies within ``window``,
+    start-up frames (a warning held from before a new start) left out."""
+    events, count, prev_alarm = 0, 0, False
+    for f in frames:
+        alarm = rows[f["frame"]]["decision"] in ALARMS
+        d = f["obstacle_distance_m"]
+        if alarm and (d is None or d > window) and f["frame"] not in startup:
+            count += 1
+            events += not prev_alarm
+        prev_alarm = alarm
+    return events, count
+
+
+def warnable_road_m(frames: list[dict[str, Any]], window: float) -> float:
+    """Metres of road that could hold a false warning: each frame where no obstacle lies
+    within ``window`` counts the distance driven to the next frame (the last: the step
+    before it). A warning anywhere else belongs to an obstacle."""
+    odo = [float(f["odometer_m"]) for f in frames]
+    steps = [b - a for a, b in zip(odo, odo[1:], strict=False)]
+    steps.append(steps[-1] if steps else 0.0)
+    return round(sum(s for f, s in zip(frames, steps, strict=True)
+                     if f["obstacle_distance_m"] is None or f["obstacle_distance_m"] > window), 4)
+
+
+def unsafe_findings(metrics: dict[str, Any]) -> list[str]:
+    """One line per obstacle with a late STOP, a late warning or unsafe GO frames (a ride
+    that could not be ridden: one line saying why)."""
+    if "error" in metrics:
+        return [f"the ride failed: {metrics['error']}"]
+    out = []
+    for o in metrics["obstacles"]:
+        what = []
+        if o["stop_late"]:
+            what.append("STOP never shown" if o["first_stop_m"] is None else
+                        f"first STOP at {o['first_stop_m']:.2f} m, "
+                        f"{o['stop_inside_m']:.2f} m inside stop_m")
+        if o["late"]:
+            what.append("late warning")
+        if o["unsafe_go_frames"]:
+            what.append(f"{o['unsafe_go_frames']} unsafe GO frames")
+        if what:
+            out.append(f"{o['id']}: {', '.join(what)}")
+    return out
 
 
 def startup_flags(rows: list[dict[str, Any]]) -> list[bool]:
@@ -124,6 +200,150 @@ def startup_flags(rows: list[dict[str, Any]]) -> list[bool]:
                     and row["raw_decision"] not in ALARMS)
         flags.append(starting and (bool(bz.get("refused_go")) or row["raw_decision"] == "GO"))
     return flags
+
+
+def _m(v: float | None) -> str:
+    return "never" if v is None else f"{v:.2f} m"
+
+
+def summary_markdown(metrics: dict[str, Any], title: str = "Ride evaluation") -> str:
+    """``summary.md``: the obstacles' table and the ride's counts (docs/ride.md)."""
+    m = metrics
+    lines = [f"# {title}", "",
+             f"seed {m.get('seed')}, {m.get('speed_mps')} m/s, {m['frames']} frames, "
+             f"{m['distance_m']:.1f} m; warn_m {m['warn_m']}, stop_m {m['stop_m']}", "",
+             "| obstacle | kind | first WARN | first STOP | STOP inside stop_m | late STOP | "
+             "late warning | unsafe GO frames (within stop_m / past) |",
+             "|---|---|---:|---:|---:|---|---|---:|"]
+    for o in m["obstacles"]:
+        inside = "" if o["stop_inside_m"] is None else f"{o['stop_inside_m']:.2f} m"
+        lines.append(f"| {o['id']} | {o['kind']} | {_m(o['first_warn_m'])} | "
+                     f"{_m(o['first_stop_m'])} | {inside} | "
+                     f"{'**yes**' if o['stop_late'] else 'no'} | "
+                     f"{'**yes**' if o['late'] else 'no'} | {o['unsafe_go_frames']} "
+                     f"({o['go_within_stop_frames']} / {o['go_past_frames']}) |")
+    fw = m["false_warnings_per_100m"]
+    lines += ["", f"* late STOPs: **{m['stop_late']}**; late warnings: **{m['late_warnings']}**;"
+              f" unsafe GO frames: **{m['unsafe_go_frames']}**",
+              f"* false warnings: {m['false_warnings']} over {m['false_warning_road_m']:.1f} m of "
+              f"road that could hold one = **{'n/a' if fw is None else f'{fw:.2f}'} per 100 m** "
+              f"(per 100 m driven: {m['false_warnings_per_100m_driven']})",
+              f"* frames inside stop_m not shown STOP: {m['within_stop_not_stop_frames']}",
+              f"* cannot-assess frames {m['cannot_assess_frames']} (start-up "
+              f"{m['startup_frames']}, other {m['cannot_assess_other_frames']}); a warning held "
+              f"through a start-up: {m['startup_held_alarm_frames']}", ""]
+    found = unsafe_findings(m)
+    lines += (["**Unsafe:**", "", *[f"* {u}" for u in found], ""] if found
+              else ["No late STOP, late warning or unsafe GO.", ""])
+    return "\n".join(lines)
+
+
+def report_lines(m: dict[str, Any]) -> list[str]:
+    """What `negobs ride evaluate` prints for one ride."""
+    lines = []
+    for o in m["obstacles"]:
+        inside = "" if not o["stop_inside_m"] else f" ({o['stop_inside_m']:.2f} m inside stop_m)"
+        flags = "".join(["  LATE STOP" if o["stop_late"] else "",
+                         "  LATE warning" if o["late"] else "",
+                         f"  {o['unsafe_go_frames']} UNSAFE GO" if o["unsafe_go_frames"] else ""])
+        lines.append(f"  {o['id']:<12} {o['kind']:<8} first WARN {_m(o['first_warn_m'])}, "
+                     f"first STOP {_m(o['first_stop_m'])}{inside}{flags}")
+    fw = m["false_warnings_per_100m"]
+    lines.append(f"late STOPs {m['stop_late']}, late warnings {m['late_warnings']} of "
+                 f"{len(m['obstacles'])}; unsafe GO frames {m['unsafe_go_frames']} (within "
+                 f"stop_m {m['go_within_stop_frames']}, past the obstacle less stop_m "
+                 f"{m['go_past_frames']}); false warnings {m['false_warnings']} over "
+                 f"{m['false_warning_road_m']:.1f} m of road that could hold one = "
+                 f"{'n/a' if fw is None else f'{fw:.2f}'} per 100 m; cannot-assess frames "
+                 f"{m['cannot_assess_frames']} (start-up, blind zone not yet seen: "
+                 f"{m['startup_frames']}; other {m['cannot_assess_other_frames']}; a warning "
+                 f"held through a start-up: {m['startup_held_alarm_frames']})")
+    return lines
+
+
+def held_out_rides(folder: Path, out: Path, params_file: Path,
+                   model: Path | None = None) -> dict[str, Any]:
+    """Ride (the loop, budget off, no video) and score each ride folder in ``folder`` (`negobs
+    synth ride --held-out`), one per usable core at once; ``out``/held_out/<name>/ keeps its
+    timeline, summary, metrics and plot. Returns held_out.json."""
+    import shutil
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    from negobs.io import usable_cores
+
+    rides = sorted(p for p in Path(folder).iterdir() if (p / "truth.json").is_file()) \
+        if Path(folder).is_dir() else []
+    if not rides:
+        raise InputError("no ride folders with truth.json (negobs synth ride --held-out)",
+                         path=folder)
+    if (out / "held_out").exists():
+        shutil.rmtree(out / "held_out")  # rides of earlier params
+    jobs = [(r, out / "held_out" / r.name, params_file, model) for r in rides]
+    workers = min(len(jobs), usable_cores())
+    if workers <= 1:
+        results = [_held_out_one(*job) for job in jobs]
+    else:
+        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+            results = list(pool.map(_held_out_one, *zip(*jobs, strict=True)))
+    ok = [r for r in results if "error" not in r]
+    return {"rides": results, "detector": model is not None,
+            "failed": [f"{r['name']}: {r['error']}" for r in results if "error" in r],
+            "stop_late": sum(r["stop_late"] for r in ok),
+            "late_warnings": sum(r["late_warnings"] for r in ok),
+            "unsafe_go_frames": sum(r["unsafe_go_frames"] for r in ok),
+            "false_warnings": sum(r["false_warnings"] for r in ok),
+            "false_warning_road_m": round(sum(r["false_warning_road_m"] for r in ok), 4)}
+
+
+def _held_out_one(ride_folder: Path, keep: Path, params_file: Path,
+                  model: Path | None) -> dict[str, Any]:
+    """One held-out ride: ride it into ``keep``, score it, plot it."""
+    from negobs.io import atomic_write_json, atomic_write_text
+    from negobs.ride.cli import load_stages
+    from negobs.ride.loop import run_ride
+    from negobs.ride.sources import open_source
+
+    stages = load_stages(params_file, model, "default")
+    try:
+        run_ride(open_source(str(ride_folder)), stages, keep, video=False, progress=False,
+                 budget="off")
+    except Exception as exc:  # noqa: BLE001 - reported per ride, and fails --fail-on-unsafe
+        config = read_truth(ride_folder).get("config") or {}
+        return {"name": ride_folder.name, "seed": config.get("seed"),
+                "speed_mps": config.get("speed_mps"), "error": f"{type(exc).__name__}: {exc}"}
+    metrics = evaluate_ride(ride_folder, keep, stages.ride)
+    plot_timeline(ride_folder, keep, metrics, keep / "timeline.png")
+    atomic_write_json(keep / "metrics.json", metrics)
+    atomic_write_text(keep / "summary_eval.md", summary_markdown(
+        metrics, f"Held-out ride {ride_folder.name}"))
+    return {"name": ride_folder.name, **metrics}
+
+
+def held_out_markdown(held: dict[str, Any]) -> str:
+    """``held_out.md``: one row per held-out ride, then its unsafe findings."""
+    lines = ["# Held-out rides", "",
+             f"Rides no setting was chosen on (params.yaml `ride.evaluate`, `negobs synth ride "
+             f"--held-out`); detector "
+             f"{'on' if held['detector'] else 'off'}.", "",
+             "| ride | seed | m/s | frames | late STOP | first STOPs (m) | late warnings | "
+             "unsafe GO frames | false warnings / 100 m (road m) |",
+             "|---|---:|---:|---:|---:|---|---:|---:|---:|"]
+    for r in held["rides"]:
+        if "error" in r:
+            lines.append(f"| {r['name']} | {r['seed']} | {r['speed_mps']} | failed: "
+                         f"{r['error']} | | | | | |")
+            continue
+        stops = ", ".join("never" if o["first_stop_m"] is None else f"{o['first_stop_m']:.2f}"
+                          for o in r["obstacles"])
+        lines.append(f"| {r['name']} | {r['seed']} | {r['speed_mps']:g} | {r['frames']} | "
+                     f"{r['stop_late']} | {stops} | {r['late_warnings']} | "
+                     f"{r['unsafe_go_frames']} | {r['false_warnings_per_100m']} "
+                     f"({r['false_warning_road_m']:.1f}) |")
+    found = [f"{r['name']} {u}" for r in held["rides"] for u in unsafe_findings(r)]
+    lines += ["", *([f"* {u}" for u in found] or ["No late STOP, late warning or unsafe GO."]),
+              ""]
+    return "\n".join(lines)
 
 
 def plot_timeline(truth_dir: Path, ride: Path, metrics: dict[str, Any], out: Path) -> Path:

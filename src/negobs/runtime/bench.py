@@ -54,6 +54,7 @@ class BenchParams:
     max_iterations: int = between(2000, lo=1)
     int8_mode: Literal["static", "dynamic"] = "static"
     int8_calib_images: int = between(64, lo=1)
+    int8_calibration: Literal["minmax", "percentile", "entropy"] = "percentile"  # static mode
     int8_max_ap50_drop: float = between(0.02, hi=1.0)  # int8 fails past this AP50 drop
 
 

@@ -114,11 +114,14 @@ def synth_geometry_cmd(
 def synth_ride_cmd(
     out: Path = typer.Option(Path("data/ride"), "--out", help="output folder (replaced)"),
     seed: int = typer.Option(None, "--seed", help="random seed (default: params.yaml seed)"),
+    speed: float = typer.Option(None, "--speed", help="m/s (default: ride.synth.speed_mps)"),
+    held_out: bool = typer.Option(False, "--held-out", help="instead: the held-out rides of "
+                                  "ride.evaluate, one folder each in --out"),
     params_file: Path = typer.Option(Path("params.yaml"), "--params", help="params file"),
 ) -> None:
     """A synthetic RGB-D ride past potholes, a ramp and a curb, with exact truth (ride.synth)."""
     from negobs.params import load_params
-    from negobs.synth.ride import RideConfig, write_ride
+    from negobs.synth.ride import HeldOutRides, RideConfig, write_held_out, write_ride
 
     all_params = load_params(params_file)
     sec = (all_params.get("ride") or {}).get("synth") or {}
@@ -127,6 +130,14 @@ def synth_ride_cmd(
     sec = dict(sec)
     if seed is not None:
         sec["seed"] = seed
+    if speed is not None:
+        sec["speed_mps"] = speed
+    if held_out:
+        rides = write_held_out(out, sec, HeldOutRides.from_dict(
+            (all_params.get("ride") or {}).get("evaluate")))
+        typer.echo(f"wrote {len(rides)} held-out rides to {out}: " + ", ".join(
+            f"{r['name']} ({r['frames']} frames)" for r in rides))
+        return
     cfg = RideConfig.from_dict(sec, seed=int(all_params.get("seed", 0) or 0))
     truth = write_ride(out, cfg)
     typer.echo(f"wrote {len(truth['frames'])} frames, {truth['distance_m']:.1f} m past "

@@ -6,7 +6,14 @@ outline, at a known place. Depth is ray-cast in the *colour* camera's frame (so 
 to colour, like librealsense's ``align`` to colour), then made D435i-like by
 :func:`negobs.synth.depth_noise.apply_d435i_noise`. The truth per scene is the exact
 camera-to-surface distance at each point of interest of the true box (the box a labeller
-would draw around the pothole's visible pixels).
+would draw around the pothole's visible pixels). After the ``count`` scenes come ``beside``
+scenes whose pothole lies *beside* the chair's corridor (its near edge within
+``beside_near_m`` ahead, its inner side ``beside_gap_m`` beyond the corridor's edge, left
+and right in turn; it may be cut by the image's side). Their camera sits
+``beside_offset_m`` off the chair's centreline towards the pothole (as the thesis's ch. 4
+camera on the left foot holder; the truth's ``mount.lateral_offset_m``): from the centreline
+a 69 deg colour camera could not see a pothole beside the corridor within 1 m. Each truth
+says ``in_corridor``.
 """
 
 from __future__ import annotations
@@ -46,6 +53,11 @@ class SceneConfig:
     dropout_rate: float = between(0.01, lo=0.0, hi=1.0)
     edge_hole_px: int = between(1, lo=0)
     noise: bool = True
+    beside: int = between(10, lo=0)  # extra scenes, pothole beside the corridor
+    beside_near_m: tuple[float, float] = (0.4, 1.0)  # their near edge, forward on the ground
+    beside_gap_m: tuple[float, float] = (0.1, 0.3)  # corridor's edge to their inner side
+    beside_offset_m: float = between(0.25, lo=0.0)  # their camera's offset, towards the pothole
+    corridor_half_width_m: float = between(0.5, lo=0.05)  # = hazards: chair_width_m / 2 + margin
     color_size: tuple[int, int] = (640, 480)
     depth_size: tuple[int, int] = (848, 480)
     extra: dict[str, Any] = field(default_factory=dict)
@@ -119,8 +131,11 @@ class Pothole:
         return self._bilinear(self.mask, x, z) >= 0.5
 
 
-def make_road(rng: np.random.Generator, cfg: SceneConfig) -> tuple[np.ndarray, Pothole]:
-    """A top-down road texture with one pothole painted in, and the pothole's depression.
+def make_road(rng: np.random.Generator, cfg: SceneConfig,
+              side: float = 0.0) -> tuple[np.ndarray, Pothole]:
+    """A top-down road texture with one pothole painted in, and the pothole's depression
+    (``side`` -1 / +1: beside the corridor on the left / right, the camera
+    ``beside_offset_m`` off the chair's centreline towards it; 0: in ``lateral_m``).
 
     Uses the shared renderer (:mod:`negobs.synth.render`): ``road_texture``,
     ``pothole_outline`` and ``paint_pothole``; the depression's depth follows the painted
@@ -137,8 +152,14 @@ def make_road(rng: np.random.Generator, cfg: SceneConfig) -> tuple[np.ndarray, P
     size = rng.uniform(*cfg.width_m) / 2
     outline = pothole_outline(rng, size, px_per_m)
     depth_max = rng.uniform(*cfg.depth_m)
-    near = rng.uniform(*cfg.near_m)
-    cx = rng.uniform(*cfg.lateral_m)
+    if side:  # x is from the camera; the chair's centre lies at -side * beside_offset_m
+        near = rng.uniform(*cfg.beside_near_m)
+        half_wid = (outline[:, 0].max() - outline[:, 0].min()) / 2 * _TEX_RES
+        gap = rng.uniform(*cfg.beside_gap_m)
+        cx = side * (cfg.corridor_half_width_m + gap + half_wid - cfg.beside_offset_m)
+    else:
+        near = rng.uniform(*cfg.near_m)
+        cx = rng.uniform(*cfg.lateral_m)
     half_len = (outline[:, 1].max() - outline[:, 1].min()) / 2 * _TEX_RES
     cz = near + half_len
     centre_px = np.array([(cx - _TEX_X0) * px_per_m, (_TEX_Z1 - cz) * px_per_m])
@@ -272,26 +293,51 @@ def truth_points(
     return out
 
 
-def make_scene(index: int, cfg: SceneConfig, warn_distance_m: float = 1.0) -> dict[str, Any]:
-    """Render scene ``index``: colour, noisy depth, exact depth, truth record."""
-    rng = np.random.default_rng([cfg.seed, index])
-    mount = cfg.mounts[index % len(cfg.mounts)]
-    color_intr = d435i_color_intrinsics(*cfg.color_size)
-    depth_intr = d435i_depth_intrinsics(*cfg.depth_size)
-    rays = pixel_rays(color_intr)
+def _place_pothole(rng: np.random.Generator, cfg: SceneConfig, mount: dict[str, float],
+                   intr: Intrinsics, side: float) -> tuple[Any, ...]:
+    """Draw roads until the pothole shows a box of >= 12 px inside the frame (a pothole
+    beside the corridor may touch the image's sides): (depth, colour, box, pothole)."""
+    w, h = intr.width, intr.height
     for _ in range(100):
-        texture, pothole = make_road(rng, cfg)
-        depth, hx, hz = cast_depth(color_intr, mount["height_m"], mount["tilt_deg"], pothole)
+        texture, pothole = make_road(rng, cfg, side)
+        depth, hx, hz = cast_depth(intr, mount["height_m"], mount["tilt_deg"], pothole)
         color, mask = render_color(rng, texture, depth, hx, hz, pothole)
         box = box_of_mask(mask)
         if box is None:
             continue
         x0, y0, x1, y1 = box
-        w, h = color_intr.width, color_intr.height
-        if x0 >= 2 and y0 >= 2 and x1 <= w - 2 and y1 <= h - 2 and min(x1 - x0, y1 - y0) >= 12:
-            break
-    else:  # pragma: no cover - the ranges above always fit some pothole in view
-        raise RuntimeError("could not place a pothole in view")
+        sides = side != 0 or (x0 >= 2 and x1 <= w - 2)
+        if sides and y0 >= 2 and y1 <= h - 2 and min(x1 - x0, y1 - y0) >= 12:
+            return depth, color, box, pothole
+    raise RuntimeError("could not place a pothole in view")  # pragma: no cover
+
+
+def pothole_truth(pothole: Pothole, mount: dict[str, float], cfg: SceneConfig,
+                  beside: bool) -> dict[str, Any]:
+    """The pothole's truth record: depth, footprint, distances, and whether its footprint
+    reaches into the corridor (``corridor_half_width_m`` each side of the chair's centre,
+    ``-lateral_offset_m`` of the camera)."""
+    out = {"depth_m": round(pothole.max_depth, 4)} | pothole_footprint(pothole, mount["height_m"])
+    x0, x1 = out["footprint_m"][:2]
+    centre, half = -mount.get("lateral_offset_m", 0.0), cfg.corridor_half_width_m
+    return out | {"beside": beside, "in_corridor": bool(x0 < centre + half and
+                                                         x1 > centre - half),
+                  "corridor_half_width_m": half}
+
+
+def make_scene(index: int, cfg: SceneConfig, warn_distance_m: float = 1.0) -> dict[str, Any]:
+    """Render scene ``index``: colour, noisy depth, exact depth, truth record (scenes from
+    ``cfg.count`` on are the ``beside`` ones)."""
+    rng = np.random.default_rng([cfg.seed, index])
+    mount = dict(cfg.mounts[index % len(cfg.mounts)])
+    beside = index >= cfg.count
+    side = (1.0 if (index - cfg.count) % 4 >= 2 else -1.0) if beside else 0.0
+    if beside:
+        mount["lateral_offset_m"] = side * cfg.beside_offset_m
+    color_intr = d435i_color_intrinsics(*cfg.color_size)
+    depth_intr = d435i_depth_intrinsics(*cfg.depth_size)
+    rays = pixel_rays(color_intr)
+    depth, color, box, pothole = _place_pothole(rng, cfg, mount, color_intr, side)
     if cfg.noise:
         noisy = apply_d435i_noise(
             depth, rng, focal_px=depth_intr.fx, dropout_rate=cfg.dropout_rate,
@@ -303,15 +349,14 @@ def make_scene(index: int, cfg: SceneConfig, warn_distance_m: float = 1.0) -> di
     nearest = min(points[n]["distance"] for n in DECISION_POINTS)
     truth = {
         "scene": f"scene_{index:04d}",
-        "mount": dict(mount),
+        "mount": mount,
         "box": [round(c, 3) for c in box],
         "points": {n: points[n] for n in POINT_NAMES},
         "nearest_bcd": nearest,
         "warning": bool(nearest <= warn_distance_m),
         "warn_distance_m": warn_distance_m,
-        "pothole": {"depth_m": round(pothole.max_depth, 4)} | pothole_footprint(
-            pothole, mount["height_m"]),
-        # the camera's attitude on this mount (level ground): what an IMU would read
+        "pothole": pothole_truth(pothole, mount, cfg, beside),
+        # the camera's attitude on this mount (level ground): exact, what a perfect IMU reads
         "imu": {"pitch_deg": float(mount["tilt_deg"]), "roll_deg": 0.0},
     }
     return {"color": color, "depth": noisy, "depth_true": depth, "truth": truth,
@@ -321,7 +366,7 @@ def make_scene(index: int, cfg: SceneConfig, warn_distance_m: float = 1.0) -> di
 def write_scenes(
     out: str | Path, cfg: SceneConfig, warn_distance_m: float = 1.0
 ) -> list[dict[str, Any]]:
-    """Write ``cfg.count`` scenes to ``out`` atomically (replacing the folder).
+    """Write ``cfg.count + cfg.beside`` scenes to ``out`` atomically (replacing the folder).
 
     Per scene: ``<id>.png`` (colour), ``<id>.depth.png`` (16-bit, 1 mm units, aligned to
     colour), ``<id>.txt`` (YOLO), ``<id>.xml`` (VOC), ``<id>.truth.json``; once:
@@ -338,7 +383,7 @@ def write_scenes(
 
     index = []
     with atomic_dir(out) as tmp:
-        for i in range(cfg.count):
+        for i in range(cfg.count + cfg.beside):
             scene = make_scene(i, cfg, warn_distance_m)
             name = scene["truth"]["scene"]
             cv2.imwrite(str(tmp / f"{name}.png"), scene["color"][..., ::-1])
@@ -353,6 +398,7 @@ def write_scenes(
         atomic_write_json(tmp / "intrinsics.json", scene["color_intrinsics"].to_dict())
         atomic_write_json(tmp / "depth_intrinsics.json", scene["depth_intrinsics"].to_dict())
         write_classes(DEFAULT_CLASSES, tmp / "classes.txt")
-        atomic_write_json(tmp / "scenes.json", {"count": cfg.count, "seed": cfg.seed,
+        atomic_write_json(tmp / "scenes.json", {"count": len(index), "beside": cfg.beside,
+                                                "seed": cfg.seed,
                                                 "scenes": [t["scene"] for t in index]})
     return index

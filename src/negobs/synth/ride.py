@@ -244,3 +244,66 @@ def write_ride(out: Path, cfg: RideConfig) -> dict[str, Any]:
                  "obstacles": list(obstacles.values()), "frames": frames}
         atomic_write_json(tmp / "truth.json", truth)
     return truth
+
+
+@dataclass(frozen=True)
+class HeldOutRides:
+    """``ride.evaluate`` in params.yaml: the held-out rides, seeds and speeds no setting was
+    chosen on (the default ride is ``ride.synth``'s, seed 0 at 1 m/s)."""
+
+    seeds: tuple[int, ...] = (1, 2, 3)
+    speeds: tuple[float, ...] = (0.5, 1.0, 1.5)
+    product: bool = False  # false: the i-th seed at the i-th speed; true: every pair
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any] | None) -> HeldOutRides:
+        from negobs.params import build
+
+        p = build(cls, data, "ride.evaluate")
+        if any(v <= 0 for v in p.speeds) or not p.rides():
+            raise InputError("need at least one ride and every speed > 0",
+                             field="ride.evaluate.speeds")
+        return p
+
+    def rides(self) -> list[tuple[int, float]]:
+        """(seed, speed) of each held-out ride."""
+        if self.product:
+            return [(s, v) for s in self.seeds for v in self.speeds]
+        if len(self.seeds) != len(self.speeds):
+            raise InputError(f"{len(self.seeds)} seeds but {len(self.speeds)} speeds (one seed "
+                             "per speed, or product: true)", field="ride.evaluate.seeds")
+        return list(zip(self.seeds, self.speeds, strict=True))
+
+
+def held_out_name(seed: int, speed: float) -> str:
+    """The held-out ride's folder name: ``seed1_0.5mps``."""
+    return f"seed{seed}_{speed:g}mps"
+
+
+def write_held_out(out: Path, synth: dict[str, Any] | None, held: HeldOutRides,
+                   workers: int = 0) -> list[dict[str, Any]]:
+    """Write each held-out ride (``ride.synth`` at its seed and speed) to ``out``/<name>/
+    (``out`` replaced as a whole), ``workers`` at once (0: one per usable core); returns
+    ``[{"name", "seed", "speed_mps", "frames", "distance_m"}]``."""
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    from negobs.io import atomic_dir, usable_cores
+
+    cfgs = [RideConfig.from_dict({**(synth or {}), "seed": s, "speed_mps": v})
+            for s, v in held.rides()]
+    workers = min(len(cfgs), workers or usable_cores())
+    with atomic_dir(out) as tmp:
+        folders = [tmp / held_out_name(c.seed, c.speed_mps) for c in cfgs]
+        if workers <= 1:
+            done = [_write_one(f, c) for f, c in zip(folders, cfgs, strict=True)]
+        else:
+            with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+                done = list(pool.map(_write_one, folders, cfgs))
+    return done
+
+
+def _write_one(folder: Path, cfg: RideConfig) -> dict[str, Any]:
+    truth = write_ride(folder, cfg)
+    return {"name": folder.name, "seed": cfg.seed, "speed_mps": cfg.speed_mps,
+            "frames": len(truth["frames"]), "distance_m": truth["distance_m"]}
