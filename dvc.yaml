@@ -462,6 +462,7 @@ stages:
       - export/tinyyolo.onnx
       - src/negobs/ride
       - src/negobs/synth/ride.py
+      - src/negobs/synth/road.py
       - src/negobs/cli.py
       - src/negobs/errors.py
       - src/negobs/imageio.py

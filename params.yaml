@@ -515,7 +515,20 @@ ride:
     tilt_deg: 30.0
     approach_m: [4.0, 0.5]  # each obstacle from 4 m to 0.5 m ahead
     flat_m: 4.0             # the flat segment (false warnings)
-    segments: [flat, pothole, ramp, curb, pothole]
+    segments: [flat, pothole, ramp, curb, pothole]   # layout segments only
+    layout: segments        # segments (the above) | continuous: one road driven through
+                            # (docs/ride.md; not yet the default: its D4xx blob holes make
+                            # 'unknown region' warnings on clear road, 41-83 per 100 m)
+    road_m: 15.0            # continuous: the road's length, obstacles at random spacing
+    potholes_in_path: 2     # the chair stops 0.5-0.8 m before each, then the way is cleared
+    potholes_beside: 2      # beside the corridor, driven past
+    ramps: 1                # too steep, in the path (stop, cleared)
+    curbs: 1                # across the path: stop, turn in place by turn_deg, drive on
+    pothole_size_m: [0.1, 0.6]
+    accel_mps2: 1.0
+    wait_frames: 3          # frames standing before an obstacle
+    turn_deg: 90.0
+    turn_dps: 60.0
   evaluate:                 # negobs synth ride --held-out: rides no setting was chosen on
     seeds: [1, 2, 3]        # (the default ride is seed 0 at 1 m/s)
     speeds: [0.5, 1.0, 1.5] # m/s; the i-th seed at the i-th speed

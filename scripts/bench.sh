@@ -12,7 +12,10 @@ for script in bench_ingest bench_labels bench_synth bench_runtime bench_localize
               bench_geometry bench_hazards bench_ride bench_peer; do
   echo
   echo "=== benchmarks/$script.py"
-  if ! "$BIN/python" "benchmarks/$script.py"; then
+  args=()
+  # the arguments README.md and docs/ride.md name; writes eval/bench-ride.json
+  [ "$script" = bench_ride ] && args=(--frames 30)
+  if ! "$BIN/python" "benchmarks/$script.py" "${args[@]}"; then
     echo "!!! benchmarks/$script.py failed" >&2
     status=1
   fi

@@ -115,6 +115,9 @@ def ride_cmd(
     video: bool = typer.Option(True, "--video/--no-video", help="write ride.mp4"),
     budget: str = typer.Option(None, "--budget", help="live | always | off (ride.budget)"),
     quiet: bool = typer.Option(False, "--quiet", help="no progress bar"),
+    realtime: bool = typer.Option(False, "--realtime", help="a frame folder played at its "
+                                  "recorded rate in real time, like a camera: a slower loop "
+                                  "skips frames (counted; ride.budget: live applies)"),
 ) -> None:
     """Ride SOURCE: one decision per frame; writes timeline.jsonl, ride.mp4, summary.json/md."""
     from negobs.ride.loop import run_ride
@@ -126,14 +129,16 @@ def ride_cmd(
         raise UsageError(f"--budget must be live, always or off (got {budget!r})")
     stages = load_stages(params_file, model, preset, flags(camera_height, tilt, lateral_offset))
     src = open_source(source, pitch=pitch, roll=roll, max_frames=max_frames,
-                      intrinsics=intrinsics)
+                      intrinsics=intrinsics, realtime=realtime)
     summary = run_ride(src, stages, out, video=video, max_frames=max_frames,
                        progress=not quiet, budget=budget)
     d = summary["decisions"]
     tot = summary["stages"].get("total", {})
     typer.echo(f"{summary['frames']} frames: GO {d['GO']}, WARN {d['WARN']}, STOP {d['STOP']}, "
                f"cannot assess {d['cannot_assess']}; {tot.get('fps')} frames/s per frame "
-               f"(stages), {summary['end_to_end_fps']} frames/s with outputs -> {out}")
+               f"(stages), {summary['end_to_end_fps']} frames/s with outputs -> {out}"
+               + (f"; {summary['frames_skipped']} frames skipped as stale (a newer one had "
+                  "come)" if summary["frames_skipped"] else ""))
     if summary["hazards"] != "on":
         typer.secho(f"hazard map: {summary['hazards']}", fg=typer.colors.YELLOW, err=True)
     if summary["blind_zone"]["warning"]:

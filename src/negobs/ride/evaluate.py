@@ -70,13 +70,17 @@ def evaluate_ride(truth_dir: Path, ride: Path, p: RideParams) -> dict[str, Any]:
         raise InputError(f"the timeline lacks {len(missing)} frames of the ride (first "
                          f"{missing[:5]}): ride the whole folder", path=ride / "timeline.jsonl")
     window = p.warn_m + MATCH_MARGIN_M
-    per = [score_obstacle(ob, [f for f in frames if f["obstacle"] == ob["id"]], rows, p)
-           for ob in truth["obstacles"]]
+    # each frame is scored against its nearest in-corridor obstacle ahead (``obstacle``);
+    # an obstacle never that one (beside the path on the continuous road) is not scored
+    own = {ob["id"]: [f for f in frames if f["obstacle"] == ob["id"]] for ob in truth["obstacles"]}
+    per = [score_obstacle(ob, own[ob["id"]], rows, p) for ob in truth["obstacles"]
+           if own[ob["id"]]]
     cannot = sum(r["decision"] == "cannot_assess" for r in rows.values())
     flags = startup_flags([rows[f["frame"]] for f in frames])
     startup = {f["frame"] for f, on in zip(frames, flags, strict=True) if on}
     held = sum(rows[n]["decision"] in ALARMS for n in startup)
-    false_events, false_frames = false_warnings(frames, rows, startup, window)
+    after_clear = cleared_held(frames, rows, p.clear_m)
+    false_events, false_frames = false_warnings(frames, rows, startup | after_clear, window)
     dist = float(truth.get("distance_m") or 0.0)
     road = warnable_road_m(frames, window)
     config = truth.get("config") or {}
@@ -99,6 +103,8 @@ def evaluate_ride(truth_dir: Path, ride: Path, p: RideParams) -> dict[str, Any]:
         "startup_frames": len(startup) - held,  # of them: blind zone not seen since a start
         "cannot_assess_other_frames": cannot - (len(startup) - held),
         "startup_held_alarm_frames": held,  # a warning held from before the start
+        "cleared_held_alarm_frames": len(after_clear),  # ... from before the way was cleared
+        "beside_obstacles": [ob["id"] for ob in truth["obstacles"] if not own[ob["id"]]],
         "blind_zone_refused_frames": sum(bool((r.get("blind_zone") or {}).get("refused_go"))
                                          for r in rows.values()),
         "frames": len(frames),
@@ -154,6 +160,27 @@ def false_warnings(frames: list[dict[str, Any]], rows: dict[int, dict[str, Any]]
             events += not prev_alarm
         prev_alarm = alarm
     return events, count
+
+
+def cleared_held(frames: list[dict[str, Any]], rows: dict[int, dict[str, Any]],
+                 hold: int) -> set[int]:
+    """Frames of a warning held from before the way was cleared (the continuous ride's
+    synthetic device: an obstacle taken out while the chair stands before it): from the
+    first frame without it, while the shown decision stays WARN/STOP, at most ``hold``
+    frames (the hysteresis' clear window)."""
+    out: set[int] = set()
+    prev: set[str] = set()
+    run = 0
+    for f in frames:
+        now = set(f.get("cleared") or ())
+        run = hold if now - prev else run
+        prev = now
+        if run > 0 and rows[f["frame"]]["decision"] in ALARMS:
+            out.add(f["frame"])
+            run -= 1
+        else:
+            run = 0
+    return out
 
 
 def warnable_road_m(frames: list[dict[str, Any]], window: float) -> float:
@@ -362,6 +389,8 @@ def plot_timeline(truth_dir: Path, ride: Path, metrics: dict[str, Any], out: Pat
     frames = truth["frames"]
     for ob in truth["obstacles"]:
         fs = [f for f in frames if f["obstacle"] == ob["id"]]
+        if not fs:  # beside the path: never the one a frame is scored against
+            continue
         ax.plot([f["odometer_m"] for f in fs], [f["obstacle_distance_m"] for f in fs], "k-",
                 lw=1.2)
         ax.annotate(ob["id"], (fs[0]["odometer_m"], fs[0]["obstacle_distance_m"]),

@@ -188,6 +188,7 @@ def process_frame(frame: Frame, stages: Stages, st: LoopState, budget_on: bool,
            "obstacle": _slim(shown.get("obstacle")), "reason": shown["reason"],
            "held": shown["held"], "blind_zone": {k: v for k, v in blind.items() if k != "ok"},
            "problems": frame.problems, "skipped": skipped,
+           "frames_skipped": frame.skipped_before,
            "channels": {k: _slim_channel(v) for k, v in chans.items()}, "latency_ms": lat}
     return row, heavy
 
@@ -235,6 +236,9 @@ def summarize(rows: list[dict[str, Any]], wall_s: float, source: str, problems: 
         "source": source,
         "frames": len(rows),
         "frames_with_problems": len(rows) - len(assessed),
+        # a live source's frames skipped on purpose (a newer one came): no decision row
+        "frames_skipped": sum(r.get("frames_skipped", 0) for r in rows),
+        "frames_budget_skipped_stages": sum(bool(r["skipped"]) for r in rows),
         "decisions": {d: sum(r["decision"] == d for r in rows) for d in decisions},
         "raw_decisions": {d: sum(r["raw_decision"] == d for r in rows) for d in decisions},
         "stages": _stats(assessed),
@@ -273,7 +277,8 @@ def _blind_counts(rows: list[dict[str, Any]], p: RideParams) -> dict[str, Any]:
 
 def summary_markdown(s: dict[str, Any]) -> str:
     lines = [f"# negobs ride: {s['source']}", "",
-             f"{s['frames']} frames ({s['frames_with_problems']} with input problems), "
+             f"{s['frames']} frames ({s['frames_with_problems']} with input problems, "
+             f"{s['frames_skipped']} more skipped as stale: a newer frame had come), "
              f"{s['end_to_end_fps']} frames/s end to end (outputs included), "
              f"{s['wall_s']} s.", "",
              "| decision | frames | raw |", "|---|---:|---:|"]

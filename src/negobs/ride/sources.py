@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import csv
 import math
+import threading
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,6 +49,8 @@ class Frame:
     odometry_m: float | None = None  # distance driven forward since the start (reverse: -)
     heading_deg: float | None = None  # the chair's heading (any fixed origin)
     segment: str | None = None  # a change: the chair was moved elsewhere (a new start)
+    # a live source: frames skipped on purpose right before this one (a newer one came)
+    skipped_before: int = 0
 
 
 def _fixed_imu(pitch: float | None, roll: float) -> ImuReading | None:
@@ -226,6 +230,115 @@ class FolderSource:
         frame.aligned = depth if self.depth_intr is None else align_to_color(depth, di, ci)
 
 
+# --- keep-newest: a live source's frames ------------------------------------------------------
+
+
+class Newest:
+    """The frames a live source's thread offers, keeping only the newest for the loop.
+
+    ``put`` replaces a frame still waiting (that one is *skipped on purpose*: counted in
+    ``skipped``, never a decision row); ``droppable=False`` items (a frame the camera lost,
+    reported as a problem) are never replaced, and come out in order before what followed
+    them. ``get`` blocks for the next item: ``(item, skipped just before it)``, or ``None``
+    once the producer has closed and everything was taken (its exception is raised here)."""
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self._pending: list[tuple[Any, bool, int]] = []  # item, droppable, skipped before
+        self._closed = False
+        self._error: BaseException | None = None
+        self.offered = 0  # every item put
+        self.skipped = 0  # replaced before the loop took them
+
+    def put(self, item: Any, droppable: bool = True) -> None:
+        with self._cond:
+            kept = [p for p in self._pending if not p[1]]
+            # a replaced frame (always the last waiting) and those it replaced: skipped
+            # right before this item
+            before = sum(p[2] + 1 for p in self._pending if p[1])
+            self.skipped += len(self._pending) - len(kept)
+            self._pending = [*kept, (item, droppable, before)]
+            self.offered += 1
+            self._cond.notify_all()
+
+    def close(self, error: BaseException | None = None) -> None:
+        with self._cond:
+            self._closed, self._error = True, error
+            self._cond.notify_all()
+
+    def get(self) -> tuple[Any, int] | None:
+        with self._cond:
+            while not self._pending and not self._closed:
+                self._cond.wait()
+            if self._pending:
+                item, _, skipped = self._pending.pop(0)
+                return item, skipped
+            if self._error is not None:
+                raise self._error
+            return None
+
+
+class RealtimeSource:
+    """A frame folder played at its recorded rate in real time, like a camera (``live``).
+
+    A thread reads frame i and offers it at ``t0 + (t_i - t_0) / speed`` (``frames.csv``'s
+    times) into a :class:`Newest` holder; the loop takes the newest frame when it is ready,
+    so a slower loop skips frames (counted) instead of falling behind. A frame read later
+    than one frame interval after its time is counted in ``late`` (the reading, not the
+    loop, fell behind)."""
+
+    live = True
+
+    def __init__(self, root: Path, *, pitch: float | None = None, roll: float = 0.0,
+                 speed: float = 1.0) -> None:
+        if speed <= 0:
+            raise UsageError(f"the real-time speed must be > 0 (got {speed})")
+        self.folder = FolderSource(root, pitch=pitch, roll=roll)
+        self.name = f"{root} (real time)"
+        self.total = self.folder.total
+        self.fps = self.folder.fps * speed
+        self.speed = speed
+        self.problems = self.folder.problems
+        self.late = 0
+        self.feed = Newest()
+
+    def frames(self) -> Iterator[Frame]:
+        holder, stop = Newest(), threading.Event()
+        self.feed = holder
+        worker = threading.Thread(target=self._play, args=(holder, stop),
+                                  name="negobs-realtime", daemon=True)
+        worker.start()
+        try:
+            while (got := holder.get()) is not None:
+                frame = got[0]
+                frame.skipped_before = got[1]
+                yield frame
+        finally:
+            stop.set()
+            worker.join()
+
+    def _play(self, holder: Newest, stop: threading.Event) -> None:
+        """Offer the folder's frames at their recorded times until the end or ``stop``."""
+        start = first = None
+        try:
+            for frame in self.folder.frames():
+                if stop.is_set():
+                    break
+                now = time.perf_counter()
+                if start is None:
+                    start, first = now, frame.t
+                due = start + (frame.t - first) / self.speed
+                if now - due > 1.0 / self.fps:
+                    self.late += 1
+                if stop.wait(max(due - now, 0.0)):
+                    break
+                holder.put(frame, droppable=not frame.dropped)
+        except BaseException as exc:  # handed to the loop, raised there
+            holder.close(exc)
+            return
+        holder.close()
+
+
 # --- RealSense --------------------------------------------------------------------------------
 
 
@@ -312,78 +425,159 @@ class RealSenseSource:
         return live()
 
     def frames(self) -> Iterator[Frame]:
-        from negobs.camera.playback import frameset_accel, recording_intrinsics
-
+        """A recording frame by frame; a live camera through a keep-newest holder fed by its
+        own thread (:func:`_camera_feed`): the loop always gets the newest frameset."""
         rs = self.rs
         with self._pipeline() as (pipeline, device):
             scale = self.depth_scale if self.depth_scale is not None else self._scale(device)
             align = rs.align(rs.stream.color)
-            accel = None
-            t0 = last_n = last_t = None
+            feed = self._live_feed(pipeline) if self.live else self._recorded(pipeline)
             count = 0
-            while self.max_frames is None or count < self.max_frames:
-                ok, frames = pipeline.try_wait_for_frames(1000 if self.path else 5000)
-                if not ok:
-                    if self.live:
-                        msg = "no frame from the camera for 5 s"
-                        self.problems.append(msg)
-                        yield Frame(-1, last_t or 0.0, problems=[msg], dropped=True)
-                        continue
+            for item, skipped in feed:
+                if self.max_frames is not None and count >= self.max_frames:
                     break
-                accel = frameset_accel(rs, frames) or accel
-                depth_f = frames.get_depth_frame()
-                if not depth_f:
-                    continue
-                n = int(depth_f.get_frame_number())
-                t_ms = float(depth_f.get_timestamp())
-                t0 = t_ms if t0 is None else t0
-                t = (t_ms - t0) / 1000.0
-                frame = Frame(n, t)
-                if last_n is not None and n > last_n + 1:
-                    for k in range(last_n + 1, n):
-                        msg = f"frame {k} dropped (frame numbers jump from {last_n} to {n})"
-                        self.problems.append(msg)
-                        yield Frame(k, t, problems=[msg], dropped=True)
-                if last_n is not None and n <= last_n:
-                    frame.problems.append(f"frame {n} out of order (after frame {last_n})")
-                elif last_t is not None and t <= last_t:
-                    frame.problems.append(f"frame {n}: time {t:.3f} s does not advance")
-                else:
-                    last_n, last_t = n, t
-                frame.depth_intr = recording_intrinsics(depth_f, scale)
-                frame.depth = np.asanyarray(depth_f.get_data()).astype(np.float64) * scale
-                aligned = align.process(frames)
-                color_f, adepth = aligned.get_color_frame(), aligned.get_depth_frame()
-                if not color_f:
-                    frame.problems.append(f"frame {n}: no colour frame")
-                else:
-                    fmt = str(color_f.profile.format()).rsplit(".", 1)[-1]
-                    if fmt not in ("rgb8", "bgr8"):
-                        frame.problems.append(f"colour format {fmt} is not supported")
-                    else:
-                        rgb = np.asanyarray(color_f.get_data())
-                        frame.color = np.ascontiguousarray(rgb[..., ::-1] if fmt == "bgr8"
-                                                           else rgb)
-                        frame.color_intr = recording_intrinsics(color_f, scale)
-                        frame.aligned = (np.asanyarray(adepth.get_data()).astype(np.float64)
-                                         * scale if adepth else None)
-                try:
-                    frame.imu = imu_from_accel(accel) if accel is not None else self.fixed_imu
-                except InputError as exc:
-                    frame.problems.append(f"frame {n}: bad IMU reading: {exc}")
-                if frame.imu is None and not frame.problems:
-                    frame.problems.append(f"frame {n}: no IMU reading yet")
-                if frame.problems:
-                    frame.color = frame.depth = frame.aligned = None
+                frame = item if isinstance(item, Frame) else self._convert(item, align, scale)
+                frame.skipped_before = skipped
                 self.problems.extend(frame.problems)
-                count += 1
+                count += not frame.dropped  # a lost frame is reported, not counted
                 yield frame
+
+    def _recorded(self, pipeline: Any) -> Iterator[tuple[Any, int]]:
+        """A recording's framesets, every one, in order (``(item, 0)``)."""
+        from negobs.camera.playback import frameset_accel
+
+        order, accel = _Order(), None
+        while True:
+            ok, frames = pipeline.try_wait_for_frames(1000)
+            if not ok:
+                return
+            accel = frameset_accel(self.rs, frames) or accel
+            depth_f = frames.get_depth_frame()
+            if not depth_f:
+                continue
+            lost, packed = order.see(depth_f, frames, accel)
+            for frame in lost:
+                yield frame, 0
+            yield packed, 0
+
+    def _live_feed(self, pipeline: Any) -> Iterator[tuple[Any, int]]:
+        """A live camera's framesets through a :class:`Newest` holder fed by a thread."""
+        holder, stop = Newest(), threading.Event()
+        worker = threading.Thread(target=_camera_feed, args=(self.rs, pipeline, holder, stop),
+                                  name="negobs-camera", daemon=True)
+        worker.start()
+        self.feed = holder
+        try:
+            while (got := holder.get()) is not None:
+                yield got
+        finally:
+            stop.set()
+            worker.join(timeout=6.0)
+
+    def _convert(self, packed: tuple[Any, int, float, list[str], Any], align: Any,
+                 scale: float) -> Frame:
+        """One frameset, aligned and in metres (``problems``: its order problems)."""
+        from negobs.camera.playback import recording_intrinsics
+
+        frames, n, t, problems, accel = packed
+        frame = Frame(n, t, problems=list(problems))
+        depth_f = frames.get_depth_frame()
+        frame.depth_intr = recording_intrinsics(depth_f, scale)
+        frame.depth = np.asanyarray(depth_f.get_data()).astype(np.float64) * scale
+        aligned = align.process(frames)
+        color_f, adepth = aligned.get_color_frame(), aligned.get_depth_frame()
+        if not color_f:
+            frame.problems.append(f"frame {n}: no colour frame")
+        else:
+            fmt = str(color_f.profile.format()).rsplit(".", 1)[-1]
+            if fmt not in ("rgb8", "bgr8"):
+                frame.problems.append(f"colour format {fmt} is not supported")
+            else:
+                rgb = np.asanyarray(color_f.get_data())
+                frame.color = np.ascontiguousarray(rgb[..., ::-1] if fmt == "bgr8" else rgb)
+                frame.color_intr = recording_intrinsics(color_f, scale)
+                frame.aligned = (np.asanyarray(adepth.get_data()).astype(np.float64) * scale
+                                 if adepth else None)
+        try:
+            frame.imu = imu_from_accel(accel) if accel is not None else self.fixed_imu
+        except InputError as exc:
+            frame.problems.append(f"frame {n}: bad IMU reading: {exc}")
+        if frame.imu is None and not frame.problems:
+            frame.problems.append(f"frame {n}: no IMU reading yet")
+        if frame.problems:
+            frame.color = frame.depth = frame.aligned = None
+        return frame
+
+
+class _Order:
+    """Frame numbers and times of a RealSense stream: lost frames and order problems."""
+
+    def __init__(self) -> None:
+        self.t0: float | None = None
+        self.last_n: int | None = None
+        self.last_t: float | None = None
+
+    def see(self, depth_f: Any, frames: Any, accel: Any
+            ) -> tuple[list[Frame], tuple[Any, int, float, list[str], Any]]:
+        """The frames lost before this one (dropped Frames) and this frameset, packed."""
+        n = int(depth_f.get_frame_number())
+        t_ms = float(depth_f.get_timestamp())
+        self.t0 = t_ms if self.t0 is None else self.t0
+        t = (t_ms - self.t0) / 1000.0
+        lost, problems = [], []
+        last_n, last_t = self.last_n, self.last_t
+        if last_n is not None and n > last_n + 1:
+            for k in range(last_n + 1, n):
+                msg = f"frame {k} dropped (frame numbers jump from {last_n} to {n})"
+                lost.append(Frame(k, t, problems=[msg], dropped=True))
+        if last_n is not None and n <= last_n:
+            problems.append(f"frame {n} out of order (after frame {last_n})")
+        elif last_t is not None and t <= last_t:
+            problems.append(f"frame {n}: time {t:.3f} s does not advance")
+        else:
+            self.last_n, self.last_t = n, t
+        return lost, (frames, n, t, problems, accel)
+
+
+def _camera_feed(rs: Any, pipeline: Any, holder: Newest, stop: threading.Event) -> None:
+    """Drain a live pipeline into ``holder`` until ``stop``: every frameset is seen (its
+    accelerometer sample kept, lost frame numbers reported, undroppable), only the newest
+    waits for the loop (an older one still waiting is skipped on purpose and counted)."""
+    from negobs.camera.playback import frameset_accel
+
+    order, accel = _Order(), None
+    try:
+        while not stop.is_set():
+            ok, frames = pipeline.try_wait_for_frames(5000)
+            if not ok:
+                msg = "no frame from the camera for 5 s"
+                holder.put(Frame(-1, order.last_t or 0.0, problems=[msg], dropped=True),
+                           droppable=False)
+                continue
+            accel = frameset_accel(rs, frames) or accel
+            depth_f = frames.get_depth_frame()
+            if not depth_f:
+                continue
+            lost, packed = order.see(depth_f, frames, accel)
+            for frame in lost:
+                holder.put(frame, droppable=False)
+            if hasattr(frames, "keep"):
+                frames.keep()  # held past librealsense's callback: its pool must not reuse it
+            holder.put(packed)
+    except BaseException as exc:  # handed to the loop, raised there
+        holder.close(exc)
+        return
+    holder.close()
 
 
 def open_source(source: str, *, pitch: float | None = None, roll: float = 0.0,
-                max_frames: int | None = None, intrinsics: Path | None = None):
+                max_frames: int | None = None, intrinsics: Path | None = None,
+                realtime: bool = False):
     """``camera`` (live RealSense), a ``.bag``/``.db3`` recording, or a frame folder;
-    ``intrinsics``: for a camera or recording, a JSON whose depth_scale must agree with it."""
+    ``intrinsics``: for a camera or recording, a JSON whose depth_scale must agree with it;
+    ``realtime``: a frame folder played at its recorded rate, like a camera."""
+    if realtime and (source == "camera" or Path(source).suffix.lower() in (".bag", ".db3")):
+        raise UsageError("--realtime is for a frame folder (a camera is real time already)")
     if source == "camera":
         return RealSenseSource(None, pitch=pitch, roll=roll, max_frames=max_frames,
                                intrinsics=intrinsics)
@@ -398,4 +592,6 @@ def open_source(source: str, *, pitch: float | None = None, roll: float = 0.0,
     if intrinsics is not None:
         raise UsageError("--intrinsics is for a .bag or a camera: a frame folder has its own "
                          "intrinsics.json")
+    if realtime:
+        return RealtimeSource(path, pitch=pitch, roll=roll)
     return FolderSource(path, pitch=pitch, roll=roll)

@@ -128,6 +128,8 @@ def synth_ride_cmd(
     if not isinstance(sec, dict):
         raise InputError("must be a mapping", path=params_file, field="ride.synth")
     sec = dict(sec)
+    if "sensor" not in sec:  # the continuous ride's depth: the D4xx model of the evaluation
+        sec["sensor"] = ((all_params.get("geometry") or {}).get("scenes") or {}).get("sensor")
     if seed is not None:
         sec["seed"] = seed
     if speed is not None:

@@ -55,6 +55,23 @@ class RideConfig:
     noise: bool = True
     color_size: tuple[int, int] = (640, 480)
     depth_size: tuple[int, int] = (848, 480)
+    # layout continuous (negobs.synth.road, docs/ride.md): one road, the chair drives through
+    layout: str = "segments"  # segments (the worlds above) | continuous (params.yaml default)
+    road_m: float = 15.0
+    clear_start_m: float = 2.5  # clear road before the first obstacle ...
+    clear_end_m: float = 3.0  # ... and after the last one
+    potholes_in_path: int = 2  # the chair stops before them (then the way is cleared)
+    potholes_beside: int = 2  # beside the corridor: driven past
+    ramps: int = 1
+    curbs: int = 1  # the chair stops before it and turns in place
+    pothole_size_m: tuple[float, float] = (0.1, 0.6)  # length and width
+    stop_before_m: tuple[float, float] = (0.5, 0.8)
+    accel_mps2: float = 1.0
+    wait_frames: int = 3
+    turn_deg: float = 90.0
+    turn_dps: float = 60.0
+    corridor_half_width_m: float = 0.5
+    sensor: dict[str, Any] | None = None  # geometry.scenes.sensor (None: its defaults)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None, seed: int = 0) -> RideConfig:
@@ -62,14 +79,21 @@ class RideConfig:
         kw: dict[str, Any] = {"seed": int(data.pop("seed", seed))}
         try:
             for key in ("speed_mps", "fps", "height_m", "tilt_deg", "flat_m", "shake_deg",
-                        "imu_noise_deg"):
+                        "imu_noise_deg", *_ROAD_FLOATS):
                 if key in data:
                     kw[key] = float(data.pop(key))
+            for key in _ROAD_INTS:
+                if key in data:
+                    kw[key] = int(data.pop(key))
             if "noise" in data:
                 kw["noise"] = bool(data.pop("noise"))
-            if "approach_m" in data:
-                far, near = data.pop("approach_m")
-                kw["approach_m"] = (float(far), float(near))
+            for key in ("layout", "sensor"):
+                if key in data:
+                    kw[key] = data.pop(key)
+            for key in ("approach_m", "pothole_size_m", "stop_before_m"):
+                if key in data:
+                    far, near = data.pop(key)
+                    kw[key] = (float(far), float(near))
             for key in ("color_size", "depth_size"):
                 if key in data:
                     w, h = data.pop(key)
@@ -81,6 +105,7 @@ class RideConfig:
         if data:
             raise InputError(f"unknown keys {sorted(data)}", field="ride.synth")
         cfg = cls(**kw)
+        _check_road(cfg)
         bad = [s for s in cfg.segments if s not in ("flat", "pothole", "ramp", "curb")]
         if bad:
             raise InputError(f"unknown segment kinds {bad} (flat, pothole, ramp, curb)",
@@ -89,6 +114,28 @@ class RideConfig:
             raise InputError("need speed_mps > 0, fps > 0, approach_m far > near > 0",
                              field="ride.synth")
         return cfg
+
+
+_ROAD_FLOATS = ("road_m", "clear_start_m", "clear_end_m", "accel_mps2", "turn_deg", "turn_dps",
+                "corridor_half_width_m")
+_ROAD_INTS = ("potholes_in_path", "potholes_beside", "ramps", "curbs", "wait_frames")
+
+
+def _check_road(cfg: RideConfig) -> None:
+    """The continuous layout's settings (InputError naming the bad one)."""
+    if cfg.layout not in ("continuous", "segments"):
+        raise InputError(f"unknown layout {cfg.layout!r} (continuous, segments)",
+                         field="ride.synth.layout")
+    if cfg.sensor is not None and not isinstance(cfg.sensor, dict):
+        raise InputError("must be a mapping", field="ride.synth.sensor")
+    counts = (cfg.potholes_in_path, cfg.potholes_beside, cfg.ramps, cfg.curbs, cfg.wait_frames)
+    if min(counts) < 0 or cfg.curbs > 1 or cfg.accel_mps2 <= 0 or cfg.turn_dps <= 0:
+        raise InputError("need counts >= 0, curbs <= 1 (the one turn), accel_mps2 > 0, "
+                         "turn_dps > 0", field="ride.synth")
+    if not (0 < cfg.pothole_size_m[0] <= cfg.pothole_size_m[1]
+            and 0 < cfg.stop_before_m[0] <= cfg.stop_before_m[1]) or cfg.road_m <= 0:
+        raise InputError("need 0 < pothole_size_m and stop_before_m (lo <= hi), road_m > 0",
+                         field="ride.synth")
 
 
 def pothole_polygons(near_m: float, *, height_m: float, length_m: float, width_m: float,
@@ -145,13 +192,17 @@ def _hits(intr: Intrinsics, imu: ImuReading, depth: np.ndarray) -> np.ndarray:
 
 
 def render_color(texture: np.ndarray, tex_res: float, odo_m: float, intr: Intrinsics,
-                 imu: ImuReading, depth: np.ndarray, height_m: float) -> np.ndarray:
-    """RGB: the top-down texture where each ray hits, darker below the ground, sky above."""
+                 imu: ImuReading, depth: np.ndarray, height_m: float,
+                 yaw_deg: float = 0.0) -> np.ndarray:
+    """RGB: the top-down texture where each ray hits, darker below the ground, sky above
+    (``yaw_deg``: the chair turned in place that much left of the road)."""
     import cv2
 
     p = _hits(intr, imu, depth)
-    cols = ((p[..., 0] + 2.5) / tex_res).astype(np.float32)
-    rows = ((p[..., 1] + odo_m + 2.0) / tex_res).astype(np.float32)
+    c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
+    x, y = c * p[..., 0] - s * p[..., 1], s * p[..., 0] + c * p[..., 1]
+    cols = ((x + 2.5) / tex_res).astype(np.float32)
+    rows = ((y + odo_m + 2.0) / tex_res).astype(np.float32)
     img = cv2.remap(texture, cols, rows, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
     below = np.clip(-(p[..., 2] + height_m) / 0.15, -1.0, 1.0)
     img = np.clip(img.astype(np.float32) * (1.0 - 0.45 * below)[..., None], 0, 255)
@@ -205,6 +256,58 @@ def ride_frames(cfg: RideConfig):
         odo += n * step
 
 
+def road_frames(cfg: RideConfig, obs: list[dict[str, Any]]):
+    """Yield ``(frame record, {}, colour RGB, noisy depth m)`` along the continuous road
+    (:mod:`negobs.synth.road`; depth through the D4xx sensor model)."""
+    from negobs.params import build
+    from negobs.synth.depth_noise import SensorModel, apply_d4xx_noise
+    from negobs.synth.render import road_texture
+    from negobs.synth.road import speed_profile, world
+
+    rng = np.random.default_rng([cfg.seed, 15])
+    sensor = build(SensorModel, cfg.sensor, "geometry.scenes.sensor")
+    cintr, dintr = d435i_color_intrinsics(*cfg.color_size), d435i_depth_intrinsics(*cfg.depth_size)
+    tex_res = 0.01
+    texture = road_texture(rng, int(5.0 / tex_res), int((cfg.road_m + 20.0) / tex_res),
+                           "asphalt", tex_res)
+    for n, pose in enumerate(speed_profile(cfg, obs)):
+        pitch = cfg.tilt_deg + float(rng.normal(0, cfg.shake_deg))
+        roll = float(rng.normal(0, cfg.shake_deg))
+        true_imu = ImuReading(pitch, roll)
+        d_exact = raycast_depth(dintr, true_imu, world(obs, pose, cfg.height_m))
+        c_exact = align_to_color(d_exact, dintr, cintr)
+        color = render_color(texture, tex_res, pose["s"], cintr, true_imu, c_exact,
+                             cfg.height_m, pose["yaw_deg"])
+        depth = (apply_d4xx_noise(d_exact, rng, sensor, focal_px=dintr.fx) if cfg.noise
+                 else np.round(d_exact / 0.001) * 0.001)
+        imu = (round(pitch + float(rng.normal(0, cfg.imu_noise_deg)), 4),
+               round(roll + float(rng.normal(0, cfg.imu_noise_deg)), 4))
+        yield road_record(n, cfg, pose, obs, imu), {}, color, depth
+
+
+def road_record(n: int, cfg: RideConfig, pose: dict[str, Any], obs: list[dict[str, Any]],
+                imu: tuple[float, float]) -> dict[str, Any]:
+    """One frame's truth on the continuous road: every obstacle still ahead (``obstacles``)
+    and the nearest in-corridor one (``obstacle``, ``obstacle_distance_m``: what `ride
+    evaluate` scores the frame against)."""
+    from negobs.synth.road import obstacle_truth
+
+    seen = [obstacle_truth(o, pose, cfg.corridor_half_width_m) for o in obs
+            if o["leg"] == pose["leg"] and o["id"] not in pose["cleared"]]
+    ahead = [o for o in seen if o is not None]
+    near = min((o for o in ahead if o["in_corridor"]), key=lambda o: o["distance_m"],
+               default=None)
+    kind = None if near is None else next(o["kind"] for o in obs if o["id"] == near["id"])
+    return {"frame": n, "t": round(n / cfg.fps, 4), "odometer_m": round(pose["s"], 4),
+            "segment": kind or "road", "segment_index": 0,
+            "heading_deg": round(pose["heading_deg"], 4), "leg": pose["leg"],
+            "speed_mps": round(pose["speed_mps"], 4), "phase": pose["phase"],
+            "cleared": list(pose["cleared"]),
+            "obstacle": None if near is None else near["id"],
+            "obstacle_distance_m": None if near is None else near["distance_m"],
+            "obstacles": ahead, "pitch_deg": imu[0], "roll_deg": imu[1]}
+
+
 def write_ride(out: Path, cfg: RideConfig) -> dict[str, Any]:
     """Write the ride folder atomically (replacing ``out``); return its truth."""
     import csv
@@ -225,7 +328,13 @@ def write_ride(out: Path, cfg: RideConfig) -> dict[str, Any]:
         # world, so the segment column says the chair was moved (a new start)
         writer.writerow(["frame", "t", "pitch_deg", "roll_deg", "odometry_m", "heading_deg",
                          "segment"])
-        for rec, spec, color, depth in ride_frames(cfg):
+        road = []
+        if cfg.layout == "continuous":
+            from negobs.synth.road import layout
+
+            road = layout(cfg, np.random.default_rng([cfg.seed, 16]))
+        for rec, spec, color, depth in (road_frames(cfg, road) if road or cfg.layout ==
+                                        "continuous" else ride_frames(cfg)):
             stem = f"{rec['frame']:06d}"
             cv2.imwrite(str(tmp / "color" / f"{stem}.png"), color[..., ::-1])
             units = np.clip(np.round(depth / 0.001), 0, 65535).astype(np.uint16)
@@ -233,13 +342,17 @@ def write_ride(out: Path, cfg: RideConfig) -> dict[str, Any]:
             writer.writerow([rec["frame"], rec["t"], rec["pitch_deg"], rec["roll_deg"],
                              rec["odometer_m"], rec["heading_deg"], rec["segment_index"]])
             frames.append(rec)
-            if rec["obstacle"] and rec["obstacle"] not in obstacles:
+            if not road and rec["obstacle"] and rec["obstacle"] not in obstacles:
                 obstacles[rec["obstacle"]] = {"id": rec["obstacle"], "kind": rec["segment"],
                                               **spec}
         atomic_write_text(tmp / "frames.csv", table.getvalue())
         atomic_write_json(tmp / "intrinsics.json", cintr.to_dict())
         atomic_write_json(tmp / "depth_intrinsics.json", dintr.to_dict())
+        if road:  # every obstacle, with the frame the way was cleared of it
+            cleared = {c: r["frame"] for r in frames for c in r["cleared"]}
+            obstacles = {o["id"]: {**o, "cleared_frame": cleared.get(o["id"])} for o in road}
         truth = {"config": {**cfg.__dict__, "segments": list(cfg.segments)},
+                 "layout": cfg.layout,
                  "distance_m": round(frames[-1]["odometer_m"], 4) if frames else 0.0,
                  "obstacles": list(obstacles.values()), "frames": frames}
         atomic_write_json(tmp / "truth.json", truth)
