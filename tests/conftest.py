@@ -27,3 +27,21 @@ def real_photos() -> Path:
     if not REAL_PHOTOS.is_dir():
         pytest.skip(f"real-photo dataset not found at {REAL_PHOTOS}")
     return REAL_PHOTOS
+
+
+def small_ride_config():
+    """A short synthetic ride (flat, then a curb) at test size (negobs.synth.ride)."""
+    from negobs.synth.ride import RideConfig
+
+    return RideConfig(speed_mps=2.0, fps=10.0, flat_m=1.0, approach_m=(2.6, 0.6),
+                      segments=("flat", "curb"), color_size=(320, 240), depth_size=(424, 240))
+
+
+@pytest.fixture(scope="module")
+def ride_folder(tmp_path_factory) -> Path:
+    """That ride written once per test module."""
+    from negobs.synth.ride import write_ride
+
+    out = tmp_path_factory.mktemp("ride") / "ride"
+    write_ride(out, small_ride_config())
+    return out

@@ -10,18 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import small_ride_config
 from negobs.cli import main
-from negobs.synth.ride import RideConfig, write_ride
 
-SMALL = RideConfig(speed_mps=2.0, fps=10.0, flat_m=1.0, approach_m=(2.6, 0.6),
-                   segments=("flat", "curb"), color_size=(320, 240), depth_size=(424, 240))
-
-
-@pytest.fixture(scope="module")
-def ride_folder(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("ride") / "ride"
-    write_ride(out, SMALL)
-    return out
+SMALL = small_ride_config()
 
 
 def _timeline(out: Path) -> list[dict]:

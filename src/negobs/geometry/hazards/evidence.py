@@ -115,12 +115,6 @@ def _components(mask: np.ndarray, min_pixels: int, connectivity: int = 8) -> lis
     return np.split(idx, cuts)
 
 
-def _extent(idx: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[tuple[float, float],
-                                                                        tuple[float, float]]:
-    xs, ys = x[idx], y[idx]
-    return (float(xs.min()), float(xs.max())), (float(ys.min()), float(ys.max()))
-
-
 def pits(excess: np.ndarray, ok: np.ndarray, missing: np.ndarray, height: np.ndarray,
          cross: tuple[np.ndarray, np.ndarray], meas: tuple[np.ndarray, np.ndarray],
          shape: tuple[int, int], params: HazardParams) -> list[PixelPatch]:

@@ -43,7 +43,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -398,15 +398,20 @@ def _map_on_ground(pix: _Pixels, plane: Plane, intrinsics: Intrinsics,
                      plane, in_view=in_view.reshape(ny, nx), noise_m=[float(v) for v in noise])
 
 
+def _noise_bins(params: HazardParams) -> tuple[np.ndarray, int]:
+    """(the ``noise_bin_m`` range bin of every flat grid cell, how many bins)."""
+    nx, ny = _grid_shape(params)
+    n_bins = max(1, int(math.ceil(params.range_m / params.noise_bin_m)))
+    rows = np.arange(nx * ny) // nx
+    bins = ((rows + 0.5) * params.cell_m / params.noise_bin_m).astype(np.int64)
+    return np.minimum(bins, n_bins - 1), n_bins
+
+
 def _cell_noise(mean: np.ndarray, count: np.ndarray, expected: np.ndarray, in_view: np.ndarray,
                 params: HazardParams) -> np.ndarray:
     """The frame's own noise of a cell's mean height per ``noise_bin_m`` of forward range:
     the robust spread of the means of the cells that look like ground (step 3)."""
-    nx, ny = _grid_shape(params)
-    n_bins = max(1, int(math.ceil(params.range_m / params.noise_bin_m)))
-    rows = np.arange(nx * ny) // nx
-    bins = np.minimum(((rows + 0.5) * params.cell_m / params.noise_bin_m).astype(np.int64),
-                      n_bins - 1)
+    bins, n_bins = _noise_bins(params)
     with np.errstate(invalid="ignore"):
         ok = in_view & (count >= params.min_valid_fraction * expected) & (count > 0) & (
             np.abs(mean) < params.raised_m)
@@ -418,8 +423,6 @@ def _cell_noise(mean: np.ndarray, count: np.ndarray, expected: np.ndarray, in_vi
 def _finish_map(hmap: HazardMap, scale: float = 1.0) -> HazardMap:
     """``hmap`` with how far ground is in view, every distance times ``scale``, and its
     reason (or why it cannot assess)."""
-    from dataclasses import replace
-
     seen = _seen_range(hmap.in_view if hmap.in_view.size else hmap.cells != UNSEEN, hmap.params)
     hmap.distance_scale = scale
     if seen is None:
@@ -464,10 +467,7 @@ def _classify_cells(expected: np.ndarray, count: np.ndarray, lost: np.ndarray,
                     params: HazardParams) -> tuple[np.ndarray, np.ndarray]:
     """(kind of every flat cell, rim mask) from expected/measured/lost ray counts, mean
     heights, the frame's noise per range bin and the raised surface per cell (step 4)."""
-    nx, _ = _grid_shape(params)
-    rows = np.arange(expected.size) // nx
-    bins = np.minimum(((rows + 0.5) * params.cell_m / params.noise_bin_m).astype(np.int64),
-                      len(noise) - 1)
+    bins, _ = _noise_bins(params)
     low_m = np.maximum(params.depression_m, params.noise_sigmas * noise[bins])
     in_view = expected >= params.min_expected
     kinds = np.full(expected.size, UNSEEN, dtype=np.uint8)
@@ -621,8 +621,6 @@ def _patch_hazards(patches: list[evidence.PixelPatch], hazards: list[Hazard],
     negative hazard of the cells, or its neighbour cells (``near_ids``, per pixel), joins it
     (its nearest distance counts); any other becomes a hazard of its own, its pixels
     labelled with its id in ``image_labels`` (strided grid, modified)."""
-    from dataclasses import replace
-
     out = list(hazards)
     s, (h, w) = params.pixel_stride, shape
     centre, half = -params.lateral_offset_m, params.corridor_half_width_m
@@ -670,8 +668,6 @@ def _with_pixels(hazards: list[Hazard], image_labels: np.ndarray, s: int,
                  ) -> list[Hazard]:
     """Fill each hazard's image box and pixel count from the strided label image, and bring
     a negative hazard's distances to where its pixels' lines of sight cross the ground."""
-    from dataclasses import replace
-
     if not hazards:
         return hazards
     n = len(hazards) + 1
