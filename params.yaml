@@ -256,6 +256,63 @@ train:
         densenet:
           arch: {growth_rate: 32, block_config: [6, 12, 48, 32], num_init_features: 64,
                  bn_size: 4}                     # DenseNet-201
+        darknet:         # yolov4-tiny.cfg itself, 1 class (`negobs train --model darknet
+          anchors: cfg   # --family thesis [--weights yolov4-tiny.conv.29]`): the thesis's network
+          arch: {cfg: ../shared/weights/yolov4-tiny.cfg}   # relative to this file
+    # COCO Yolo-Fastest 1.1 / 1.1-xl fine-tuned (docs/training.md "Darknet models"): backbone
+    # and neck from the user's Darknet .weights (`--weights PATH`, required), the [yolo]
+    # heads' last convs re-made for 1 class. lr / freeze / warm-up chosen on the training
+    # set's val split (docs/training.md).
+    fastest:
+      input_size: 320    # the authors' COCO input
+      batch_size: 8
+      val_interval: 2
+      epochs: 300
+      optimizer: adamw
+      lr: 0.005          # val AP50 after 140 steps: lr 1e-3 0.10, 2e-3 0.22, 5e-3 0.40, 1e-2 0.41
+      final_lr_ratio: 0.1
+      momentum: 0.937
+      weight_decay: 0.0005
+      warmup_epochs: 0.3   # 0.3: 0.42, 1: 0.40 (within the noise of 51 val images)
+      freeze_epochs: 0   # 1 epoch with the loaded layers frozen (BN too): 0.33 (vs 0.40)
+      require_weights: true
+      weights: null      # or --weights PATH
+      ema_decay: 0.998
+      ema_tau: 200
+      patience: 40
+      grad_clip: 10.0
+      anchors: data      # k-means of the training boxes (the heads are new anyway)
+      augment: {flip: 0.5, hsv: 0.5, brightness_contrast: 0.3, scale: [0.75, 1.25],
+                translate: 0.1, affine: 0.7, blur: 0.05, noise: 0.05, mosaic: 0.0}
+      models:
+        darknet:
+          time_budget_minutes: 8
+          arch: {cfg: ../shared/weights/yolo-fastest-1.1/yolo-fastest-1.1.cfg}
+    fastest_xl:          # fastest's recipe (chosen on fastest; not tuned separately)
+      input_size: 320
+      batch_size: 8
+      val_interval: 2
+      epochs: 300
+      optimizer: adamw
+      lr: 0.005
+      final_lr_ratio: 0.1
+      momentum: 0.937
+      weight_decay: 0.0005
+      warmup_epochs: 0.3
+      freeze_epochs: 0
+      require_weights: true
+      weights: null
+      ema_decay: 0.998
+      ema_tau: 200
+      patience: 40
+      grad_clip: 10.0
+      anchors: data
+      augment: {flip: 0.5, hsv: 0.5, brightness_contrast: 0.3, scale: [0.75, 1.25],
+                translate: 0.1, affine: 0.7, blur: 0.05, noise: 0.05, mosaic: 0.0}
+      models:
+        darknet:
+          time_budget_minutes: 8
+          arch: {cfg: ../shared/weights/yolo-fastest-1.1/yolo-fastest-1.1-xl.cfg}
 
 evaluate:
   # `negobs evaluate` (docs/training.md): the checkpoint's own input size and letterbox.
@@ -516,9 +573,8 @@ ride:
     approach_m: [4.0, 0.5]  # each obstacle from 4 m to 0.5 m ahead
     flat_m: 4.0             # the flat segment (false warnings)
     segments: [flat, pothole, ramp, curb, pothole]   # layout segments only
-    layout: segments        # segments (the above) | continuous: one road driven through
-                            # (docs/ride.md; not yet the default: its D4xx blob holes make
-                            # 'unknown region' warnings on clear road, 41-83 per 100 m)
+    layout: continuous      # continuous: one road driven through (docs/ride.md; its truth
+                            # holds the sensor's unread ground) | segments (the above)
     road_m: 15.0            # continuous: the road's length, obstacles at random spacing
     potholes_in_path: 2     # the chair stops 0.5-0.8 m before each, then the way is cleared
     potholes_beside: 2      # beside the corridor, driven past

@@ -20,6 +20,13 @@ OpenMP waits (what `negobs` sets). Configurations:
 With ``ride.parallel`` (the default) the detector runs in its own thread (one onnxruntime
 thread) beside the depth channels.
 
+Then a ride recorded at 30 frames/s is played in real time (``RealtimeSource``, what
+``negobs ride FOLDER --realtime`` does) on 2 cores, with the budget on (``ride.budget:
+live``, a camera's policy) and off, video off and on: frames offered / processed / skipped
+as stale / with stages skipped by the budget, per-stage p50/p95 latency. The goal: 30
+frames/s end to end with every stage on every frame and the video off, 20 with it; each
+run says whether it is met and, if not, the gap (``eval/bench-ride.json``: ``goals``).
+
 A one-frame run first (untimed) imports Open3D and fills the per-camera caches.
 Wall-clock and CPU time per frame are both printed (the machine may be shared: the load
 average is printed too). Run: ``.venv/bin/python benchmarks/bench_ride.py [--frames N]``.
@@ -40,6 +47,12 @@ GOAL_FPS = 15.0
 # the real-time source (`negobs ride --realtime`): goal with every stage on every frame
 RATE = 30.0  # the recording's frames/s, played in real time
 GOAL_RT = {False: 30.0, True: 20.0}  # frames/s end to end on 2 cores, video off / on
+# name: (ride.budget, video); the goal is judged on the budget-on runs (a camera's policy:
+# the budget skips stages when the loop is slow, which the goal does not allow)
+REALTIME = {"real time, budget on, video off": ("live", False),
+            "real time, budget on, video on": ("live", True),
+            "real time, budget off, video off": ("off", False),
+            "real time, budget off, video on": ("off", True)}
 JSON = Path("eval/bench-ride.json")
 MODEL = Path("export/tinyyolo.onnx")
 # name: (ride.budget, ride.stages or None for all, ride.parallel)
@@ -52,13 +65,15 @@ def _ride(folder: Path, frames: int, fps: float = 10.0) -> None:
     from negobs.synth.ride import RideConfig, write_ride
 
     # a short ride: a few frames of each obstacle approach
-    cfg = RideConfig(speed_mps=3.5 * fps / max(frames // 3, 1), fps=fps, flat_m=0.1,
+    cfg = RideConfig(layout="segments", speed_mps=3.5 * fps / max(frames // 3, 1), fps=fps,
+                     flat_m=0.1,
                      segments=("pothole", "ramp", "curb"))
     write_ride(folder, cfg)
 
 
-def _child_realtime(folder: Path, video: bool, stages) -> dict:  # noqa: ANN001 - Stages
-    """The folder played in real time (every stage on every frame): what keeps up."""
+def _child_realtime(folder: Path, video: bool, budget: str,
+                    stages) -> dict:  # noqa: ANN001 - Stages
+    """The folder played in real time with ``ride.budget`` ``budget``: what keeps up."""
     import numpy as np
 
     from negobs.ride.loop import run_ride
@@ -67,7 +82,7 @@ def _child_realtime(folder: Path, video: bool, stages) -> dict:  # noqa: ANN001 
     with tempfile.TemporaryDirectory() as out:
         src = RealtimeSource(folder)
         cpu0 = time.process_time()
-        s = run_ride(src, stages, Path(out), video=video, progress=False, budget="off")
+        s = run_ride(src, stages, Path(out), video=video, progress=False, budget=budget)
         cpu = time.process_time() - cpu0
         lat = [json.loads(x)["latency_ms"] for x in
                (Path(out) / "timeline.jsonl").read_text().splitlines()]
@@ -76,7 +91,8 @@ def _child_realtime(folder: Path, video: bool, stages) -> dict:  # noqa: ANN001 
            for k in {k for r in lat for k in r}
            if (v := [r[k] for r in lat if k in r])}
     n = s["frames"]
-    return {"fps": s["end_to_end_fps"], "recording_fps": src.fps,
+    return {"fps": s["end_to_end_fps"], "recording_fps": src.fps, "budget": budget,
+            "video": video,
             "frames_offered": src.feed.offered, "frames_processed": n,
             "frames_skipped_stale": s["frames_skipped"],
             "frames_budget_skipped_stages": s["frames_budget_skipped_stages"],
@@ -103,10 +119,11 @@ def _child(folder: Path, cores: int, config: str, model: Path | None) -> dict:
 
         stages = replace(stages, detector=OnnxDetector(
             model, threads=detector_threads(stages.ride)))
-    if config.startswith("real time"):
-        run_ride(FolderSource(folder), stages, Path(tempfile.mkdtemp()), video=False,
-                 progress=False, max_frames=1)  # warm-up, untimed
-        return _child_realtime(folder, config.endswith("video on"), stages)
+    if config in REALTIME:
+        with tempfile.TemporaryDirectory() as warm:
+            run_ride(FolderSource(folder), stages, Path(warm), video=False, progress=False,
+                     max_frames=1)  # warm-up, untimed
+        return _child_realtime(folder, REALTIME[config][1], REALTIME[config][0], stages)
     with tempfile.TemporaryDirectory() as out:
         # warm-up, untimed: the first frame imports Open3D and fills the per-camera caches
         run_ride(FolderSource(folder), stages, Path(out), video=False, progress=False,
@@ -131,32 +148,50 @@ def _run(folder: Path, cores: list[int], config: str, model: Path | None) -> dic
     out = json.loads(res.stdout.strip().splitlines()[-1])
     shares = ", ".join(f"{k} {v['share']:.0%}" for k, v in out["stages"].items()
                        if k != "total" and "share" in v)
+    goal = GOAL_RT[REALTIME[config][1]] if config in REALTIME else GOAL_FPS
     print(f"{config:<20} {len(cores)} core(s): {out['fps']:6.2f} frames/s end to end, "
           f"{out['wall_ms']:5.0f} ms wall + {out['cpu_ms']:5.0f} ms CPU per frame, "
-          f"{out['fps'] / GOAL_FPS:.2f}x the {GOAL_FPS:g} FPS goal; shares: {shares}"
+          f"{out['fps'] / goal:.2f}x the {goal:g} FPS goal; shares: {shares}"
           + (f"; skipped: {out['skipped']}" if out["skipped"] else ""))
     return out
 
 
+def goal_check(r: dict, goal: float) -> dict:
+    """Whether a real-time run met ``goal`` frames/s end to end with every stage on every
+    frame, and if not a plain ``gap`` statement: frames/s short of it (a loop that skipped no
+    frame as stale ran at the recording's rate), the frames skipped as stale, the frames on
+    which the budget skipped stages."""
+    missing = []
+    # a loop that took every frame ran at the recording's rate
+    effective = r["recording_fps"] if not r["frames_skipped_stale"] else r["fps"]
+    if effective < goal:
+        missing.append(f"{r['fps']:.1f} frames/s end to end, {goal - r['fps']:.1f} short of "
+                       f"{goal:g} ({r['fps'] / goal:.2f}x)")
+        if r["frames_skipped_stale"]:
+            missing.append(f"{r['frames_skipped_stale']} of {r['frames_offered']} frames "
+                           "skipped as stale (the loop slower than the frame interval)")
+    if r["frames_budget_skipped_stages"]:
+        missing.append(f"the budget skipped stages on {r['frames_budget_skipped_stages']} of "
+                       f"{r['frames_processed']} frames ({r['skipped']})")
+    return {"fps": goal, "every_stage_every_frame": True, "met": not missing,
+            "missing": missing, "gap": None if not missing else "gap: " + "; ".join(missing)}
+
+
 def _realtime(avail: list[int], frames: int, model: Path | None) -> dict:
-    """Both real-time runs (video off / on) on 2 cores, on a ride recorded at RATE."""
+    """The real-time runs (budget on / off, video off / on) on 2 cores, on a ride recorded at
+    RATE; the goal is judged on each."""
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp) / "ride30"
         _ride(folder, frames, fps=RATE)
-        for video in (False, True):
-            name = f"real time, video {'on' if video else 'off'}"
+        for name, (_budget, video) in REALTIME.items():
             r = _run(folder, avail[:2], name, model)
-            goal = GOAL_RT[video]
-            missing = [f"{r['fps']:.1f} < {goal:g} frames/s"] if r["fps"] < goal else []
-            if r["frames_skipped_stale"]:
-                missing.append(f"{r['frames_skipped_stale']} of {r['frames_offered']} frames "
-                               "skipped as stale (a stage slower than the frame interval)")
-            r["goal"] = {"fps": goal, "met": not missing, "missing": missing}
+            r["goal"] = goal_check(r, GOAL_RT[video])
             print(f"  {name}: offered {r['frames_offered']}, processed "
-                  f"{r['frames_processed']}, stale {r['frames_skipped_stale']}, read late "
-                  f"{r['frames_read_late']}; goal >= {goal:g} FPS with every frame: "
-                  f"{'met' if not missing else 'NOT met: ' + '; '.join(missing)}")
+                  f"{r['frames_processed']}, stale {r['frames_skipped_stale']}, stages "
+                  f"skipped by the budget on {r['frames_budget_skipped_stages']}, read late "
+                  f"{r['frames_read_late']}; goal >= {GOAL_RT[video]:g} FPS, every stage on "
+                  f"every frame: {'met' if r['goal']['met'] else 'NOT met: ' + r['goal']['gap']}")
             out[name] = r
     return out
 
@@ -169,6 +204,8 @@ def _write_json(results: dict, rt: dict, avail: list[int], load0: tuple, model) 
                                             "load_before": list(load0),
                                             "load_after": list(os.getloadavg())},
            "detector": str(model) if model else None, "recording_fps": RATE,
+           "goals": {name: {"goal_fps": r["goal"]["fps"], "met": r["goal"]["met"],
+                            "gap": r["goal"]["gap"]} for name, r in rt.items()},
            "realtime": rt, "baseline": {"config": "budget, serial (frame folder, read "
                                         "ahead), 2 cores", "fps": base},
            "ratio_vs_baseline": {k: round(v["fps"] / base, 3) for k, v in rt.items()},

@@ -33,7 +33,8 @@ def small_ride_config():
     """A short synthetic ride (flat, then a curb) at test size (negobs.synth.ride)."""
     from negobs.synth.ride import RideConfig
 
-    return RideConfig(speed_mps=2.0, fps=10.0, flat_m=1.0, approach_m=(2.6, 0.6),
+    return RideConfig(layout="segments", speed_mps=2.0, fps=10.0, flat_m=1.0,
+                      approach_m=(2.6, 0.6),
                       segments=("flat", "curb"), color_size=(320, 240), depth_size=(424, 240))
 
 

@@ -168,8 +168,8 @@ def test_the_hazard_map_measures_the_blind_zone() -> None:
 def _small_ride(tmp_path: Path) -> Path:
     from negobs.synth.ride import RideConfig, write_ride
 
-    cfg = RideConfig(speed_mps=1.0, fps=10.0, flat_m=1.5, segments=("flat", "flat"),
-                     color_size=(320, 240), depth_size=(424, 240))
+    cfg = RideConfig(layout="segments", speed_mps=1.0, fps=10.0, flat_m=1.5,
+                     segments=("flat", "flat"), color_size=(320, 240), depth_size=(424, 240))
     out = tmp_path / "ride"
     write_ride(out, cfg)
     return out

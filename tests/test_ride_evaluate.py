@@ -136,7 +136,7 @@ def test_the_cli_fails_on_an_unsafe_ride_with_the_option(tmp_path: Path, capsys)
 
 def test_held_out_rides_are_synthesized_ridden_and_scored(tmp_path: Path, capsys) -> None:
     params = tmp_path / "params.yaml"
-    small = {"speed_mps": 1.0, "flat_m": 0.6, "approach_m": [2.4, 0.6],
+    small = {"layout": "segments", "speed_mps": 1.0, "flat_m": 0.6, "approach_m": [2.4, 0.6],
              "segments": ["flat", "curb"], "color_size": [320, 240], "depth_size": [424, 240]}
     data = yaml.safe_load((Path(__file__).parents[1] / "params.yaml").read_text())
     data["ride"].update(stages=["hazards", "edge"], synth=small,
@@ -168,3 +168,58 @@ def test_held_out_rides_are_synthesized_ridden_and_scored(tmp_path: Path, capsys
         json.loads((out / "metrics.json").read_text())["stop_late"]
     assert rc == (1 if unsafe else 0)
     assert ("UNSAFE" in capsys.readouterr().err) == bool(unsafe)
+
+
+def test_a_warning_on_the_sensors_unread_ground_is_counted_apart(tmp_path: Path) -> None:
+    from negobs.ride.evaluate import summary_markdown
+
+    flat = [(None, "GO", 1.5) for _ in range(30)]
+    for i in (5, 6, 15, 16, 17, 25):
+        flat[i] = (None, "WARN", None)
+    truth_dir, ride = _write(tmp_path, [(None, flat)])
+    truth = json.loads((truth_dir / "truth.json").read_text())
+    gap = {"footprint_m": [-0.1, 0.05, 1.5, 1.62], "along_path_m": 1.5}
+    for f in truth["frames"]:
+        f["sensor_gaps"] = [gap] if f["frame"] in (5, 6, 15) else []
+    truth["frames"][25]["sensor_gaps"] = [{**gap, "along_path_m": 3.0}]  # beyond the window
+    (truth_dir / "truth.json").write_text(json.dumps(truth))
+    m = evaluate_ride(truth_dir, ride, P)
+    # 5-6: unread ground on each raw warning; 15 too, but 16 warns without a gap: from there
+    # a false warning; 25: its patch lies beyond the match window
+    assert (m["unread_warnings"], m["unread_warning_frames"]) == (2, 3)
+    assert (m["false_warnings"], m["false_warning_frames"]) == (2, 3)
+    assert m["unread_road_frames"] == 3 and m["sensor_gaps_in_truth"]
+    assert m["false_warnings_per_100m"] == pytest.approx(100 * 2 / 3.0, abs=1e-3)
+    assert m["unread_warnings_per_100m"] == pytest.approx(100 * 2 / 3.0, abs=1e-3)
+    assert "warned on unread ground (a patch the sensor left unread, in the truth): 2" in \
+        summary_markdown(m)
+    # a held WARN (raw GO) on a frame with a gap is part of its run, not a new warning
+    rows = [json.loads(x) for x in (ride / "timeline.jsonl").read_text().splitlines()]
+    rows[6]["raw_decision"] = "GO"
+    (ride / "timeline.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    again = evaluate_ride(truth_dir, ride, P)
+    assert (again["unread_warnings"], again["unread_warning_frames"]) == (2, 3)
+
+
+def test_a_warning_carried_on_from_an_obstacle_onto_clear_road_is_not_raised_there(
+        tmp_path: Path) -> None:
+    near = [(2.0, "WARN", None), (2.0, "WARN", None)]  # within the 2.8 m window
+    clear = [(None, "WARN", None), (None, "GO", 1.5), (None, "WARN", None), (None, "GO", 1.5)]
+    m = evaluate_ride(*_write(tmp_path, [("pothole_1", near), (None, clear)]), P)
+    assert (m["false_warnings"], m["false_warning_frames"]) == (1, 2)
+    assert (m["unread_warnings"], m["unread_warning_frames"]) == (0, 0)
+
+
+def test_held_out_folder_negobs_did_not_write_is_refused_untouched(tmp_path: Path) -> None:
+    from negobs.errors import RefusedError
+    from negobs.ride.evaluate import held_out_rides
+
+    rides = tmp_path / "held" / "seed1_1mps"
+    rides.mkdir(parents=True)
+    (rides / "truth.json").write_text("{}")
+    mine = tmp_path / "eval" / "held_out" / "my-notes.txt"
+    mine.parent.mkdir(parents=True)
+    mine.write_text("keep me")
+    with pytest.raises(RefusedError, match="not written by negobs"):
+        held_out_rides(tmp_path / "held", tmp_path / "eval", tmp_path / "params.yaml")
+    assert mine.read_text() == "keep me"

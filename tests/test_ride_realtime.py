@@ -158,3 +158,32 @@ def test_camera_feed_keeps_the_newest_and_reports_lost_frames() -> None:
     packed = [g for g in got if not isinstance(g[0], Frame)]
     assert [(p[0][1], p[1]) for p in packed] == [(9, 1)] and packed[0][0][0].kept
     assert [g[1] for g in got] == [6, 0, 1] and holder.skipped == 7
+
+
+def _bench():
+    import importlib.util
+
+    path = Path(__file__).parents[1] / "benchmarks" / "bench_ride.py"
+    spec = importlib.util.spec_from_file_location("bench_ride", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_the_bench_states_the_goal_and_the_gap() -> None:
+    goal_check = _bench().goal_check
+    run = {"fps": 29.6, "recording_fps": 30.03, "frames_offered": 30, "frames_processed": 30,
+           "frames_skipped_stale": 0, "frames_budget_skipped_stages": 0, "skipped": {}}
+    assert goal_check(run, 30.0) == {"fps": 30.0, "every_stage_every_frame": True,
+                                     "met": True, "missing": [], "gap": None}  # kept up
+    slow = {**run, "fps": 14.5, "frames_processed": 15, "frames_skipped_stale": 15,
+            "frames_budget_skipped_stages": 10, "skipped": {"incline": 10, "edge": 10}}
+    g = goal_check(slow, 30.0)
+    assert not g["met"] and g["gap"].startswith("gap: 14.5 frames/s end to end, 15.5 short")
+    assert "15 of 30 frames skipped as stale" in g["gap"]
+    assert "the budget skipped stages on 10 of 15 frames" in g["gap"]
+    # the video's goal (20) is below the recording's rate: skipping stale frames is allowed,
+    # skipping stages is not
+    video = goal_check({**slow, "fps": 21.0, "frames_budget_skipped_stages": 0}, 20.0)
+    assert video["met"] and video["gap"] is None
+    assert not goal_check({**slow, "fps": 21.0}, 20.0)["met"]

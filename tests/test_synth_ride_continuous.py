@@ -68,6 +68,10 @@ def test_a_tiny_continuous_ride_is_written_ridden_and_scored(tmp_path: Path) -> 
     assert main(["synth", "ride", "--out", str(ride_dir), "--params", str(params)]) == 0
     truth = json.loads((ride_dir / "truth.json").read_text())
     assert truth["layout"] == "continuous" and len(truth["obstacles"]) == 3
+    assert all("sensor_gaps" in f and "unread_m" in f for f in truth["frames"])
+    for ob in truth["obstacles"]:  # the first frame the way is clear of it
+        first = next((f["frame"] for f in truth["frames"] if ob["id"] in f["cleared"]), None)
+        assert ob["cleared_frame"] == first and (first is None) == (not ob["in_path"])
     rows = (ride_dir / "frames.csv").read_text().splitlines()
     assert len(rows) == len(truth["frames"]) + 1
     assert {r.split(",")[-1] for r in rows[1:]} == {"0"}  # one segment: no new start
@@ -82,9 +86,70 @@ def test_a_tiny_continuous_ride_is_written_ridden_and_scored(tmp_path: Path) -> 
     assert scored == {o["id"] for o in truth["obstacles"] if o["in_path"]}
     assert m["beside_obstacles"] == [o["id"] for o in truth["obstacles"] if not o["in_path"]]
     assert m["frames"] == len(truth["frames"]) and (out / "metrics.json").is_file()
+    assert m["sensor_gaps_in_truth"] and m["unread_road_frames"] == sum(
+        bool(f["sensor_gaps"]) for f in truth["frames"]
+        if f["obstacle_distance_m"] is None or f["obstacle_distance_m"] > m["match_window_m"])
 
 
-def test_a_segment_ride_config_is_unchanged_by_default() -> None:
-    cfg = RideConfig.from_dict({"segments": ["flat", "curb"]})
-    assert cfg.layout == "segments"
-    assert RideConfig().layout == "segments"
+def test_the_continuous_road_is_the_default_and_segments_stay_selectable() -> None:
+    params = yaml.safe_load((Path(__file__).parents[1] / "params.yaml").read_text())
+    assert params["ride"]["synth"]["layout"] == "continuous"
+    assert RideConfig().layout == "continuous"
+    cfg = RideConfig.from_dict({"layout": "segments", "segments": ["flat", "curb"]})
+    assert cfg.layout == "segments" and cfg.segments == ("flat", "curb")
+
+
+def _flat_frame() -> tuple:
+    from negobs.camera.intrinsics import d435i_depth_intrinsics
+    from negobs.geometry.cloud import cached_rays
+    from negobs.geometry.imu import ImuReading, camera_to_level
+    from negobs.synth.depth_scenes import _quad, raycast_depth
+
+    intr = d435i_depth_intrinsics(424, 240)
+    imu = ImuReading(30.0, 0.0)
+    exact = raycast_depth(intr, imu, [_quad(-2.0, -0.53, 14.0, -0.53, -8.0, 8.0)])
+    pts = cached_rays(intr) @ camera_to_level(imu).T * exact[..., None]
+    return intr, exact, pts
+
+
+def _punch(exact: np.ndarray, pts: np.ndarray, x: tuple, y: tuple) -> np.ndarray:
+    """``exact`` without a reading on the ground rectangle x0..x1, y0..y1 (level frame)."""
+    noisy = exact.copy()
+    noisy[(pts[..., 0] >= x[0]) & (pts[..., 0] <= x[1]) & (pts[..., 1] >= y[0])
+          & (pts[..., 1] <= y[1])] = 0.0
+    return noisy
+
+
+def test_the_truth_knows_the_sensors_unread_ground() -> None:
+    from negobs.synth.road import frame_sensor_gaps
+
+    intr, exact, pts = _flat_frame()
+    gaps = lambda noisy: frame_sensor_gaps(exact, noisy, intr, (30.0, 0.0), 0.53, 0.5)  # noqa: E731
+    assert gaps(exact) == []  # every pixel read
+    (g,) = gaps(_punch(exact, pts, (-0.1, 0.1), (1.2, 1.45)))  # a 20 x 25 cm patch, ahead
+    x0, x1, y0, y1 = g["footprint_m"]
+    assert abs(g["along_path_m"] - 1.2) < 0.05 and y0 == g["along_path_m"]
+    assert x0 < -0.05 and x1 > 0.05 and 1.4 < y1 < 1.5
+    assert gaps(_punch(exact, pts, (-0.03, 0.03), (1.2, 1.45))) == []  # 6 cm: no 10 cm square
+    assert gaps(_punch(exact, pts, (0.9, 1.2), (1.2, 1.45))) == []  # beside the corridor
+    assert gaps(_punch(exact, pts, (-0.1, 0.1), (2.2, 2.5))) == []  # beyond 2 m
+    # a patch that reaches the image's border (here its bottom rows, the nearest ground in
+    # view) narrows the field of view: the blind zone, no gap in it
+    assert gaps(_punch(exact, pts, (-0.1, 0.1), (0.0, 0.6))) == []
+    assert gaps(_punch(exact, pts, (-0.1, 0.1), (0.45, 0.6)))  # ... the same patch in view
+
+
+def test_every_frame_of_a_continuous_ride_carries_its_sensor_gaps() -> None:
+    from negobs.synth.ride import road_frames
+
+    cfg, obs, poses = _road({**TINY, "road_m": 2.0, "potholes_in_path": 0, "curbs": 0,
+                             "potholes_beside": 0})
+    recs = [rec for rec, *_ in road_frames(cfg, obs)]
+    assert len(recs) == len(poses) and all("sensor_gaps" in r for r in recs)
+    for r in recs:
+        near = [g["along_path_m"] for g in r["sensor_gaps"]]
+        assert r["unread_m"] == (min(near) if near else None)
+        assert all(0.0 <= d <= 2.0 for d in near)
+    clean = RideConfig.from_dict({**TINY, "road_m": 2.0, "potholes_in_path": 0, "curbs": 0,
+                                  "potholes_beside": 0, "noise": False})
+    assert all(rec["sensor_gaps"] == [] for rec, *_ in road_frames(clean, []))

@@ -9,8 +9,11 @@ before the obstacle came within ``stop_m``); *stop_late* (no STOP shown, or the 
 on a frame after the first one with the obstacle within ``stop_m``); *unsafe GO* frames
 (shown GO while the obstacle is within ``stop_m``, or whose allowed distance reaches past
 ``obstacle - stop_m``). False warnings (a warning raised while no obstacle lies within that
-window) per 100 m of the road where none does (the only road that can hold one); cannot-
-assess frames. *Start-up* frames (:func:`startup_flags`: after a new start, the ride's start
+window) per 100 m of the road where none does (the only road that can hold one); a warning
+whose raw frames each saw a patch of ground the sensor left unread (the truth's
+``sensor_gaps``, a 10 cm square in the corridor within 2 m) is counted apart, *warned on
+unread ground* (:func:`false_warnings`); cannot-assess frames. *Start-up* frames
+(:func:`startup_flags`: after a new start, the ride's start
 or a segment change, until the first shown GO, the frames not GO because the blind zone was
 not seen yet, or because the hysteresis waits for clear frames after them) are counted
 apart: cannot-assess ones as ``startup_frames``, not as other cannot-assess frames; a
@@ -24,8 +27,9 @@ import json
 from pathlib import Path
 from typing import Any
 
-from negobs.errors import InputError
+from negobs.errors import InputError, RefusedError
 from negobs.ride.decide import ALARMS, GO, STOP, WARN, RideParams
+from negobs.ride.loop import TIMELINE_SCHEMA
 
 MATCH_MARGIN_M = 1.0  # a warning this far beyond warn_m still belongs to the obstacle
 GO_TOLERANCE_M = 0.05
@@ -53,9 +57,14 @@ def read_timeline(ride: Path) -> dict[int, dict[str, Any]]:
         for line, text in enumerate(fh, start=1):
             try:
                 row = json.loads(text)
+                schema = int(row.get("schema", 1))  # no field: written before schema 1
                 rows[int(row["frame"])] = row
-            except (ValueError, KeyError, TypeError) as exc:
+            except (ValueError, KeyError, TypeError, AttributeError) as exc:
                 raise InputError(f"not a timeline row: {exc}", path=path, line=line) from None
+            if schema > TIMELINE_SCHEMA:
+                raise InputError(f"timeline schema {schema} is newer than this negobs reads "
+                                 f"({TIMELINE_SCHEMA}): update negobs (docs/ride-timeline.md)",
+                                 path=path, line=line)
     return rows
 
 
@@ -80,7 +89,8 @@ def evaluate_ride(truth_dir: Path, ride: Path, p: RideParams) -> dict[str, Any]:
     startup = {f["frame"] for f, on in zip(frames, flags, strict=True) if on}
     held = sum(rows[n]["decision"] in ALARMS for n in startup)
     after_clear = cleared_held(frames, rows, p.clear_m)
-    false_events, false_frames = false_warnings(frames, rows, startup | after_clear, window)
+    fw = false_warnings(frames, rows, startup | after_clear, window)
+    false_events, false_frames = fw["false"], fw["false_frames"]
     dist = float(truth.get("distance_m") or 0.0)
     road = warnable_road_m(frames, window)
     config = truth.get("config") or {}
@@ -99,6 +109,12 @@ def evaluate_ride(truth_dir: Path, ride: Path, p: RideParams) -> dict[str, Any]:
         "false_warnings_per_100m": round(100.0 * false_events / road, 3) if road > 0 else None,
         "false_warnings_per_100m_driven": (round(100.0 * false_events / dist, 3) if dist > 0
                                            else None),
+        # warnings raised on unread ground (the sensor's gaps in the truth): justified
+        "unread_warnings": fw["unread"], "unread_warning_frames": fw["unread_frames"],
+        "unread_warnings_per_100m": (round(100.0 * fw["unread"] / road, 3) if road > 0
+                                     else None),
+        "unread_road_frames": fw["unread_road_frames"],  # frames with a gap, no obstacle near
+        "sensor_gaps_in_truth": any("sensor_gaps" in f for f in frames),
         "cannot_assess_frames": cannot,
         "startup_frames": len(startup) - held,  # of them: blind zone not seen since a start
         "cannot_assess_other_frames": cannot - (len(startup) - held),
@@ -148,18 +164,37 @@ def score_obstacle(ob: dict[str, Any], frames: list[dict[str, Any]],
 
 
 def false_warnings(frames: list[dict[str, Any]], rows: dict[int, dict[str, Any]],
-                   startup: set[int], window: float) -> tuple[int, int]:
-    """(warnings raised, frames shown WARN/STOP) while no obstacle lies within ``window``,
-    start-up frames (a warning held from before a new start) left out."""
-    events, count, prev_alarm = 0, 0, False
+                   startup: set[int], window: float) -> dict[str, int]:
+    """Warnings shown while no obstacle lies within ``window`` (start-up frames, a warning
+    held from before a new start, left out): ``false`` / ``false_frames`` (warnings raised
+    there, frames shown WARN/STOP) and, apart, ``unread`` / ``unread_frames``: a warning on
+    unread ground, each of whose raw WARN/STOP frames has a patch of the sensor's unread
+    ground in the truth (``sensor_gaps``) within ``window``; the first raw warning of such a
+    run on a frame without one makes the rest of it a false warning (one more raised).
+    ``unread_road_frames``: frames with such a patch and no obstacle within ``window``."""
+    out = {"false": 0, "false_frames": 0, "unread": 0, "unread_frames": 0,
+           "unread_road_frames": 0}
+    state, prev_alarm = None, False  # state: the run's kind, "unread" or "false"
     for f in frames:
-        alarm = rows[f["frame"]]["decision"] in ALARMS
+        row = rows[f["frame"]]
         d = f["obstacle_distance_m"]
-        if alarm and (d is None or d > window) and f["frame"] not in startup:
-            count += 1
-            events += not prev_alarm
+        clear = d is None or d > window
+        gap = any(g["along_path_m"] <= window for g in f.get("sensor_gaps") or ())
+        out["unread_road_frames"] += clear and gap
+        alarm = row["decision"] in ALARMS
+        raw = row["raw_decision"] in ALARMS
+        if not alarm or not clear or f["frame"] in startup:
+            state = None
+        elif state is None:  # an event only where it is raised (not carried on from before)
+            state = "unread" if raw and gap else "false"
+            out[state] += not prev_alarm
+        elif state == "unread" and raw and not gap:
+            state = "false"
+            out["false"] += 1
+        if state is not None:
+            out[f"{state}_frames"] += 1
         prev_alarm = alarm
-    return events, count
+    return out
 
 
 def cleared_held(frames: list[dict[str, Any]], rows: dict[int, dict[str, Any]],
@@ -233,6 +268,10 @@ def _m(v: float | None) -> str:
     return "never" if v is None else f"{v:.2f} m"
 
 
+def _per100(v: float | None) -> str:
+    return "n/a" if v is None else f"{v:.2f}"
+
+
 def summary_markdown(metrics: dict[str, Any], title: str = "Ride evaluation") -> str:
     """``summary.md``: the obstacles' table and the ride's counts (docs/ride.md)."""
     m = metrics
@@ -255,6 +294,10 @@ def summary_markdown(metrics: dict[str, Any], title: str = "Ride evaluation") ->
               f"* false warnings: {m['false_warnings']} over {m['false_warning_road_m']:.1f} m of "
               f"road that could hold one = **{'n/a' if fw is None else f'{fw:.2f}'} per 100 m** "
               f"(per 100 m driven: {m['false_warnings_per_100m_driven']})",
+              f"* warned on unread ground (a patch the sensor left unread, in the truth): "
+              f"{m.get('unread_warnings', 0)} = {_per100(m.get('unread_warnings_per_100m'))} "
+              f"per 100 m of that road; frames with such a patch there: "
+              f"{m.get('unread_road_frames', 0)}",
               f"* frames inside stop_m not shown STOP: {m['within_stop_not_stop_frames']}",
               f"* cannot-assess frames {m['cannot_assess_frames']} (start-up "
               f"{m['startup_frames']}, other {m['cannot_assess_other_frames']}); a warning held "
@@ -281,7 +324,10 @@ def report_lines(m: dict[str, Any]) -> list[str]:
                  f"stop_m {m['go_within_stop_frames']}, past the obstacle less stop_m "
                  f"{m['go_past_frames']}); false warnings {m['false_warnings']} over "
                  f"{m['false_warning_road_m']:.1f} m of road that could hold one = "
-                 f"{'n/a' if fw is None else f'{fw:.2f}'} per 100 m; cannot-assess frames "
+                 f"{'n/a' if fw is None else f'{fw:.2f}'} per 100 m; warned on unread "
+                 f"ground {m.get('unread_warnings', 0)} "
+                 f"({_per100(m.get('unread_warnings_per_100m'))} per 100 m); cannot-assess "
+                 f"frames "
                  f"{m['cannot_assess_frames']} (start-up, blind zone not yet seen: "
                  f"{m['startup_frames']}; other {m['cannot_assess_other_frames']}; a warning "
                  f"held through a start-up: {m['startup_held_alarm_frames']})")
@@ -297,15 +343,20 @@ def held_out_rides(folder: Path, out: Path, params_file: Path,
     from concurrent.futures import ProcessPoolExecutor
     from multiprocessing import get_context
 
-    from negobs.io import usable_cores
+    from negobs.io import OUTPUT_MARKER, is_negobs_output, mark_output, usable_cores
 
     rides = sorted(p for p in Path(folder).iterdir() if (p / "truth.json").is_file()) \
         if Path(folder).is_dir() else []
     if not rides:
         raise InputError("no ride folders with truth.json (negobs synth ride --held-out)",
                          path=folder)
-    if (out / "held_out").exists():
-        shutil.rmtree(out / "held_out")  # rides of earlier params
+    if (out / "held_out").exists():  # rides of earlier params: only if negobs wrote them
+        if not is_negobs_output(out / "held_out"):
+            raise RefusedError(f"not written by negobs (no {OUTPUT_MARKER}): move it away or "
+                             "give another --out", path=out / "held_out")
+        shutil.rmtree(out / "held_out")
+    (out / "held_out").mkdir(parents=True)
+    mark_output(out / "held_out", "negobs ride evaluate --held-out")
     jobs = [(r, out / "held_out" / r.name, params_file, model) for r in rides]
     workers = min(len(jobs), usable_cores())
     if workers <= 1:
@@ -320,6 +371,7 @@ def held_out_rides(folder: Path, out: Path, params_file: Path,
             "late_warnings": sum(r["late_warnings"] for r in ok),
             "unsafe_go_frames": sum(r["unsafe_go_frames"] for r in ok),
             "false_warnings": sum(r["false_warnings"] for r in ok),
+            "unread_warnings": sum(r.get("unread_warnings", 0) for r in ok),
             "false_warning_road_m": round(sum(r["false_warning_road_m"] for r in ok), 4)}
 
 
@@ -354,19 +406,21 @@ def held_out_markdown(held: dict[str, Any]) -> str:
              f"--held-out`); detector "
              f"{'on' if held['detector'] else 'off'}.", "",
              "| ride | seed | m/s | frames | late STOP | first STOPs (m) | late warnings | "
-             "unsafe GO frames | false warnings / 100 m (road m) |",
-             "|---|---:|---:|---:|---:|---|---:|---:|---:|"]
+             "unsafe GO frames | false warnings / 100 m (road m) | warned on unread ground "
+             "/ 100 m |",
+             "|---|---:|---:|---:|---:|---|---:|---:|---:|---:|"]
     for r in held["rides"]:
         if "error" in r:
             lines.append(f"| {r['name']} | {r['seed']} | {r['speed_mps']} | failed: "
-                         f"{r['error']} | | | | | |")
+                         f"{r['error']} | | | | | | |")
             continue
         stops = ", ".join("never" if o["first_stop_m"] is None else f"{o['first_stop_m']:.2f}"
                           for o in r["obstacles"])
         lines.append(f"| {r['name']} | {r['seed']} | {r['speed_mps']:g} | {r['frames']} | "
                      f"{r['stop_late']} | {stops} | {r['late_warnings']} | "
                      f"{r['unsafe_go_frames']} | {r['false_warnings_per_100m']} "
-                     f"({r['false_warning_road_m']:.1f}) |")
+                     f"({r['false_warning_road_m']:.1f}) | "
+                     f"{_per100(r.get('unread_warnings_per_100m'))} |")
     found = [f"{r['name']} {u}" for r in held["rides"] for u in unsafe_findings(r)]
     lines += ["", *([f"* {u}" for u in found] or ["No late STOP, late warning or unsafe GO."]),
               ""]

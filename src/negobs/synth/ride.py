@@ -1,13 +1,18 @@
 """A synthetic ride with exact truth: `negobs synth ride`.
 
-A wheelchair-mounted RGB-D camera drives straight ahead at ``speed_mps`` through segments:
-flat ground (nothing to warn about), then the approach to each obstacle (potholes in the
-path, a ramp too steep to climb, a curb), from ``approach_m[0]`` to ``approach_m[1]``
-before it. Each segment is its own world (level frame of :mod:`negobs.geometry.imu`,
-polygons ray-cast by :func:`negobs.synth.depth_scenes.raycast_depth`), so the chair never
-drives over an obstacle; time and distance run on across segments.
+Two layouts (``ride.synth.layout``): ``continuous``, the default, one road driven through
+(:mod:`negobs.synth.road`, :func:`road_frames`: depth through the D4xx sensor model, the
+truth with the sensor's unread ground per frame), and ``segments``, below.
 
-Depth (848x480, D435i-like noise) and colour (640x480, a road texture sampled where each
+``segments``: a wheelchair-mounted RGB-D camera drives straight ahead at ``speed_mps``
+through segments: flat ground (nothing to warn about), then the approach to each obstacle
+(potholes in the path, a ramp too steep to climb, a curb), from ``approach_m[0]`` to
+``approach_m[1]`` before it. Each segment is its own world (level frame of
+:mod:`negobs.geometry.imu`, polygons ray-cast by
+:func:`negobs.synth.depth_scenes.raycast_depth`), so the chair never drives over an
+obstacle; time and distance run on across segments.
+
+Depth (848x480, D435i-like noise on segments) and colour (640x480, a road texture sampled where each
 ray hits) share one optical centre; the folder is written in the layout `negobs ride` reads
 (docs/ride.md), with the chair's odometry per frame (``odometry_m``, ``heading_deg``: it
 drives straight; ``segment``: its index, a change is a new start) and ``truth.json``: per
@@ -56,7 +61,7 @@ class RideConfig:
     color_size: tuple[int, int] = (640, 480)
     depth_size: tuple[int, int] = (848, 480)
     # layout continuous (negobs.synth.road, docs/ride.md): one road, the chair drives through
-    layout: str = "segments"  # segments (the worlds above) | continuous (params.yaml default)
+    layout: str = "continuous"  # continuous (one road, negobs.synth.road) | segments (above)
     road_m: float = 15.0
     clear_start_m: float = 2.5  # clear road before the first obstacle ...
     clear_end_m: float = 3.0  # ... and after the last one
@@ -262,7 +267,7 @@ def road_frames(cfg: RideConfig, obs: list[dict[str, Any]]):
     from negobs.params import build
     from negobs.synth.depth_noise import SensorModel, apply_d4xx_noise
     from negobs.synth.render import road_texture
-    from negobs.synth.road import speed_profile, world
+    from negobs.synth.road import frame_sensor_gaps, speed_profile, world
 
     rng = np.random.default_rng([cfg.seed, 15])
     sensor = build(SensorModel, cfg.sensor, "geometry.scenes.sensor")
@@ -282,7 +287,11 @@ def road_frames(cfg: RideConfig, obs: list[dict[str, Any]]):
                  else np.round(d_exact / 0.001) * 0.001)
         imu = (round(pitch + float(rng.normal(0, cfg.imu_noise_deg)), 4),
                round(roll + float(rng.normal(0, cfg.imu_noise_deg)), 4))
-        yield road_record(n, cfg, pose, obs, imu), {}, color, depth
+        rec = road_record(n, cfg, pose, obs, imu)
+        rec["sensor_gaps"] = frame_sensor_gaps(d_exact, depth, dintr, (pitch, roll),
+                                               cfg.height_m, cfg.corridor_half_width_m)
+        rec["unread_m"] = min((g["along_path_m"] for g in rec["sensor_gaps"]), default=None)
+        yield rec, {}, color, depth
 
 
 def road_record(n: int, cfg: RideConfig, pose: dict[str, Any], obs: list[dict[str, Any]],
@@ -349,7 +358,10 @@ def write_ride(out: Path, cfg: RideConfig) -> dict[str, Any]:
         atomic_write_json(tmp / "intrinsics.json", cintr.to_dict())
         atomic_write_json(tmp / "depth_intrinsics.json", dintr.to_dict())
         if road:  # every obstacle, with the frame the way was cleared of it
-            cleared = {c: r["frame"] for r in frames for c in r["cleared"]}
+            cleared: dict[str, int] = {}  # the first frame without it
+            for r in frames:
+                for c in r["cleared"]:
+                    cleared.setdefault(c, r["frame"])
             obstacles = {o["id"]: {**o, "cleared_frame": cleared.get(o["id"])} for o in road}
         truth = {"config": {**cfg.__dict__, "segments": list(cfg.segments)},
                  "layout": cfg.layout,

@@ -10,7 +10,8 @@ the truth, ``cleared_frame``) and it drives on. At the curb it turns in place by
 ``turn_deg`` (heading changes, odometry does not) and drives on along a second leg of road
 (the curb and the first leg's road are left behind). Truth per frame: every obstacle still
 ahead, from the camera's foot (forward distance of its footprint's nearest point inside the
-corridor, or of its nearest point when outside it; lateral extent; in the corridor or not).
+corridor, or of its nearest point when outside it; lateral extent; in the corridor or not),
+and the patches of ground the sensor model left unread (:func:`frame_sensor_gaps`).
 """
 
 from __future__ import annotations
@@ -20,7 +21,18 @@ from typing import Any
 
 import numpy as np
 
-from negobs.synth.depth_scenes import FAR_M, _quad, _side, edge_polygons, ramp_polygons
+from negobs.camera.intrinsics import Intrinsics
+from negobs.geometry.imu import ImuReading
+from negobs.synth.depth_scenes import (
+    FAR_M,
+    Scene,
+    SceneTruth,
+    _quad,
+    _side,
+    edge_polygons,
+    ramp_polygons,
+    sensor_gaps,
+)
 
 NEAR_M = -8.0  # the ground starts this far behind the camera (covers the view in a turn)
 SIDE_M = 8.0  # ... and reaches this far to each side
@@ -212,3 +224,19 @@ def world(obs: list[dict[str, Any]], pose: dict[str, Any], height_m: float
         shifted = {**pose, "s": 0.0}
         polys = [to_chair(p, shifted) for p in polys]
     return polys
+
+
+def frame_sensor_gaps(exact: np.ndarray, noisy: np.ndarray, intr: Intrinsics,
+                      attitude: tuple[float, float], height_m: float, half: float
+                      ) -> list[dict[str, Any]]:
+    """The frame's unread ground (:func:`negobs.synth.depth_scenes.sensor_gaps`, the
+    geometry evaluation's rule): patches of level ground with a reading in ``exact`` and none
+    (or a wrong one) in ``noisy`` that hold a 10 cm square reaching 5 cm into the corridor
+    ``|x| <= half`` within 2 m, the image border's bands left out; ``attitude`` is the
+    camera's true (pitch, roll). Each: ``footprint_m`` (x0, x1, y0, y1, chair frame) and
+    ``along_path_m`` (forward distance of its near edge)."""
+    pitch, roll = attitude
+    truth = SceneTruth(kind="flat", camera_height_m=height_m, pitch_deg=pitch, roll_deg=roll)
+    scene = Scene("ride", truth, [], ImuReading(pitch, roll))
+    return [{"footprint_m": g["footprint_m"], "along_path_m": g["along_path_m"]}
+            for g in sensor_gaps(scene, exact, noisy, intr, half)]
