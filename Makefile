@@ -57,16 +57,20 @@ bench: install
 # each FAMILY (comma-separated: the recipe study) on each set alone, on all, on all + SYNTH
 # synthetic photos, scored on every set's test split (crossed). PREVIOUS: the .json of an
 # earlier run on the same split whose other families join the table and the choice.
+# WEIGHTS='fastest=PATH [fastest_xl=PATH]': the Darknet files of the darknet families
+# (fastest, fastest_xl; thesis optionally); with WEIGHTS one set goes through the combos
+# benchmark too (its darknet model needs them). Every choice is made on the training sets' val.
 , := ,
 bench-real: install
-	@test -n "$(DATASET)" || { echo "usage: make bench-real DATASET='path [path ...]' [MINUTES=8] [SYNTH=150] [FAMILY=f[,f]] [PREVIOUS=results.json]"; exit 2; }
-	@if [ $(words $(DATASET)) -eq 1 ]; then \
+	@test -n "$(DATASET)" || { echo "usage: make bench-real DATASET='path [path ...]' [MINUTES=8] [SYNTH=150] [FAMILY=f[,f]] [PREVIOUS=results.json] [WEIGHTS='family=path ...']"; exit 2; }
+	@if [ $(words $(DATASET)) -eq 1 ] && [ -z "$(WEIGHTS)" ]; then \
 	  $(BIN)/python benchmarks/bench_real_photos.py "$(DATASET)" --minutes $(or $(MINUTES),8) \
 	    --family $(or $(FAMILY),cpu); \
 	else \
 	  $(BIN)/python benchmarks/bench_real_combos.py $(DATASET) --minutes $(or $(MINUTES),8) \
 	    --family $(or $(FAMILY),cpu$(,)real256$(,)real$(,)transfer) --synthetic $(or $(SYNTH),150) \
-	    $(foreach p,$(PREVIOUS),--previous $(p)) --results eval/results/real-photos-combos.md; \
+	    $(foreach p,$(PREVIOUS),--previous $(p)) $(foreach w,$(WEIGHTS),--weights $(w)) \
+	    --results eval/results/real-photos-combos.md; \
 	fi
 
 # Equal-budget peer comparison (YOLOv8n from its yaml, extra `peer`, installed here) on one

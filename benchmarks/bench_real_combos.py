@@ -13,6 +13,14 @@ labels beside photos: ``bench_real_photos.stage_dataset``); a mask dataset (``<i
 + ``<id>_POTHOLE.png``) is ingested in place (read-only). Then for each training mix the
 model trains on the mix's train split (val of the same mix picks ``best.pt`` and stops it)
 and ``negobs evaluate`` scores it on the **test** split of every real set, crossed included.
+
+Every choice (recipe family, test-time input size) is made on the val split of the sets the
+model was **trained** on, never on the scored (target) set's: a crossed cell's numbers chose
+nothing. Darknet families (``fastest``, ``fastest_xl``, ``thesis``'s ``darknet``) train their
+own model and take their weights file from ``--weights FAMILY=PATH``:
+
+    .venv/bin/python benchmarks/bench_real_combos.py DIR_A DIR_B --family cpu,fastest \
+        --weights fastest=../shared/weights/yolo-fastest-1.1/yolo-fastest-1.1.weights
 """
 
 from __future__ import annotations
@@ -69,8 +77,12 @@ def write_lists(work: Path, prefixes: list[str], mixes: dict[str, list[str]]) ->
     lines = {s: (work / "data" / "splits" / f"{s}.txt").read_text().split()
              for s in ("train", "val", "test")}
     counts: dict = {}
+    # one source ingested alone: its photos keep their names (no "<source>__" prefix)
+    sole = len(prefixes) == 1 and {s for sets in mixes.values() for s in sets} == set(prefixes)
 
     def of(split: str, sets: list[str]) -> list[str]:
+        if sole:
+            return list(lines[split])
         return [p for p in lines[split] if any(Path(p).name.startswith(f"{s}__") for s in sets)]
 
     for name, sets in mixes.items():
@@ -91,10 +103,12 @@ def train_mix(args, work: Path, params: Path, log, family: str, name: str,  # no
     it on every set's val split (what chooses the recipe) and test split (what is reported)."""
     out = f"training/{family}/{name}"
     if not args.evaluate_only:
-        run([*NEGOBS, "train", "--model", args.model, "--family", family, "--params",
-             params, "--data-root", ".", "--out", out, "--time-budget", args.minutes,
-             "--train-split", f"lists/train_{name}.txt", "--val-split",
-             f"lists/val_{name}.txt", "--no-progress"], work, log)
+        weights = (getattr(args, "weights", None) or {}).get(family)
+        run([*NEGOBS, "train", "--model", family_model(params, family, args.model),
+             "--family", family, "--params", params, "--data-root", ".", "--out", out,
+             "--time-budget", args.minutes, "--train-split", f"lists/train_{name}.txt",
+             "--val-split", f"lists/val_{name}.txt", "--quiet",
+             *(["--weights", weights] if weights else [])], work, log)
     for px in [None, *args.eval_sizes]:  # the trained size, then each test-time size
         at = f"@{px}" if px else ""
         for split, prefix in (("test", "on_"), ("val", "val_on_")):
@@ -109,14 +123,34 @@ def train_mix(args, work: Path, params: Path, log, family: str, name: str,  # no
     results[(family, name, "summary")] = json.loads((work / out / "summary.json").read_text())
 
 
+def family_model(params: Path, family: str, model: str) -> str:
+    """The model a family trains: ``model`` when the family lists it (or lists none), else
+    the family's only model (``darknet`` for the Darknet families)."""
+    import yaml
+
+    fam = (yaml.safe_load(Path(params).read_text())["train"]["families"].get(family) or {})
+    models = list(fam.get("models") or {})
+    if not models or model in models:
+        return model
+    if len(models) == 1:
+        return models[0]
+    raise SystemExit(f"family {family!r} has no model {model!r} (it has {', '.join(models)})")
+
+
+def own_cells(mixes: dict, real: list[str]) -> list[tuple[str, str]]:
+    """(mix, set) pairs where the set is one the mix trains on: the val splits that choose."""
+    return [(name, t) for name, sets in mixes.items() for t in real if t in sets]
+
+
 def choose_family(families: list[str], mixes: dict, real: list[str], results: dict
                   ) -> tuple[str, dict[str, float]]:
-    """The recipe with the highest mean **val** AP50 over every (mix, set) cell: chosen on
-    val, so the test numbers it is reported with chose nothing."""
+    """The recipe with the highest mean **val** AP50 over each mix's own sets (the training
+    sets' val splits, never a crossed target's): the test numbers it is reported with, and
+    the crossed cells, chose nothing."""
     means = {}
+    cells = own_cells(mixes, real)
     for family in families:
-        vals = [results[(family, name, "val", t)].get("ap50") or 0.0
-                for name in mixes for t in real]
+        vals = [results[(family, name, "val", t)].get("ap50") or 0.0 for name, t in cells]
         means[family] = sum(vals) / len(vals)
     return max(families, key=lambda f: means[f]), means
 
@@ -200,10 +234,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--eval-sizes", type=lambda v: [int(x) for x in v.split(",") if x],
                     default=[], help="also score at these input sizes (comma-separated, "
                                      "multiples of 32): the test-time input size table")
+    ap.add_argument("--weights", action="append", default=[], type=weights_arg,
+                    help="FAMILY=PATH: the Darknet .weights file a darknet family starts "
+                         "from (repeatable; fastest and fastest_xl need one)")
     ap.add_argument("--reuse-data", action="store_true")
     ap.add_argument("--evaluate-only", action="store_true",
                     help="with --reuse-data: no training, (re)score the checkpoints in --work")
     args = ap.parse_args(argv)
+    args.weights = dict(args.weights)
     work, params = args.work.resolve(), args.params.resolve()
     sources = [d.resolve() for d in args.datasets]
     log = Log()
@@ -225,6 +263,7 @@ def main(argv: list[str] | None = None) -> int:
     counts = write_lists(work, real, mixes)
     log(f"lists: {counts}")
     families = [f for f in args.family.split(",") if f]
+    args.family_models = {f: family_model(params, f, args.model) for f in families}
     load = {"start": os.getloadavg()}
     results: dict = {}
     for family in families:
@@ -255,6 +294,14 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def weights_arg(value: str) -> tuple[str, str]:
+    """``FAMILY=PATH`` of ``--weights`` (the path made absolute: training runs in WORK)."""
+    family, sep, path = value.partition("=")
+    if not sep or not family or not path:
+        raise argparse.ArgumentTypeError(f"expected FAMILY=PATH, got {value!r}")
+    return family, str(Path(path).resolve())
+
+
 def command_line(args, sources: list[Path], families: list[str]) -> str:  # noqa: ANN001
     """The command that reruns this run (in the results file and beside each family)."""
     return " ".join([".venv/bin/python", "benchmarks/bench_real_combos.py",
@@ -265,6 +312,8 @@ def command_line(args, sources: list[Path], families: list[str]) -> str:  # noqa
                   + (["--eval-sizes", ",".join(map(str, args.eval_sizes))]
                      if args.eval_sizes else [])
                   + [a for p in args.previous for a in ("--previous", str(p))]
+                  + [a for f, w in (getattr(args, "weights", None) or {}).items()
+                     for a in ("--weights", f"{f}={w}")]
                   + (["--reuse-data", "--evaluate-only"] if args.evaluate_only else []))
 
 
@@ -280,7 +329,10 @@ def markdown(args, sources, real, mixes, counts, results, minutes,  # noqa: ANN0
 
     lines = [f"Generated {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC by:", "",
              f"    {command}", "",
-             f"- `{args.model}`, families {', '.join(f'`{f}`' for f in families)}, "
+             f"- `{args.model}`, families {', '.join(f'`{f}`' for f in families)}"
+             + "".join(f" (`{f}`: `{m}`)" for f, m in (getattr(args, "family_models", None)
+                                                       or {}).items() if m != args.model)
+             + ", "
              f"{args.minutes:g} min of training (wall clock, validation included) per mix on "
              f"{os.cpu_count()} CPU cores; load average (1/5/15 min) {avg}.",
              "- Split: `negobs split` defaults (80/10/10 by verified group); val of the same "
@@ -306,7 +358,7 @@ def markdown(args, sources, real, mixes, counts, results, minutes,  # noqa: ANN0
                          + " | ".join(map(pct, cells)) + " |")
     if len(families) > 1:
         best, means = choose_family(families, mixes, real, results)
-        lines += ["", "Mean **val** AP50 over every (mix, set) cell: " + ", ".join(
+        lines += ["", "Mean **val** AP50 of each mix on its own sets' val splits: " + ", ".join(
             f"`{f}` {pct(m)}" for f, m in means.items()) + f" -> the recipe this run "
             f"recommends: `{best}` (chosen on val; its test numbers above chose nothing)."]
         cells = crossed_cells(mixes, real)
@@ -314,8 +366,8 @@ def markdown(args, sources, real, mixes, counts, results, minutes,  # noqa: ANN0
             crossed = {f: sum(results[(f, n, "val", t)].get("ap50") or 0.0 for n, t in cells)
                        / len(cells) for f in families}
             lines += ["", "Mean **val** AP50 of the crossed cells (trained on one set, scored "
-                      "on the other): " + ", ".join(f"`{f}` {pct(m)}" for f, m in
-                                                    crossed.items()) + "."]
+                      "on the other's val; reported only, it chooses nothing): "
+                      + ", ".join(f"`{f}` {pct(m)}" for f, m in crossed.items()) + "."]
     scored_at = sorted({int(k[3].split("@")[1]) for k in results if len(k) == 4 and "@" in k[3]})
     if scored_at:  # this run's --eval-sizes and those of earlier runs (--previous)
         lines += ["", *size_table(scored_at, families, mixes, real, results, pct)]
@@ -326,31 +378,48 @@ def markdown(args, sources, real, mixes, counts, results, minutes,  # noqa: ANN0
     return "\n".join(lines)
 
 
+def chosen_size(family: str, name: str, sets: list[str], real: list[str], sizes: list[int],
+                results: dict) -> tuple[int | None, str] | None:
+    """The test-time input size of one model: the best mean **val** AP50 over the real sets
+    it was trained on (a crossed target's val never chooses); (px or None for the trained
+    size, its key suffix), or None when a score is missing."""
+    own = [t for t in real if t in sets]
+    options: list[tuple[int | None, str]] = [(None, ""), *((s, f"@{s}") for s in sizes)]
+    keys = [(family, name, "val", t + at) for _, at in options for t in own]
+    if not own or not all(k in results for k in keys):
+        return None
+    means = [sum(results[(family, name, "val", t + at)].get("ap50") or 0.0 for t in own)
+             / len(own) for _, at in options]
+    return options[max(range(len(options)), key=lambda i: means[i])]
+
+
 def size_table(sizes: list[int], families: list[str], mixes: dict, real: list[str],
                results: dict, pct) -> list[str]:  # noqa: ANN001
-    """Each model scored at its trained size and at each test-time size; per (model, set)
-    the size with the best **val** AP50 is chosen and its test AP50 reported."""
+    """Each model scored at its trained size and at each test-time size; per model the size
+    with the best mean **val** AP50 on the sets it was trained on is chosen (never on a
+    crossed target's val), and each set's test AP50 at that size reported."""
     lines = ["Test-time input size (`negobs evaluate --input-size`): the same checkpoints "
-             "letterboxed to other sizes; the size is chosen on **val** per (model, scored "
-             "set), its test AP50 reported.", "",
+             "letterboxed to other sizes; the size is chosen per model on the **val** splits "
+             "of the sets it was trained on (a crossed target's val chooses nothing), and its "
+             "test AP50 reported on every set.", "",
              "| family | trained on | scored on | " + " | ".join(
-                 f"val AP50 at {s}" for s in ["trained", *sizes]) + " | chosen on val | "
+                 f"val AP50 at {s}" for s in ["trained", *sizes]) + " | chosen on own val | "
              "test AP50 at trained size | test AP50 at chosen |",
              "|---|---|---|" + "---|" * (len(sizes) + 4)]
     for family in families:
-        for name in mixes:
+        for name, sets in mixes.items():
             trained = results[(family, name, "summary")].get("input_size")
+            choice = chosen_size(family, name, sets, real, sizes, results)
             for t in real:
                 keys = [t, *(f"{t}@{s}" for s in sizes)]
-                if not all((family, name, "val", k) in results for k in keys):
+                if choice is None or not all((family, name, "val", k) in results
+                                             for k in keys):
                     continue
                 val = [results[(family, name, "val", k)].get("ap50") or 0.0 for k in keys]
-                best = max(range(len(keys)), key=lambda i: val[i])
-                chosen = trained if best == 0 else sizes[best - 1]
                 lines.append(f"| {family} | {name} | {t} | " + " | ".join(map(pct, val))
-                             + f" | {chosen} px | "
+                             + f" | {choice[0] or trained} px | "
                              + pct(results[(family, name, "test", t)].get("ap50")) + " | "
-                             + pct(results[(family, name, "test", keys[best])].get("ap50"))
+                             + pct(results[(family, name, "test", t + choice[1])].get("ap50"))
                              + " |")
     return lines
 

@@ -86,21 +86,45 @@ def test_table_lists_earlier_families_with_their_command() -> None:
     assert "| 512 px | 40.0 % | 50.0 % |" in sized[0]
 
 
-def test_test_time_size_is_chosen_on_val_and_reported_on_test() -> None:
+def test_test_time_size_is_chosen_on_the_training_sets_val_only() -> None:
     results = {tuple(k.split("|")): v for k, v in _results("cpu", 0.1).items()}
     for name in MIXES:
         results[("cpu", name, "summary")]["input_size"] = 256
-    results[("cpu", "a", "val", "b@512")] = {"ap50": 0.3}  # val picks 512 for a -> b
+    results[("cpu", "a", "val", "b@512")] = {"ap50": 0.3}  # the target's val: chooses nothing
     results[("cpu", "a", "test", "b@512")] = {"ap50": 0.25}
-    results[("cpu", "a", "val", "a@512")] = {"ap50": 0.05}  # and keeps 256 for a -> a
+    results[("cpu", "a", "val", "a@512")] = {"ap50": 0.05}  # a's own val keeps 256
     results[("cpu", "a", "test", "a@512")] = {"ap50": 0.9}  # (test never chooses)
-    rows = NS["size_table"]([512], ["cpu"], MIXES, ["a", "b"], results,
-                            lambda v: f"{100 * v:.1f} %")
+    pct = lambda v: f"{100 * v:.1f} %"  # noqa: E731
+    rows = NS["size_table"]([512], ["cpu"], MIXES, ["a", "b"], results, pct)
     a_on_b = next(r for r in rows if r.startswith("| cpu | a | b |"))
     a_on_a = next(r for r in rows if r.startswith("| cpu | a | a |"))
-    assert a_on_b.endswith("| 512 px | 10.0 % | 25.0 % |")
+    assert a_on_b.endswith("| 256 px | 10.0 % | 10.0 % |")  # crossed: a's choice, not b's val
     assert a_on_a.endswith("| 256 px | 10.0 % | 10.0 % |")
     assert not any(r.startswith("| cpu | b |") for r in rows)  # no 512 px scores for b
+    results[("cpu", "a", "val", "a@512")] = {"ap50": 0.2}  # now a's own val picks 512 ...
+    rows = NS["size_table"]([512], ["cpu"], MIXES, ["a", "b"], results, pct)
+    a_on_b = next(r for r in rows if r.startswith("| cpu | a | b |"))
+    assert a_on_b.endswith("| 512 px | 10.0 % | 25.0 % |")  # ... for every scored set
+    results[("cpu", "a", "val", "b@512")] = {"ap50": 0.0}  # the target's val still chooses nothing
+    again = NS["size_table"]([512], ["cpu"], MIXES, ["a", "b"], results, pct)
+    assert [r.split(" px |")[-1] for r in again] == [r.split(" px |")[-1] for r in rows]
+
+
+def test_family_choice_ignores_crossed_val_and_darknet_families_get_their_model(
+        tmp_path: Path) -> None:
+    results = {tuple(k.split("|")): v for k, v in {**_results("cpu", 0.4),
+                                                    **_results("new", 0.3)}.items()}
+    for name, target in NS["crossed_cells"](MIXES, ["a", "b"]):
+        results[("new", name, "val", target)] = {"ap50": 0.99}  # crossed val: no say
+    best, means = NS["choose_family"](["cpu", "new"], MIXES, ["a", "b"], results)
+    assert best == "cpu" and means["new"] == pytest.approx(0.3)
+    params = tmp_path / "params.yaml"
+    params.write_text("train:\n  families:\n    cpu: {models: {tinyyolo: {}, resnet: {}}}\n"
+                      "    fastest: {models: {darknet: {}}}\n    bare: {}\n")
+    assert NS["family_model"](params, "fastest", "tinyyolo") == "darknet"
+    assert NS["family_model"](params, "cpu", "tinyyolo") == "tinyyolo"
+    assert NS["family_model"](params, "bare", "tinyyolo") == "tinyyolo"
+    assert NS["weights_arg"]("fastest=w.weights")[1] == str((Path("w.weights")).resolve())
 
 
 def test_box_size_line_measures_the_test_boxes(tmp_path: Path) -> None:
@@ -113,3 +137,15 @@ def test_box_size_line_measures_the_test_boxes(tmp_path: Path) -> None:
     assert line.startswith("- Pothole size on the test splits at 80 px") and "toy " in line
     median = float(line.split("toy ")[1].split(" / ")[1].split()[0])
     assert 1 < median < 80  # boxes of a 160 px image at half scale
+
+
+def test_lists_of_one_source_ingested_alone_and_of_several(tmp_path: Path) -> None:
+    splits = tmp_path / "data" / "splits"
+    splits.mkdir(parents=True)
+    for split, names in (("train", ["x1", "x2"]), ("val", ["x3"]), ("test", ["x4"])):
+        (splits / f"{split}.txt").write_text("".join(f"data/images/{n}.jpg\n" for n in names))
+    counts = NS["write_lists"](tmp_path, ["a"], {"a": ["a"]})  # no "a__" prefix when alone
+    assert counts == {"train_a": 2, "val_a": 1, "test_a": 1}
+    (splits / "train.txt").write_text("data/images/a__x1.jpg\ndata/images/b__x2.jpg\n")
+    counts = NS["write_lists"](tmp_path, ["a", "b"], {"a": ["a"], "b": ["b"]})
+    assert counts["train_a"] == 1 and counts["train_b"] == 1 and counts["test_a"] == 0

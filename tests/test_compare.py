@@ -57,3 +57,23 @@ def test_thesis_reference_rows() -> None:
     assert rows["tinyyolo"]["ap_percent"] == "98.85" and rows["resnet"]["fp"] == "112"
     for r in rows.values():
         assert 1138 <= int(r["tp"]) + int(r["fn"]) <= 1140  # whole-set counts (see docs)
+
+
+def test_compare_shows_what_each_model_was_initialised_from(tmp_path, capsys) -> None:
+    """``init`` from the metrics, else from the training summary beside the checkpoint."""
+    (tmp_path / "tinyyolo").mkdir()
+    (tmp_path / "tinyyolo" / "metrics.json").write_text(json.dumps(
+        {**_metrics("tinyyolo", 0.5), "init": "scratch"}))
+    run = tmp_path / "training" / "darknet"
+    run.mkdir(parents=True)
+    (run / "summary.json").write_text(json.dumps({"init": "yolov4-tiny.conv.29 (29 layers)"}))
+    (tmp_path / "darknet").mkdir()
+    (tmp_path / "darknet" / "metrics.json").write_text(json.dumps(
+        {**_metrics("darknet", 0.6), "checkpoint": str(run / "best.pt")}))
+    assert main(["compare", "--eval-dir", str(tmp_path), "--models", "tinyyolo,darknet"]) == 0
+    printed = capsys.readouterr().out
+    assert ("Initialised from: tinyyolo: scratch; darknet: yolov4-tiny.conv.29 (29 layers)."
+            in printed)
+    details = {r["model"]: r for r in json.loads((tmp_path / "compare.json").read_text())[
+        "details"]}
+    assert details["darknet"]["init"] == "yolov4-tiny.conv.29 (29 layers)"

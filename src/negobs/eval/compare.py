@@ -8,6 +8,9 @@ GFLOPs, training time and CPU latency. Latency is the ONNX Runtime CPU p50 from
 (``negobs/reference/table_4_1_detectors.csv``) are printed beneath for reference: their AP is
 Darknet's AP at IoU 0.70, and TP + FN = 1138-1140 boxes while its validation split has 143
 images (the set has ~1,152 boxes in 713 images), so its counts look like whole-set counts.
+Beneath the table, what each model's weights started from (``init``: "scratch", or a Darknet
+file such as ``yolov4-tiny.conv.29 (29 layers)``), from the metrics or else the training
+``summary.json`` beside the evaluated checkpoint.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from typing import Any
 from negobs.errors import InputError
 from negobs.io import atomic_write_json, atomic_write_text
 
-MODELS = ("tinyyolo", "resnet", "densenet")
+MODELS = ("tinyyolo", "resnet", "densenet", "darknet")
 COLUMNS = ("model", "ap", "ap50", "ap70", "tp", "fp", "fn", "precision", "recall", "f1",
            "params", "gflops", "train_seconds", "latency_ms")
 THESIS_NOTE = (
@@ -92,6 +95,24 @@ def compare_row(metrics: dict[str, Any], bench: dict[str, Any] | None,
     return row
 
 
+def init_of(metrics: dict[str, Any], base: Path | None = None) -> str:
+    """What the evaluated model was initialised from: the metrics' ``init``, else that of the
+    training ``summary.json`` beside its checkpoint (relative to ``base``), else "n/a"."""
+    if metrics.get("init"):
+        return str(metrics["init"])
+    ckpt = metrics.get("checkpoint")
+    if not ckpt:
+        return "n/a"
+    for root in ([Path()] if base is None else [base, base.parent, Path()]):
+        summary = root / Path(str(ckpt)).with_name("summary.json")
+        if summary.is_file():
+            try:
+                return str(json.loads(summary.read_text(encoding="utf-8")).get("init") or "n/a")
+            except (OSError, ValueError):
+                return "n/a"
+    return "n/a"
+
+
 def _f(x: Any, fmt: str) -> str:
     return "n/a" if x is None else format(x, fmt)
 
@@ -122,6 +143,8 @@ def markdown(rows: Sequence[dict[str, Any]]) -> str:
             f"{r0.get('val_boxes')} boxes; test: held out, val chose the checkpoint); "
             f"input {r0.get('input_size')} px, family `{r0.get('family')}`.",
             "Latency: " + "; ".join(f"{r['model']}: {r['latency_source']}" for r in rows) + ".",
+            "Initialised from: " + "; ".join(f"{r['model']}: {r.get('init', 'n/a')}"
+                                             for r in rows) + ".",
             "",
             "At confidence 0.60 (the thesis's candidate threshold):",
             "",
@@ -175,7 +198,8 @@ def compare(
         if not path.is_file():
             missing.append(str(path))
             continue
-        rows.append(compare_row(_read_json(path), bench_data))
+        metrics = _read_json(path)
+        rows.append({**compare_row(metrics, bench_data), "init": init_of(metrics, eval_dir)})
     if not rows:
         raise InputError(f"no metrics to compare (missing: {', '.join(missing)}); run "
                          "`negobs evaluate` first", path=eval_dir)

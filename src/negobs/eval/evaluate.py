@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from negobs.errors import UsageError
-from negobs.io import atomic_write_json
+from negobs.io import atomic_write_json, atomic_write_text
 from negobs.params import between
 
 
@@ -119,6 +119,7 @@ def evaluate(
     result = {
         "model": name,
         "family": meta.get("family"),
+        "init": meta.get("init", "scratch"),  # what training started from
         "checkpoint": str(checkpoint),
         "checkpoint_epoch": meta.get("epoch"),
         "split": str(split),
@@ -151,7 +152,12 @@ def evaluate(
 def _write_reports(out: Path, result: dict[str, Any], gt: list, preds: list, samples: list,
                    split: Path) -> None:
     """metrics.json, pr_curve.png (AP50 and AP70 curves) and COCO predictions.json in ``out``."""
-    from negobs.metrics import plot_pr_curve, precision_recall_curve, to_coco_results
+    from negobs.metrics import (
+        plot_pr_curve,
+        pr_curve_rows,
+        precision_recall_curve,
+        to_coco_results,
+    )
 
     name = result["model"]
     out.mkdir(parents=True, exist_ok=True)
@@ -159,8 +165,22 @@ def _write_reports(out: Path, result: dict[str, Any], gt: list, preds: list, sam
     curves = {f"{name}, AP{round(t * 100)}": precision_recall_curve(gt, preds, t)
               for t in (0.5, 0.7)}
     plot_pr_curve(curves, out / "pr_curve.png", title=f"{name}: {split.name}")
+    for t, curve in zip((0.5, 0.7), curves.values(), strict=True):  # dvc plots (dvc.yaml)
+        _write_csv(out / f"pr_ap{round(t * 100)}.csv", pr_curve_rows(curve))
     image_ids = _coco_image_ids(split, [s.annotation.image for s in samples])
     atomic_write_json(out / "predictions.json", to_coco_results(preds, image_ids))
+
+
+def _write_csv(path: Path, rows: list[dict[str, float]]) -> None:
+    """``rows`` (one header: their keys) as CSV, atomically."""
+    import csv
+    import io
+
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(path, buf.getvalue())
 
 
 def _pct(x: float | None) -> str:

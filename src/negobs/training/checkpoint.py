@@ -14,14 +14,15 @@ from typing import Any
 
 import torch
 
-from negobs.errors import ModelError
+from negobs.errors import ModelError, NegobsError
 from negobs.io import atomic_path
 from negobs.training.detector import MODEL_NAMES, Detector, build_detector
 
 META_KEYS = (
-    "model",  # tinyyolo | resnet | densenet
-    "family",  # cpu | thesis
-    "config",  # architecture parameters of the backbone/neck
+    "model",  # tinyyolo | resnet | densenet | darknet
+    "family",  # cpu | thesis | fastest | ...
+    "config",  # architecture parameters of the backbone/neck (darknet: the cfg's text)
+    "init",  # what the weights started from: "scratch" or the Darknet file and its layers
     "input_size",  # network input, a multiple of 32
     "class_names",
     "anchors",  # per stride, [[w, h], ...] in input pixels
@@ -67,13 +68,13 @@ def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
 
 def load_checkpoint(
     path: str | Path, map_location: str | torch.device = "cpu"
-) -> tuple[Detector, dict[str, Any]]:
+) -> tuple[Detector | torch.nn.Module, dict[str, Any]]:
     """The detector (eval mode, weights loaded) and the whole checkpoint dict."""
     ckpt = read_checkpoint(path, map_location)
     try:
         model = build_detector(ckpt["meta"])
         model.load_state_dict(ckpt["model"])
-    except (RuntimeError, ValueError, KeyError, TypeError) as exc:
+    except (RuntimeError, ValueError, KeyError, TypeError, NegobsError) as exc:
         msg = str(exc).splitlines()[0]
         raise ModelError(f"weights do not match the model in its meta ({msg})", path=path) from None
     return model.to(map_location).eval(), ckpt

@@ -6,12 +6,16 @@ from pathlib import Path
 
 import typer
 
+from negobs.cli_options import deprecated_option, quiet_option
+
 
 def train_cmd(
-    model: str = typer.Option(..., "--model", "-m", help="tinyyolo, resnet or densenet."),
+    model: str = typer.Option(None, "--model", "-m",
+                              help="tinyyolo, resnet, densenet or darknet (default: the "
+                                   "family's model when it has only one)."),
     family: str = typer.Option(None, "--family", "-f",
-                               help="Config family in params.yaml (cpu|thesis); default "
-                                    "train.family."),
+                               help="Config family in params.yaml (cpu|thesis|fastest|"
+                                    "fastest_xl|...); default train.family."),
     params: Path = typer.Option(Path("params.yaml"), "--params", help="The params file."),
     data_root: Path = typer.Option(Path("."), "--data-root",
                                    help="Folder holding data/splits, data/images, labels/."),
@@ -24,13 +28,18 @@ def train_cmd(
     device: str = typer.Option(None, "--device", help="cpu, cuda, cuda:N (default: cuda if any)."),
     max_steps: int = typer.Option(None, "--max-steps", min=1,
                                   help="Stop after N optimiser steps."),
-    no_progress: bool = typer.Option(False, "--no-progress", help="No progress bar."),
+    quiet: bool = quiet_option(),
+    no_progress: bool = deprecated_option("--no-progress", "--quiet", False),
     train_split: Path = typer.Option(None, "--train-split",
                                      help="Training list (default <data-root>/data/splits/"
                                           "train.txt)."),
     val_split: Path = typer.Option(None, "--val-split",
                                    help="Validation list: picks best.pt, stops training "
                                         "(default <data-root>/data/splits/val.txt)."),
+    weights: Path = typer.Option(None, "--weights",
+                                 help="darknet: a Darknet .weights file of the family's cfg "
+                                      "(full, or its first N conv layers as `darknet "
+                                      "partial` writes); heads re-made for our classes."),
 ) -> None:
     """Train one detector on the train split; writes best.pt, last.pt, summary.json, dvclive/."""
     from negobs.params import check, load_params, section_params
@@ -43,14 +52,39 @@ def train_cmd(
     if seed is None:
         seed = check(int, all_params.get("seed", 0), "seed", path=params)
     family = family or section.get("family", "cpu")
+    model = model or family_model(section, family)
+    resolve_cfg_paths(section, params.parent)
     train(
         model, section, family=family, data_root=data_root,
         out_dir=out or Path("training") / model, epochs=epochs,
         time_budget_minutes=time_budget, resume=resume,
         seed=seed,
         device=device, max_steps=max_steps, train_split=train_split, val_split=val_split,
-        log=typer.echo, progress_bar=not no_progress,
+        log=typer.echo, progress_bar=not (quiet or no_progress), weights=weights,
     )
+
+
+def family_model(section: dict, family: str) -> str:
+    """The model of a family that lists exactly one (``--model`` may then be left out)."""
+    from negobs.errors import UsageError
+
+    models = list(((section.get("families") or {}).get(family) or {}).get("models") or {})
+    if len(models) != 1:
+        raise UsageError(f"--model is required: family {family!r} has "
+                         f"{', '.join(models) or 'no'} models")
+    return models[0]
+
+
+def resolve_cfg_paths(section: dict, base: Path) -> None:
+    """Relative ``arch.cfg`` and ``weights`` paths of params.yaml taken from the params
+    file's folder (``--weights`` is the caller's: relative to the current folder)."""
+    for fam in (section.get("families") or {}).values():
+        entries = [fam or {}, *((fam or {}).get("models") or {}).values()]
+        for holder in [*entries, *((e or {}).get("arch") or {} for e in entries)]:
+            for key in ("cfg", "weights"):
+                value = (holder or {}).get(key)
+                if isinstance(value, str) and value and not Path(value).is_absolute():
+                    holder[key] = str((base / value).resolve())
 
 
 def register(app: typer.Typer, synth: typer.Typer) -> None:

@@ -68,13 +68,16 @@ class TrainSettings:
     val_interval: int | None = between(None, lo=1)
     grad_clip: float | None = between(None, lo=0.0)
     anchors_per_stride: int | None = between(None, lo=1)
-    anchors: Literal["data", "yolov4-tiny"] | None = None
+    anchors: Literal["data", "yolov4-tiny", "cfg"] | None = None  # cfg: a Darknet cfg's
     multi_scale: tuple[float, float] | None = None
     conf_threshold_val: float | None = between(None, lo=0.0, hi=1.0)
     nms_iou: float | None = between(None, lo=0.0, hi=1.0)
     loss: LossParams | None = None
     augment: AugmentParams | None = None
     threads: int | None = between(None, lo=0)
+    weights: str | None = None  # darknet: a Darknet .weights file (``--weights`` overrides)
+    require_weights: bool | None = None  # darknet: refuse to start without weights
+    freeze_epochs: float | None = between(None, lo=0.0)  # loaded layers frozen this long
 
 
 @dataclass(frozen=True)
@@ -88,7 +91,7 @@ class ModelEntry(TrainSettings):
 class FamilyParams(TrainSettings):
     """``train.families.<family>``."""
 
-    models: dict[Literal["tinyyolo", "resnet", "densenet"], ModelEntry] = field(
+    models: dict[Literal["tinyyolo", "resnet", "densenet", "darknet"], ModelEntry] = field(
         default_factory=dict)
 
 

@@ -22,7 +22,7 @@ from torch import nn
 
 from negobs.training.backbones import ConvBNLeaky, _ch, build_backbone
 
-MODEL_NAMES = ("tinyyolo", "resnet", "densenet")
+MODEL_NAMES = ("tinyyolo", "resnet", "densenet", "darknet")  # darknet: training/darknet.py
 STRIDES = (16, 32)
 
 
@@ -62,8 +62,9 @@ class Detector(nn.Module):
         strides: Sequence[int] = STRIDES,
     ) -> None:
         super().__init__()
-        if model not in MODEL_NAMES:
-            raise ValueError(f"unknown model {model!r}: expected one of {', '.join(MODEL_NAMES)}")
+        if model not in MODEL_NAMES[:3]:  # darknet: negobs.training.darknet.DarknetDetector
+            raise ValueError(f"unknown model {model!r}: expected one of "
+                             f"{', '.join(MODEL_NAMES[:3])}")
         if input_size % 32:
             raise ValueError(f"input size must be a multiple of 32, got {input_size}")
         self.model_name, self.num_classes, self.input_size = model, num_classes, input_size
@@ -119,8 +120,13 @@ class Detector(nn.Module):
         return torch.cat(decoded, dim=1)
 
 
-def build_detector(meta: dict[str, Any]) -> Detector:
-    """The (untrained) detector a checkpoint's ``meta`` describes."""
+def build_detector(meta: dict[str, Any]) -> nn.Module:
+    """The (untrained) detector a checkpoint's ``meta`` describes (a Darknet cfg's for
+    ``model: darknet``)."""
+    if meta["model"] == "darknet":
+        from negobs.training.darknet import build_from_meta
+
+        return build_from_meta(meta)
     return Detector(
         meta["model"],
         meta.get("config", {}),

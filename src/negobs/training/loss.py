@@ -15,6 +15,13 @@ a BCE class loss; the objectness target is the CIoU of its prediction (detached,
 0) and every other cell's target is 0. Objectness loss is averaged per head and weighted by
 ``balance`` (stride 16 first). Targets are ``[M, 6]`` rows ``image_index, cls, x0, y0, x1, y1``
 in network-input pixels; an image without boxes only contributes objectness (all zeros).
+
+The box parameterisation is the model's own (``box_param``): ``("yolov5", ...)`` for
+:class:`~negobs.training.detector.Detector` (``2 sigmoid - 0.5``, ``(2 sigmoid)^2 anchor``),
+``("darknet", scale_x_y per head)`` for a Darknet ``[yolo]`` network
+(``sigmoid * s - (s - 1) / 2``, ``exp(tw) anchor``). Neighbouring cells are positives only as
+far as the decoding reaches beyond its cell: ``(s - 1) / 2`` (0.5 for YOLOv5's s = 2, none for
+Darknet's s = 1).
 """
 
 from __future__ import annotations
@@ -42,8 +49,13 @@ class YoloLoss(nn.Module):
         cls_gain: float = 0.5,
         anchor_t: float = 4.0,
         balance: Sequence[float] = (4.0, 1.0),
+        box_param: tuple[str, Sequence[float]] | None = None,
     ) -> None:
         super().__init__()
+        kind, scales = box_param or ("yolov5", (2.0,) * len(strides))
+        if kind not in ("yolov5", "darknet"):
+            raise ValueError(f"box_param must be yolov5 or darknet, got {kind!r}")
+        self.box_kind, self.scales = kind, tuple(float(v) for v in scales)
         self.register_buffer("anchors", anchors.detach().clone().float())
         self.strides = tuple(int(s) for s in strides)
         self.num_classes = num_classes
@@ -66,8 +78,7 @@ class YoloLoss(nn.Module):
             b, a, gj, gi, tbox, tcls = self._assign(i, p.shape, targets)
             if b.numel():
                 ps = p[b, a, gj, gi]
-                pxy = ps[:, :2].sigmoid() * 2 - 0.5
-                pwh = (ps[:, 2:4].sigmoid() * 2) ** 2 * (self.anchors[i][a] / self.strides[i])
+                pxy, pwh = self._decode(i, ps, a)
                 pbox = torch.cat([pxy - pwh / 2, pxy + pwh / 2], dim=1)
                 closs = complete_box_iou_loss(pbox, tbox, reduction="none")
                 lbox = lbox + closs.mean()
@@ -84,6 +95,16 @@ class YoloLoss(nn.Module):
         total = (lbox + lobj + lcls) * bs
         parts = {k: float(v.detach()) for k, v in (("box", lbox), ("obj", lobj), ("cls", lcls))}
         return total, parts
+
+    def _decode(self, level: int, ps: torch.Tensor, a: torch.Tensor
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Centre (cell units, from the cell corner) and size (cells) of positives ``ps``."""
+        anchor = self.anchors[level][a] / self.strides[level]
+        if self.box_kind == "yolov5":
+            return ps[:, :2].sigmoid() * 2 - 0.5, (ps[:, 2:4].sigmoid() * 2) ** 2 * anchor
+        s = self.scales[level]
+        # exp clamped (e^6 = 403 anchors) so an early wild prediction cannot overflow
+        return ps[:, :2].sigmoid() * s - (s - 1) / 2, ps[:, 2:4].clamp(max=6.0).exp() * anchor
 
     def _assign(self, level: int, shape: torch.Size, targets: torch.Tensor):
         """Positives of one head: image, anchor, cell row/col, target box (cell units), class."""
@@ -105,7 +126,7 @@ class YoloLoss(nn.Module):
         gxy, gwh = gxy[m_idx], gwh[m_idx]
         size = torch.tensor([w, h], device=device, dtype=gxy.dtype)
         inv = size - gxy
-        g = 0.5
+        g = min(0.5, max(0.0, (self.scales[level] - 1) / 2))  # reach beyond the cell
         left, up = ((gxy % 1 < g) & (gxy > 1)).T
         right, down = ((inv % 1 < g) & (inv > 1)).T
         use = torch.stack([torch.ones_like(left), left, up, right, down])  # [5, P]

@@ -1,4 +1,8 @@
-"""The training loop shared by the three detectors (``negobs train --model NAME``).
+"""The training loop shared by the detectors (``negobs train --model NAME``).
+
+``--model darknet`` trains a Darknet cfg (:mod:`negobs.training.darknet`), started from a
+Darknet ``.weights`` file when one is given (``--weights``; heads re-made for our classes,
+the loaded layers optionally frozen for ``freeze_epochs``), its own box decoding in the loss.
 
 AdamW or SGD, linear warm-up then cosine decay, EMA weights, per-epoch validation AP
 (:func:`negobs.metrics.average_precision` on the EMA model), best (EMA) and last
@@ -33,6 +37,8 @@ from negobs.io import atomic_write_json
 from negobs.training import distributed as ddp
 from negobs.training.detector import MODEL_NAMES, STRIDES, Detector, count_gflops, count_parameters
 
+ANCHOR_METHODS = ("data", "yolov4-tiny", "cfg")
+
 NORMALIZATION = {"scale": 1 / 255, "mean": [0.0, 0.0, 0.0], "std": [1.0, 1.0, 1.0]}
 LETTERBOX = {"pad_value": 114, "centred": True}
 
@@ -61,6 +67,9 @@ DEFAULTS: dict[str, Any] = {
     "loss": {},
     "augment": {},
     "threads": None,
+    "weights": None,  # darknet: a Darknet .weights file to start from (--weights overrides)
+    "require_weights": False,  # darknet: refuse to train from scratch
+    "freeze_epochs": 0,  # darknet: layers loaded from the weights frozen for this many epochs
 }
 
 
@@ -298,6 +307,7 @@ def train(
     val_split: str | Path | None = None,
     log: Callable[[str], None] = print,
     progress_bar: bool = True,
+    weights: str | Path | None = None,
 ) -> dict[str, Any]:
     """Train one detector; returns the training summary (also written as ``summary.json``).
 
@@ -308,7 +318,7 @@ def train(
                     out_dir=out_dir, epochs=epochs, time_budget_minutes=time_budget_minutes,
                     resume=resume, seed=seed, device=device, max_steps=max_steps,
                     train_split=train_split, val_split=val_split, log=log,
-                    progress_bar=progress_bar)
+                    progress_bar=progress_bar, weights=weights)
     epoch = run.start_epoch - 1
     try:
         for epoch in range(run.start_epoch, int(run.cfg["epochs"])):
@@ -335,12 +345,35 @@ def train(
 
 
 def _resolve_config(train_params: dict[str, Any], model_name: str, family: str,
-                    epochs: int | None, time_budget_minutes: float | None) -> dict[str, Any]:
+                    epochs: int | None, time_budget_minutes: float | None,
+                    weights: str | Path | None = None) -> dict[str, Any]:
+    """Merged settings with the command line's overrides; a darknet model's cfg read (its
+    text goes into the checkpoint) and its weights file checked before any data loads."""
     cfg = model_config(train_params, model_name, family)
     if epochs is not None:
         cfg["epochs"] = int(epochs)
     if time_budget_minutes is not None:
         cfg["time_budget_minutes"] = float(time_budget_minutes)
+    if weights is not None:
+        cfg["weights"] = str(weights)
+    field = f"train.families.{family}"
+    if cfg["anchors"] not in ANCHOR_METHODS or (cfg["anchors"] == "cfg"
+                                                 and model_name != "darknet"):
+        raise InputError(f"anchors {cfg['anchors']!r}: expected data or yolov4-tiny (cfg: "
+                         "darknet only)", path="params.yaml", field=f"{field}.anchors")
+    if model_name != "darknet":
+        if cfg["weights"]:
+            raise UsageError(f"--weights (a Darknet file) needs --model darknet, not "
+                             f"{model_name}")
+        return cfg
+    from negobs.training import darknet
+
+    cfg["arch"] = darknet.resolve_arch(cfg["arch"], f"{field}.models.darknet.arch")
+    if cfg["weights"]:
+        darknet.check_weights(cfg["weights"], cfg["arch"])
+    elif cfg["require_weights"]:
+        raise UsageError(f"family {family!r} fine-tunes pretrained weights: pass --weights "
+                         f"PATH (a Darknet .weights file of {cfg['arch']['cfg_file']})")
     return cfg
 
 
@@ -369,14 +402,14 @@ def setup_run(model_name: str, train_params: dict[str, Any], *, family: str,
               time_budget_minutes: float | None, resume: bool, seed: int, device: str | None,
               max_steps: int | None, train_split: str | Path | None,
               val_split: str | Path | None, log: Callable[[str], None],
-              progress_bar: bool) -> TrainRun:
+              progress_bar: bool, weights: str | Path | None = None) -> TrainRun:
     """Data, anchors, model, loss, optimizer, EMA, sampler and logger of a run (resumed
     from ``last.pt`` with ``resume``)."""
     from negobs.dataset import class_names
-    from negobs.training.anchors import compute_anchors
     from negobs.training.dataset import load_samples
 
-    cfg = _resolve_config(train_params, model_name, family, epochs, time_budget_minutes)
+    cfg = _resolve_config(train_params, model_name, family, epochs, time_budget_minutes,
+                          weights)
     budget = cfg["time_budget_minutes"]
     root = Path(data_root)
     out = Path(out_dir) if out_dir is not None else Path("training") / model_name
@@ -388,6 +421,9 @@ def setup_run(model_name: str, train_params: dict[str, Any], *, family: str,
         dev = f"cuda:{info.local_rank}"
         torch.cuda.set_device(dev)
     say = log if info.is_main else (lambda _msg: None)
+    if info.enabled and cfg["freeze_epochs"]:
+        raise UsageError("freeze_epochs is not supported under torchrun (DDP needs every "
+                         "parameter's gradient): set it to 0")
     threads = int(cfg["threads"] or training_threads(info.local_world_size))
     torch.set_num_threads(threads)
     size = int(cfg["input_size"])
@@ -404,9 +440,7 @@ def setup_run(model_name: str, train_params: dict[str, Any], *, family: str,
         anchors = state["meta"]["anchors"]
         avg_iou = state["meta"].get("anchor_iou", 0.0)
     else:
-        anchors, avg_iou = compute_anchors([s.annotation for s in train_samples], size,
-                                           per_stride=int(cfg["anchors_per_stride"]), seed=seed,
-                                           method=cfg["anchors"])
+        anchors, avg_iou = _anchors(cfg, train_samples, size, seed)
     how = "k-means, IoU distance" if cfg["anchors"] == "data" else cfg["anchors"]
     say(f"anchors ({how}; mean best IoU {avg_iou:.3f}): {anchors}")
     run = _build_run(model_name, family, cfg, out, dev, info, say, threads, size, seed, names,
@@ -428,6 +462,52 @@ def setup_run(model_name: str, train_params: dict[str, Any], *, family: str,
     return run
 
 
+def _anchors(cfg: dict[str, Any], train_samples: list, size: int, seed: int
+             ) -> tuple[list, float]:
+    """Anchors of a new run (k-means of the training boxes, yolov4-tiny's, or the Darknet
+    cfg's own) and their mean best IoU with the training boxes."""
+    import numpy as np
+
+    from negobs.training.anchors import box_sizes, compute_anchors, wh_iou
+
+    heads, per_head = 2, int(cfg["anchors_per_stride"])
+    if "darknet_cfg" in cfg["arch"]:
+        from negobs.training.darknet import cfg_anchors
+
+        own = cfg_anchors(cfg["arch"])
+        heads, per_head = len(own), len(own[0])
+        if cfg["anchors"] == "cfg":
+            wh = box_sizes([s.annotation for s in train_samples], size)
+            flat = np.asarray(own, dtype=np.float64).reshape(-1, 2)
+            iou = float(wh_iou(wh, flat).max(axis=1).mean()) if len(wh) else 0.0
+            return own, iou
+    return compute_anchors([s.annotation for s in train_samples], size, num_strides=heads,
+                           per_stride=per_head, seed=seed, method=cfg["anchors"])
+
+
+def _make_model(model_name: str, cfg: dict[str, Any], num_classes: int, anchors: Any,
+                size: int, say: Callable[[str], None]) -> tuple[torch.nn.Module, str, Any]:
+    """The detector of a new run, a darknet one initialised from ``cfg["weights"]`` when
+    given; returns it, what it was initialised from, and the load report."""
+    if model_name != "darknet":
+        return Detector(model_name, cfg["arch"], num_classes, anchors, size, STRIDES), \
+            "scratch", None
+    from negobs.training.darknet import DarknetDetector, init_label
+
+    arch = cfg["arch"]
+    model = DarknetDetector(arch["darknet_cfg"], num_classes, size, anchors,
+                            cfg_name=arch["cfg_file"])
+    report = model.load_darknet(cfg["weights"]) if cfg["weights"] else None
+    if report:
+        say(f"initialised from {report['file']}: {report['conv_layers_loaded']} of "
+            f"{report['conv_layers_total']} convolutional layers loaded (the file's first "
+            f"{report['layers']} layers; heads re-made for {num_classes} class(es): "
+            f"{len(model.remade)}); {report['sha256']}")
+    else:
+        say(f"initialised from scratch ({arch['cfg_file']})")
+    return model, init_label(report), report
+
+
 def _build_run(model_name: str, family: str, cfg: dict[str, Any], out: Path, dev: str,
                info: Any, say: Callable[[str], None], threads: int, size: int, seed: int,
                names: list[str], anchors: Any, avg_iou: float, train_samples: list,
@@ -438,12 +518,14 @@ def _build_run(model_name: str, family: str, cfg: dict[str, Any], out: Path, dev
     from negobs.training.loss import YoloLoss
 
     seed_everything(seed)
-    model = Detector(model_name, cfg["arch"], len(names), anchors, size, STRIDES)
+    model, init, init_report = _make_model(model_name, cfg, len(names), anchors, size, say)
+    strides = tuple(getattr(model, "strides", STRIDES))
     n_params, gflops = count_parameters(model), count_gflops(model, size)
     say(f"model {model_name} ({family}): {n_params:,} parameters, {gflops:.2f} GFLOPs at "
         f"{size} px; device {dev}, {threads} threads, world size {info.world_size}")
     model.to(dev)
-    criterion = YoloLoss(model.anchors, STRIDES, len(names), **cfg["loss"]).to(dev)
+    criterion = YoloLoss(model.anchors, strides, len(names), **cfg["loss"],
+                         box_param=getattr(model, "box_param", None)).to(dev)
     optimizer = build_optimizer(model, cfg)
     ema = ModelEMA(model, float(cfg["ema_decay"]), float(cfg["ema_tau"]))
     augment = Augment(size, cfg["augment"], seed=seed)
@@ -454,10 +536,11 @@ def _build_run(model_name: str, family: str, cfg: dict[str, Any], out: Path, dev
     steps_per_epoch = max(1, (len(sampler) if sampler else len(dataset)) // batch)
     meta = {
         "model": model_name, "family": family, "config": cfg["arch"], "input_size": size,
-        "class_names": names, "anchors": anchors, "anchor_iou": avg_iou, "strides": list(STRIDES),
+        "class_names": names, "anchors": anchors, "anchor_iou": avg_iou, "strides": list(strides),
         "normalization": NORMALIZATION, "letterbox": LETTERBOX, "params_hash": params_hash(cfg),
         "dataset_version": dataset_version(train_split, root), "params": n_params,
-        "gflops": gflops, "epoch": -1, "metrics": {},
+        "gflops": gflops, "epoch": -1, "metrics": {}, "init": init,
+        "init_detail": _plain(init_report),
     }
     return TrainRun(
         model_name=model_name, family=family, cfg=cfg, out=out, dev=dev, info=info, say=say,
@@ -470,6 +553,11 @@ def _build_run(model_name: str, family: str, cfg: dict[str, Any], out: Path, dev
         n_params=n_params, gflops=gflops)
 
 
+def _plain(report: dict[str, Any] | None) -> dict[str, Any] | None:
+    """A load report as checkpoint-safe plain values (``weights_only=True`` loads them)."""
+    return None if report is None else json.loads(json.dumps(report, default=str))
+
+
 def _restore(run: TrainRun, state: dict[str, Any]) -> None:
     """Weights, EMA, optimizer and counters of a resumed run."""
     run.model.load_state_dict(state["raw_model"])
@@ -479,6 +567,10 @@ def _restore(run: TrainRun, state: dict[str, Any]) -> None:
     run.start_epoch, run.step = int(state["epoch"]) + 1, int(state["step"])
     run.best, run.stale = float(state["best_fitness"]), int(state["stale_epochs"])
     run.t0 = float(state["elapsed"])
+    old = state["meta"]
+    run.meta.update(init=old.get("init", "scratch"), init_detail=old.get("init_detail"))
+    if hasattr(run.model, "pretrained") and old.get("init_detail"):
+        run.model.pretrained = list(old["init_detail"].get("loaded_layers", []))
     run.say(f"resumed from {run.last_path} after epoch {run.start_epoch} (step {run.step})")
 
 
@@ -490,6 +582,12 @@ def train_epoch(run: TrainRun, epoch: int) -> tuple[dict[str, Any], bool]:
     cfg, info = run.cfg, run.info
     if not cfg["threads"] and epoch > run.start_epoch:
         torch.set_num_threads(training_threads(info.local_world_size))  # load changes
+    freeze = float(cfg["freeze_epochs"] or 0)
+    if freeze and callable(getattr(run.model, "freeze", None)):
+        run.model.freeze(epoch < freeze)
+        if epoch in (run.start_epoch, math.ceil(freeze)):
+            run.say(f"epoch {epoch + 1}: pretrained layers "
+                    f"{'frozen' if epoch < freeze else 'thawed'}")
     seed_everything(run.seed + epoch)
     run.augment.reseed(run.seed + epoch)
     if run.sampler is not None:
@@ -603,6 +701,7 @@ def finish_run(run: TrainRun, epoch: int, sync: Any) -> dict[str, Any]:
         "train_seconds": round(train_seconds, 1),
         "time_budget_minutes": run.cfg["time_budget_minutes"], "best_val_ap50": run.best,
         "params": run.n_params, "gflops": round(run.gflops, 3), "input_size": run.size,
+        "init": run.meta.get("init", "scratch"),
         "threads": run.threads, "device": run.dev, "world_size": run.info.world_size,
         "ddp_max_param_diff": sync,
         "last_epoch": run.history[-1] if run.history else None,
