@@ -1,6 +1,37 @@
 # The negobs pipeline. Each stage calls one `negobs` command; params come from params.yaml.
 # Stage owners: keep cmd / deps / params / outs of your stage accurate.
+# `dvc metrics show eval/headline.json`: the headline numbers (the last stage, `summary`);
+# `dvc plots show`: the PR curves of the detectors side by side (docs/outputs.md).
 stages:
+  summary:
+    # runs last (its deps are the other stages' results); first in this file so that its
+    # row heads `dvc metrics show` (rows follow this file's order): the headline numbers in
+    # one short JSON (docs/outputs.md): AP50 and FPS per detector, the rides' late and unsafe
+    # counts
+    cmd: negobs summary --headline eval/headline.json --markdown eval/demo-results.md
+    deps:
+      - eval/tinyyolo/metrics.json
+      - eval/resnet/metrics.json
+      - eval/densenet/metrics.json
+      - eval/bench.json
+      - eval/ride/metrics.json
+      - eval/ride/held_out.json
+      - eval/ride/run
+      - eval/dataset/stats.json
+      - eval/int8.json
+      - eval/localize/metrics.json
+      - eval/geometry/metrics.json
+      - src/negobs/summary.py
+      - src/negobs/cli.py
+      - src/negobs/__init__.py
+      - src/negobs/errors.py
+      - src/negobs/io.py
+    metrics:
+      - eval/headline.json:
+          cache: false
+    outs:
+      - eval/demo-results.md:
+          cache: false
   synth:
     cmd: negobs synth photos --out data/synthetic
     deps:
@@ -8,6 +39,7 @@ stages:
       - src/negobs/synth/render.py
       - src/negobs/synth/cli.py
       - src/negobs/cli.py
+      - src/negobs/cli_options.py
       - src/negobs/errors.py
       - src/negobs/imageio.py
       - src/negobs/io.py
@@ -65,6 +97,7 @@ stages:
       - src/negobs/labels
       - src/negobs/params.py
       - src/negobs/cli.py
+      - src/negobs/cli_options.py
       - src/negobs/errors.py
       - src/negobs/imageio.py
       - src/negobs/io.py
@@ -87,6 +120,7 @@ stages:
       - labels/classes.txt
       - src/negobs/data/split.py
       - src/negobs/cli.py
+      - src/negobs/cli_options.py
       - src/negobs/data/split_cli.py
       - src/negobs/errors.py
       - src/negobs/imageio.py
@@ -119,6 +153,7 @@ stages:
       - src/negobs/data/dedupe.py
       - src/negobs/data/stats.py
       - src/negobs/cli.py
+      - src/negobs/cli_options.py
       - src/negobs/data/stats_cli.py
       - src/negobs/errors.py
       - src/negobs/imageio.py
@@ -167,7 +202,7 @@ stages:
       - resnet
       - densenet
     do:
-      cmd: negobs train --model ${item} --no-progress
+      cmd: negobs train --model ${item} --quiet
       deps:
         - data/splits/train.txt
         - data/splits/val.txt
@@ -237,6 +272,7 @@ stages:
         - src/negobs/training/augment.py
         - src/negobs/training/backbones.py
         - src/negobs/training/checkpoint.py
+        - src/negobs/training/darknet.py
         - src/negobs/training/dataset.py
         - src/negobs/training/detector.py
         - src/negobs/training/distributed.py
@@ -245,11 +281,23 @@ stages:
       params:
         - evaluate
       outs:
-        - eval/${item}/pr_curve.png:
-            cache: false
         - eval/${item}/predictions.json
       metrics:
         - eval/${item}/metrics.json:
+            cache: false
+      plots:
+        # the raw PR curves (one row per step of recall), compared across models below
+        - eval/${item}/pr_ap50.csv:
+            cache: false
+            x: recall
+            y: precision
+            title: ${item} PR curve, IoU 0.5 (test split)
+        - eval/${item}/pr_ap70.csv:
+            cache: false
+            x: recall
+            y: precision
+            title: ${item} PR curve, IoU 0.7 (test split)
+        - eval/${item}/pr_curve.png:
             cache: false
   compare:
     cmd: negobs compare --eval-dir eval
@@ -288,6 +336,8 @@ stages:
         - src/negobs/runtime
         - src/negobs/__init__.py
         - src/negobs/cli.py
+        - src/negobs/cli_options.py
+        - src/negobs/training/darknet.py
         - src/negobs/dataset.py
         - src/negobs/errors.py
         - src/negobs/imageio.py
@@ -324,6 +374,7 @@ stages:
       - src/negobs/export/quantize.py
       - src/negobs/runtime
       - src/negobs/cli.py
+      - src/negobs/cli_options.py
       - src/negobs/dataset.py
       - src/negobs/errors.py
       - src/negobs/export/cli.py
@@ -369,6 +420,7 @@ stages:
       - src/negobs/camera/frames.py
       - src/negobs/camera/intrinsics.py
       - src/negobs/cli.py
+      - src/negobs/cli_options.py
       - src/negobs/errors.py
       - src/negobs/imageio.py
       - src/negobs/io.py
@@ -406,7 +458,7 @@ stages:
           cache: false
   geometry:
     cmd: negobs synth geometry --out data/geometry
-      && negobs geometry evaluate --scenes data/geometry --out eval/geometry
+      && negobs geometry evaluate data/geometry --out eval/geometry
       && negobs geometry reproduce --json eval/geometry/reproduce.json
     deps:
       - src/negobs/geometry
@@ -418,6 +470,7 @@ stages:
       - src/negobs/reference/table_5_2_incline_outdoor.csv
       - src/negobs/reference/table_6_1_curb_edge.csv
       - src/negobs/cli.py
+      - src/negobs/cli_options.py
       - src/negobs/errors.py
       - src/negobs/imageio.py
       - src/negobs/io.py
@@ -464,6 +517,7 @@ stages:
       - src/negobs/synth/ride.py
       - src/negobs/synth/road.py
       - src/negobs/cli.py
+      - src/negobs/cli_options.py
       - src/negobs/errors.py
       - src/negobs/imageio.py
       - src/negobs/io.py
@@ -501,3 +555,17 @@ stages:
     plots:
       - eval/ride/timeline.png:
           cache: false
+plots:
+  # the detectors' PR curves in one chart per IoU (written by the evaluate stage)
+  - PR curves, IoU 0.5 (test split):
+      x: recall
+      y:
+        eval/tinyyolo/pr_ap50.csv: precision
+        eval/resnet/pr_ap50.csv: precision
+        eval/densenet/pr_ap50.csv: precision
+  - PR curves, IoU 0.7 (test split):
+      x: recall
+      y:
+        eval/tinyyolo/pr_ap70.csv: precision
+        eval/resnet/pr_ap70.csv: precision
+        eval/densenet/pr_ap70.csv: precision

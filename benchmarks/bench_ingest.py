@@ -25,6 +25,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageOps
 
+from negobs.io import OUTPUT_MARKER, is_negobs_output
+
 GOAL_RATIO = 5.0
 GOAL_PSNR = 35.0
 
@@ -113,6 +115,9 @@ def main(argv: list[str] | None = None) -> int:
         cores = os.cpu_count() or 1
         for workers in sorted({1, cores}):
             out = work / f"negobs-{workers}"
+            if out.exists() and not is_negobs_output(out):
+                raise SystemExit(f"{out}: not an ingest output (no {OUTPUT_MARKER}): "
+                                 "give another --dir")
             shutil.rmtree(out, ignore_errors=True)  # measure a full, not an incremental, run
             t, c = time.perf_counter(), cpu_seconds()
             result = ingest([src], out, params, workers=workers)

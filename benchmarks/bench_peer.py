@@ -52,6 +52,18 @@ def _offline_environment(config_dir: Path) -> None:
             shutil.copyfile(ttf, font_dir / name)
 
 
+def recorded_path(path: Path, root: Path) -> str:
+    """``path`` as the results file records it: relative to ``--root`` (else to the
+    repository), never a machine path (``/tmp/...``); outside both, ``<outside>/<name>``."""
+    path = Path(path).resolve()
+    for base in (root, REPO):
+        try:
+            return path.relative_to(base.resolve()).as_posix()
+        except ValueError:
+            continue
+    return f"<outside>/{path.name}"
+
+
 def _budget_minutes(family: str | None) -> float:
     from negobs.params import section
 
@@ -204,7 +216,7 @@ def main(argv: list[str] | None = None) -> int:
         train_s = time.perf_counter() - t0
         peer = PeerOnnx(peer_path, imgsz, args.threads)
         conf, iou = 0.001, 0.45
-        result = {"ours": {"model": str(args.ours), "name": ours.meta.model,
+        result = {"ours": {"model": recorded_path(args.ours, root), "name": ours.meta.model,
                            "family": ours.meta.family}, "peer": {"model": "yolov8n.yaml"}}
         result["ours"]["ap50"] = _ap50(lambda im: ours.detect(im, conf, iou), args.test,
                                        root, len(names))
@@ -230,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
         "ap50_not_lower": result["ours"]["ap50"] >= result["peer"]["ap50"],
         "ap50_ratio": (result["ours"]["ap50"] / result["peer"]["ap50"]
                        if result["peer"]["ap50"] else None),
-        "ap50_goal": AP50_GOAL, "scored_on": str(args.test),
+        "ap50_goal": AP50_GOAL, "scored_on": recorded_path(args.test, root),
     })
     result["ap50_goal_met"] = (result["ap50_ratio"] is not None
                                and result["ap50_ratio"] >= AP50_GOAL)
@@ -241,8 +253,8 @@ def main(argv: list[str] | None = None) -> int:
           for name, r in (("negobs tinyyolo", result["ours"]),
                           ("YOLOv8n (from yaml)", result["peer"]))),
         "",
-        f"AP50 on the test split ({args.test}); input {imgsz}, YOLOv8n trained {minutes:g} "
-        f"min on CPU; measured in one run. AP50 ratio "
+        f"AP50 on the test split ({result['scored_on']}); input {imgsz}, YOLOv8n trained "
+        f"{minutes:g} min on CPU; measured in one run. AP50 ratio "
         f"{_ratio(result['ap50_ratio'])} (goal >= {AP50_GOAL}: "
         f"{'met' if result['ap50_goal_met'] else 'NOT met'}). Throughput ratio {ratio:.2f} "
         f"(goal >= {SPEED_GOAL}: "

@@ -28,6 +28,8 @@ import time
 from datetime import datetime, timezone
 from pathlib import Path
 
+from negobs.io import OUTPUT_MARKER, is_negobs_output, mark_output
+
 REPO = Path(__file__).resolve().parents[1]
 NEGOBS = [sys.executable, "-m", "negobs.cli"]
 IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".heic", ".heif", ".webp", ".tif", ".tiff"}
@@ -79,9 +81,13 @@ def fresh_work(work: Path, reuse: bool) -> bool:
     """Empty ``work`` unless ``reuse`` and a split is there; True when it was emptied."""
     if reuse and (work / "data" / "splits" / "test.txt").is_file():
         return False
+    if work.exists() and any(work.iterdir()) and not is_negobs_output(work):
+        raise SystemExit(f"{work}: not a folder this benchmark made (no {OUTPUT_MARKER}): "
+                         "give an empty or new --work folder")
     if work.exists():
         shutil.rmtree(work)
     work.mkdir(parents=True)
+    mark_output(work, "benchmarks/bench_real_photos.py")
     return True
 
 
@@ -99,7 +105,8 @@ def run(cmd: list[str], cwd: Path, log, ok=(0,)) -> subprocess.CompletedProcess:
     return proc
 
 
-def main(argv: list[str] | None = None) -> int:
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    """The command line (module docstring)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("dataset", type=Path)
     ap.add_argument("--work", type=Path, default=Path("/tmp/negobs-real-photos"))
@@ -111,55 +118,68 @@ def main(argv: list[str] | None = None) -> int:
                     help="params file (its train/evaluate/ingest/labels/split sections)")
     ap.add_argument("--reuse-data", action="store_true",
                     help="skip staging/curation when WORK/data/splits exists")
-    args = ap.parse_args(argv)
-    src, work = args.dataset.resolve(), args.work.resolve()
+    return ap.parse_args(argv)
+
+
+def bad_folders(src: Path, work: Path) -> int:
+    """0, or the exit code of a dataset folder not found (3) or a work folder inside or
+    around it (2), with the message printed."""
     if not src.is_dir():
         print(f"error: {src}: dataset folder not found", file=sys.stderr)
         return 3
     if work == src or src in work.parents or work in src.parents:
         print("error: the work folder must be outside the dataset", file=sys.stderr)
         return 2
-    models = [m.strip() for m in args.models.split(",") if m.strip()]
-    params = args.params.resolve()
-    log = Log()
-    t_start = time.perf_counter()
-    load = os.getloadavg()
-    if fresh_work(work, args.reuse_data):
-        if is_mask_dataset(src):
-            source = src  # read-only: ingest reads images and masks where they are
-            log(f"mask dataset {src}: ingested in place")
-        else:
-            source = work / "raw"
-            n = stage_dataset(src, source / src.name)
-            log(f"staged {n} photos (+ labels) from {src} into {source}")
-        run([*NEGOBS, "ingest", source, "--out", work / "data", "--quiet", "--params",
-             params], work, log, ok=(0, 1))
-        run([*NEGOBS, "labels", "build", "--labels", "data/labels", "--images", "data/images",
-             "--out", "labels", "--params", params], work, log, ok=(0, 1))
-        run([*NEGOBS, "split", "--manifest", "data/manifest.csv", "--labels", "labels/yolo",
-             "--images", "data/images", "--out", "data/splits", "--dataset-yaml",
-             "data/dataset.yaml", "--params", params], work, log)
-    n_train = len((work / "data/splits/train.txt").read_text().split())
-    n_val = len((work / "data/splits/val.txt").read_text().split())
-    n_test = len((work / "data/splits/test.txt").read_text().split())
-    log(f"split: {n_train} train / {n_val} val / {n_test} test images")
+    return 0
+
+
+def curate(src: Path, work: Path, params: Path, log: Log) -> None:
+    """Stage the photos (or read a mask dataset in place), then ingest, labels, split."""
+    if is_mask_dataset(src):
+        source = src  # read-only: ingest reads images and masks where they are
+        log(f"mask dataset {src}: ingested in place")
+    else:
+        source = work / "raw"
+        n = stage_dataset(src, source / src.name)
+        log(f"staged {n} photos (+ labels) from {src} into {source}")
+    run([*NEGOBS, "ingest", source, "--out", work / "data", "--quiet", "--params",
+         params], work, log, ok=(0, 1))
+    run([*NEGOBS, "labels", "build", "--labels", "data/labels", "--images", "data/images",
+         "--out", "labels", "--params", params], work, log, ok=(0, 1))
+    run([*NEGOBS, "split", "--manifest", "data/manifest.csv", "--labels", "labels/yolo",
+         "--images", "data/images", "--out", "data/splits", "--dataset-yaml",
+         "data/dataset.yaml", "--params", params], work, log)
+
+
+def split_sizes(work: Path) -> tuple[int, int, int]:
+    """Images in the train, val and test splits."""
+    return tuple(len((work / f"data/splits/{name}.txt").read_text().split())
+                 for name in ("train", "val", "test"))  # type: ignore[return-value]
+
+
+def train_and_compare(args: argparse.Namespace, models: list[str], params: Path, work: Path,
+                      log: Log) -> subprocess.CompletedProcess:
+    """Train and evaluate every model, then ``negobs compare`` (its process)."""
     for model in models:
         run([*NEGOBS, "train", "--model", model, "--family", args.family, "--params", params,
              "--data-root", ".", "--out", f"training/{model}", "--time-budget", args.minutes,
-             "--no-progress"], work, log)
+             "--quiet"], work, log)
         run([*NEGOBS, "evaluate", "--checkpoint", f"training/{model}/best.pt", "--data-root",
              ".", "--out", f"eval/{model}", "--params", params], work, log)
-    proc = run([*NEGOBS, "compare", "--eval-dir", "eval", "--models", ",".join(models)],
+    return run([*NEGOBS, "compare", "--eval-dir", "eval", "--models", ",".join(models)],
                work, log)
-    table = (work / "eval" / "compare.md").read_text()
-    summaries = {m: json.loads((work / "training" / m / "summary.json").read_text())
-                 for m in models}
+
+
+def report_head(args: argparse.Namespace, src: Path, work: Path, params: Path,
+                models: list[str], sizes: tuple[int, int, int],
+                load: tuple[float, float, float]) -> list[str]:
+    """The results file's title, command, data, split and budget lines."""
+    n_train, n_val, n_test = sizes
     command = " ".join([".venv/bin/python", "benchmarks/bench_real_photos.py", str(src),
                         "--minutes", f"{args.minutes:g}", "--work", str(work),
                         "--models", ",".join(models), "--family", args.family]
                        + ([] if params == REPO / "params.yaml" else ["--params", str(params)]))
-    rows = json.loads((work / "eval" / "compare.json").read_text())["rows"]
-    lines = [
+    return [
         f"# `{src.name}`: `{args.family}` family, {args.minutes:g} min of training per model",
         "",
         f"Generated {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC by:",
@@ -179,21 +199,50 @@ def main(argv: list[str] | None = None) -> int:
         "| model | epochs | steps | threads | stop | train s |",
         "|---|---|---|---|---|---|",
     ]
-    for m, s in summaries.items():
-        lines.append(f"| {m} | {s['epochs_run']} | {s['steps']} | {s['threads']} | "
-                     f"{s['stop_reason']} | {s['train_seconds']:.0f} |")
+
+
+def report_body(args: argparse.Namespace, work: Path, params: Path, models: list[str],
+                t_start: float) -> list[str]:
+    """The training table, AP lines, the family's params and the comparison table."""
+    import yaml
+
+    table = (work / "eval" / "compare.md").read_text()
+    summaries = {m: json.loads((work / "training" / m / "summary.json").read_text())
+                 for m in models}
+    rows = json.loads((work / "eval" / "compare.json").read_text())["rows"]
+    lines = [f"| {m} | {s['epochs_run']} | {s['steps']} | {s['threads']} | "
+             f"{s['stop_reason']} | {s['train_seconds']:.0f} |" for m, s in summaries.items()]
     lines += ["", "AP50 and AP70 (COCO, pycocotools) on the test split:", ""]
     for r in rows:
         ap50 = "n/a" if r["ap50"] is None else f"{100 * r['ap50']:.1f} %"
         ap70 = "n/a" if r["ap70"] is None else f"{100 * r['ap70']:.1f} %"
         lines.append(f"- **{r['model']}**: AP50 {ap50}, AP70 {ap70}")
-    import yaml
-
     family = yaml.safe_load(params.read_text())["train"]["families"][args.family]
     lines += ["", f"`train.families.{args.family}` in {params.name} at the time of the run:", "",
               "```yaml", yaml.safe_dump(family, sort_keys=False).rstrip(), "```"]
     lines += ["", "## Comparison (`negobs compare`)", "", table, "",
               f"Total wall time: {(time.perf_counter() - t_start) / 60:.1f} min.", ""]
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    src, work = args.dataset.resolve(), args.work.resolve()
+    code = bad_folders(src, work)
+    if code:
+        return code
+    models = [m.strip() for m in args.models.split(",") if m.strip()]
+    params = args.params.resolve()
+    log = Log()
+    t_start = time.perf_counter()
+    load = os.getloadavg()
+    if fresh_work(work, args.reuse_data):
+        curate(src, work, params, log)
+    sizes = split_sizes(work)
+    log(f"split: {sizes[0]} train / {sizes[1]} val / {sizes[2]} test images")
+    proc = train_and_compare(args, models, params, work, log)
+    lines = report_head(args, src, work, params, models, sizes, load)
+    lines += report_body(args, work, params, models, t_start)
     args.results.parent.mkdir(parents=True, exist_ok=True)
     tmp = args.results.with_suffix(".tmp")
     tmp.write_text("\n".join(lines), encoding="utf-8")

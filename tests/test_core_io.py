@@ -62,3 +62,36 @@ def test_error_names_file_line_and_field() -> None:
     assert str(err) == "a/b.txt: line 3, field 'cx': not a number"
     assert err.exit_code == 3
     assert str(NegobsError("plain")) == "plain"
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o027])
+def test_outputs_get_the_users_umask_not_tempfiles_0600(tmp_path: Path, umask: int) -> None:
+    old = os.umask(umask)
+    try:
+        text = atomic_write_text(tmp_path / "summary.json", "{}\n")
+        with atomic_path(tmp_path / "model.onnx") as tmp:
+            tmp.write_bytes(b"onnx")
+        with atomic_dir(tmp_path / "eval") as d:
+            (d / "metrics.json").write_text("{}")
+        with atomic_dir(tmp_path / "eval") as d:  # replacing an existing folder
+            (d / "metrics.json").write_text("{}")
+    finally:
+        os.umask(old)
+    for f in (text, tmp_path / "model.onnx", tmp_path / "eval" / "metrics.json"):
+        assert f.stat().st_mode & 0o777 == 0o666 & ~umask, f
+    assert (tmp_path / "eval").stat().st_mode & 0o777 == 0o777 & ~umask
+    assert sorted(os.listdir(tmp_path)) == ["eval", "model.onnx", "summary.json"]
+
+
+def test_temp_token_names_the_temp_file_a_killed_write_leaves(tmp_path: Path) -> None:
+    from negobs.io import new_token, temp_name, temp_token
+
+    token = new_token()
+    with temp_token(token), atomic_path(tmp_path / "images" / "a.jpg") as tmp:
+        assert tmp == temp_name(tmp_path / "images" / "a.jpg", token)
+        assert tmp.name == f".a.jpg.{token}.jpg"
+        tmp.write_bytes(b"x")
+    with atomic_path(tmp_path / "b.txt") as tmp:  # outside: a random name
+        assert tmp.name.startswith(".b.txt.") and token not in tmp.name
+        tmp.write_text("y")
+    assert (tmp_path / "images" / "a.jpg").read_bytes() == b"x"

@@ -53,6 +53,15 @@ def test_evaluate_writes_metrics_curve_and_coco_results(trained, tmp_path) -> No
     assert preds and {"image_id", "category_id", "bbox", "score"} <= set(preds[0])
     assert all(0 <= p["bbox"][0] <= 128 and p["bbox"][2] > 0 for p in preds)  # original px
     assert (out / "pr_curve.png").read_bytes()[:4] == b"\x89PNG"
+    import csv
+
+    for iou in (50, 70):  # the curves dvc plots show (dvc.yaml)
+        rows = list(csv.DictReader((out / f"pr_ap{iou}.csv").open()))
+        assert list(rows[0]) == ["recall", "precision", "confidence"]
+        assert rows[0] == {"recall": "0.0", "precision": "1.0", "confidence": "1.0"}
+        recall = [float(r["recall"]) for r in rows]
+        assert recall == sorted(recall) and len(rows) > 1
+    assert float(rows[-1]["recall"]) >= 0.9 or iou == 70
 
 
 def test_evaluate_bad_inputs_exit_codes(trained, tmp_path) -> None:

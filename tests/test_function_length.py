@@ -1,4 +1,4 @@
-"""Functions with one job: no function in src/negobs spans more than 80 lines.
+"""Functions with one job: no function in src/negobs or benchmarks/ spans more than 80 lines.
 
 A longer function passes only when its docstring says why, with the phrase
 ``Long on purpose:`` followed by a reason.
@@ -11,7 +11,12 @@ from pathlib import Path
 
 MAX_LINES = 80
 MARKER = "Long on purpose:"
-SRC = Path(__file__).resolve().parents[1] / "src" / "negobs"
+ROOT = Path(__file__).resolve().parents[1]
+SRC = ROOT / "src" / "negobs"
+BENCHMARKS = ROOT / "benchmarks"
+#: benchmarks not checked yet, by name: bench_peer.py's main() is 101 lines (issue 22 item 7:
+#: its owner splits it, then it leaves this list)
+UNCHECKED_BENCHMARKS = frozenset({"bench_peer.py"})
 
 
 def _excused(node: ast.FunctionDef | ast.AsyncFunctionDef) -> bool:
@@ -20,10 +25,14 @@ def _excused(node: ast.FunctionDef | ast.AsyncFunctionDef) -> bool:
     return bool(found) and bool(reason.strip())
 
 
-def long_functions(root: Path, max_lines: int = MAX_LINES) -> list[str]:
-    """Unexcused functions under ``root`` over ``max_lines`` lines, as file:line:name (n lines)."""
+def long_functions(root: Path, max_lines: int = MAX_LINES,
+                   skip: frozenset[str] = frozenset()) -> list[str]:
+    """Unexcused functions under ``root`` over ``max_lines`` lines, as file:line:name (n lines);
+    files named in ``skip`` are not read."""
     found = []
     for path in sorted(root.rglob("*.py")):
+        if path.name in skip:
+            continue
         tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
         for node in ast.walk(tree):
             if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
@@ -38,6 +47,15 @@ def test_no_function_in_src_is_over_80_lines():
     offenders = long_functions(SRC)
     assert not offenders, (
         f"functions over {MAX_LINES} lines (split them, or say why in the docstring "
+        f"with '{MARKER} <reason>'):\n" + "\n".join(offenders)
+    )
+
+
+def test_no_function_in_benchmarks_is_over_80_lines():
+    assert {p.name for p in BENCHMARKS.glob("*.py")} >= UNCHECKED_BENCHMARKS  # names stay true
+    offenders = long_functions(BENCHMARKS, skip=UNCHECKED_BENCHMARKS)
+    assert not offenders, (
+        f"benchmark functions over {MAX_LINES} lines (split them, or say why in the docstring "
         f"with '{MARKER} <reason>'):\n" + "\n".join(offenders)
     )
 

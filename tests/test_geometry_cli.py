@@ -118,19 +118,25 @@ def test_evaluate_and_reproduce(tmp_path: Path, capsys) -> None:
     params = tmp_path / "params.yaml"
     params.write_text(SMALL)
     out = tmp_path / "eval"
-    assert main(["geometry", "evaluate", "--scenes", str(folder), "--out", str(out),
+    assert main(["geometry", "evaluate", str(folder), "-o", str(out),
                  "--params", str(params)]) == 0
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["incline"]["scenes"] == 2 and metrics["edge"]["scenes"] == 1
     assert metrics["incline"]["unsafe_traversable"] == 0
     assert (out / "angle_error.png").is_file() and (out / "scenes.csv").is_file()
     assert "UNSAFE" in capsys.readouterr().out
+    # the old --scenes option still works (dvc.yaml, scripts), with a note
+    assert main(["geometry", "evaluate", "--scenes", str(folder), "--out", str(out),
+                 "--params", str(params), "--limit", "1"]) == 0
+    captured = capsys.readouterr()
+    assert "--scenes is deprecated: use the SCENES argument" in captured.err
+    assert json.loads((out / "metrics.json").read_text())["incline"]["scenes"] == 1
     rep = tmp_path / "rep.json"
     assert main(["geometry", "reproduce", "--json", str(rep)]) == 0
     text = capsys.readouterr().out
     assert "97.7142 %" in text and "108.22 %" in text
     assert any("7/52" in f["ours"] for f in json.loads(rep.read_text())["figures"])
-    assert main(["geometry", "evaluate", "--scenes", str(tmp_path / "none")]) == 3
+    assert main(["geometry", "evaluate", str(tmp_path / "none")]) == 3
 
 
 def test_edge_refuses_bad_depth_with_a_clear_message(frame, tmp_path: Path, capsys) -> None:

@@ -182,3 +182,25 @@ def test_yolo_and_voc_of_one_annotation_always_agree(tmp_path_factory, ann):
     from_yolo = Annotation(ann.image, ann.width, ann.height, boxes)
     assert compare_annotations(from_yolo, from_voc, yolo_file="img.txt",
                                voc_file="img.xml") == []
+
+
+def test_with_provenance_fills_info_and_one_licence_entry_per_licence_used(tmp_path):
+    from pycocotools.coco import COCO
+
+    from negobs.labels.coco import with_provenance
+
+    anns = [*sample(), Annotation("c.jpg", 10, 10, [])]
+    coco = to_coco(anns, CLASSES)
+    info = {"description": "release 2.0.0", "version": "2.0.0", "date_created": "2026-01-02",
+            "contributor": "alice, bob"}
+    out = with_provenance(coco, info, {"a.jpg": "CC-BY-4.0", "bg.jpg": "CC0-1.0"},
+                          lambda name: f"url:{name}" if name != "unknown" else "")
+    assert out["info"] == info and coco["licenses"] == [] and "license" not in coco["images"][0]
+    assert out["licenses"] == [{"id": 1, "name": "CC-BY-4.0", "url": "url:CC-BY-4.0"},
+                               {"id": 2, "name": "CC0-1.0", "url": "url:CC0-1.0"},
+                               {"id": 3, "name": "unknown", "url": ""}]  # c.jpg: not given
+    assert [img["license"] for img in out["images"]] == [1, 2, 3]
+    (tmp_path / "c.json").write_text(json.dumps(out))
+    loaded = COCO(str(tmp_path / "c.json"))  # pycocotools reads it as is
+    assert loaded.dataset["licenses"][2]["name"] == "unknown"
+    assert from_coco(out) == from_coco(coco)  # the labels are unchanged

@@ -20,7 +20,7 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 #: Floors, bottom up: a component may import any component of a lower floor.
 FLOORS: list[tuple[str, list[str]]] = [
     ("foundations", ["negobs", "negobs.errors", "negobs.io", "negobs.params",
-                     "negobs.labels.types", "negobs.labels.problems"]),
+                     "negobs.cli_options", "negobs.labels.types", "negobs.labels.problems"]),
     ("shared", ["negobs.labels", "negobs.imageio", "negobs.camera", "negobs.metrics",
                 "negobs.dataset", "negobs.runtime.letterbox", "negobs.runtime.postprocess",
                 "negobs.runtime.metadata"]),
@@ -33,6 +33,7 @@ FLOORS: list[tuple[str, list[str]]] = [
 SIDEWAYS: dict[str, set[str]] = {
     "negobs.params": {"negobs.errors"},
     "negobs.io": {"negobs.errors"},
+    "negobs.cli_options": {"negobs.errors"},
     "negobs.labels": {"negobs.imageio"},
     "negobs.camera": {"negobs.labels", "negobs.imageio"},
     "negobs.metrics": {"negobs.labels", "negobs.runtime.postprocess"},

@@ -332,3 +332,26 @@ def test_evaluate_real_scenes_with_tape_measured_csv(scenes: Path, tmp_path: Pat
     assert errs["E"]["mean_signed_m"] == pytest.approx(-0.02, abs=0.01)
     (real / "truth.csv").write_text("scene,tl_real\nwalk0,1.0\n")
     assert main(["localize", "evaluate", str(real), "--out", str(tmp_path / "ev")]) == 3
+
+
+def test_localize_reads_the_params_file_it_is_given(scenes: Path, tmp_path: Path,
+                                                    monkeypatch, capsys) -> None:
+    out = tmp_path / "r.json"
+    args = [*_frame_args(scenes), "--labels", str(scenes / "scene_0001.txt"), "--json", str(out)]
+    far, near = tmp_path / "far.yaml", tmp_path / "near.yaml"
+    far.write_text("localize:\n  warn_distance_m: 50.0\n", encoding="utf-8")
+    near.write_text("localize:\n  warn_distance_m: 0.01\n  margin_m: 0.0\n", encoding="utf-8")
+    assert main([*args, "--params", str(far)]) == 0
+    assert json.loads(out.read_text())["warning"] is True
+    assert main([*args, "--params", str(near)]) == 0
+    assert json.loads(out.read_text())["warning"] is False
+    # a file named with --params must exist; without the default one: built-in, said so
+    capsys.readouterr()
+    assert main([*args, "--params", str(tmp_path / "none.yaml")]) == 3
+    assert f"looked for {tmp_path / 'none.yaml'}" in capsys.readouterr().err
+    monkeypatch.chdir(tmp_path)
+    assert main(args) == 0
+    assert "using the built-in defaults" in capsys.readouterr().err
+    # the commands that need params say which file they looked for
+    assert main(["localize", "evaluate", str(scenes), "-o", str(tmp_path / "ev")]) == 3
+    assert f"looked for {tmp_path.resolve() / 'params.yaml'}" in capsys.readouterr().err

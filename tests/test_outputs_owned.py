@@ -109,7 +109,8 @@ def test_datasheet_of_an_all_synthetic_release(tmp_path: Path) -> None:
     manifest = root / "data/manifest.csv"
     lines = manifest.read_text().splitlines()
     manifest.write_text("\n".join([lines[0] + ",source_root"] + [
-        ln.replace("alice", "unknown") + ",data/synthetic" for ln in lines[1:]]) + "\n")
+        ln.replace("alice,CC-BY-4.0", "unknown,unknown") + ",data/synthetic"
+        for ln in lines[1:]]) + "\n")
     (root / "data/synthetic").mkdir()
     (root / "data/synthetic/scenes.json").write_text("[]")
     rel = Path(build_release("1.0.0", root, tag=False, push=False, check_dvc=False)["folder"])
@@ -117,4 +118,22 @@ def test_datasheet_of_an_all_synthetic_release(tmp_path: Path) -> None:
     assert "3 images are synthetic" in sheet
     assert "contributed in batches" not in sheet and "| unknown |" not in sheet
     assert "| negobs-synth | 3 |" in sheet
+    assert "Every image is licensed Apache-2.0" in sheet  # negobs made them: its licence
+    assert "Images by: negobs-synth (Apache-2.0, 3 images)." in sheet
     assert (rel / "manifest.csv").read_text().count(",synthetic") == 3
+
+
+def test_results_record_no_machine_paths(tmp_path: Path) -> None:
+    import runpy
+
+    repo = Path(__file__).resolve().parents[1]
+    recorded_path = runpy.run_path(str(repo / "benchmarks" / "bench_peer.py"))["recorded_path"]
+    work = tmp_path / "negobs-peer-x"
+    assert recorded_path(work / "data/splits/test.txt", work) == "data/splits/test.txt"
+    assert recorded_path(repo / "export/tinyyolo.onnx", work) == "export/tinyyolo.onnx"
+    assert recorded_path(tmp_path / "elsewhere/m.onnx", work) == "<outside>/m.onnx"
+    committed = [p for p in sorted((repo / "eval/results").iterdir()) if p.is_file()]
+    assert committed
+    for path in committed:  # the committed results: paths relative to the repo or <placeholders>
+        text = path.read_text(encoding="utf-8")
+        assert "/tmp/" not in text and "/work/" not in text, path

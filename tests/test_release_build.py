@@ -218,3 +218,115 @@ def test_release_carries_the_test_split(tmp_path: Path) -> None:
     assert (rel / "splits/test.txt").read_text().split() == ["images/test/img5.jpg"]
     assert "| test | 1 | 1 |" in (rel / "README.md").read_text()
     assert verify_release(Path(result["archive"]))["problems"] == []
+
+
+def _splits(root: Path, ids: list[str], counts: dict[str, int]) -> None:
+    """Put the first counts['train'] ids in train, the next in val, the rest in test."""
+    start = 0
+    for split, n in counts.items():
+        lines = [f"data/images/{i}.jpg" for i in ids[start:start + n]]
+        (root / f"data/splits/{split}.txt").write_text("\n".join(lines) + "\n")
+        start += n
+
+
+def test_datasheet_computes_split_shares_and_warns_when_far_off(tmp_path: Path,
+                                                                capsys) -> None:
+    ids = [f"img{k:02d}" for k in range(25)]
+    root = _project(tmp_path / "p", ids)
+    (root / "params.yaml").write_text("split:\n  val_fraction: 0.1\n  test_fraction: 0.1\n")
+    _splits(root, ids, {"train": 22, "val": 1, "test": 2})  # 88/4/8 %
+    capsys.readouterr()
+    rel = Path(build_release("1.0.0", root, tag=False, push=False, check_dvc=False)["folder"])
+    sheet = (rel / "README.md").read_text()
+    assert "| train | 22 | 22 | 88.0% | 80% |" in sheet
+    assert "| val | 1 | 1 | 4.0% | 10% |" in sheet and "| test | 2 | 2 | 8.0% | 10% |" in sheet
+    warned = "the val split holds 4.0% of the images (1 of 25); its configured share is 10%"
+    assert f"**Warning**: {warned}" in sheet and warned in capsys.readouterr().err
+    assert sheet.count("**Warning**") == 1  # train 88 % of 80 %, test 8 % of 10 %: within half
+    for claim in ("80/20", "0.5-2 m", "never moves an existing one"):
+        assert claim not in sheet
+    _splits(root, ids, {"train": 20, "val": 3, "test": 2})  # 80/12/8 %: no warning
+    rel = Path(build_release("1.0.1", root, tag=False, push=False, check_dvc=False)["folder"])
+    assert "Warning" not in (rel / "README.md").read_text()
+    assert "warning" not in capsys.readouterr().err
+
+
+def test_licences_contributors_to_cite_and_coco_provenance(tmp_path: Path) -> None:
+    import csv
+    import json
+    import re
+
+    from negobs.labels.coco import to_coco
+    from negobs.labels.types import Annotation
+
+    ids = [f"img{k}" for k in range(10)]
+    root = _project(tmp_path / "p", ids)
+    who = {0: "bob,CC0-1.0", 1: "carol,CC-BY-NC-4.0", 2: "unknown,unknown", 3: "unknown,unknown"}
+    lines = (root / "data/manifest.csv").read_text().splitlines()
+    (root / "data/manifest.csv").write_text("\n".join([lines[0] + ",source_root"] + [
+        ln.replace("alice,CC-BY-4.0", who.get(k, "alice,CC-BY-4.0"))
+        + (",data/synthetic" if k in (2, 3) else ",data/elsewhere")
+        for k, ln in enumerate(lines[1:])]) + "\n")
+    (root / "data/synthetic").mkdir()
+    (root / "data/synthetic/scenes.json").write_text("[]")
+    for split in ("train", "val"):
+        listed = (root / f"data/splits/{split}.txt").read_text().split()
+        anns = [Annotation(Path(p).name, 60, 40, []) for p in listed]
+        coco = to_coco(anns, ["pothole"], image_ids=[ids.index(Path(p).stem) + 1 for p in listed])
+        (root / f"data/splits/{split}.coco.json").write_text(json.dumps(coco))
+    rel = Path(build_release("2.1.0", root, tag=False, push=False, check_dvc=False)["folder"])
+    project = (Path(__file__).parents[1] / "pyproject.toml").read_text()
+    ours = re.search(r'^license = \{ text = "([^"]+)" \}', project, re.M)[1]  # negobs's
+    rows = {r["id"]: r for r in csv.DictReader((rel / "manifest.csv").open())}
+    assert [rows[f"img{k}"]["licence"] for k in (0, 1, 2, 3, 4)] == [
+        "CC0-1.0", "CC-BY-NC-4.0", ours, ours, "CC-BY-4.0"]
+    sheet = (rel / "README.md").read_text()
+    assert "The images carry 4 licences" in sheet
+    assert "- 1 image(s) (CC-BY-NC-4.0) may not be used commercially." in sheet
+    assert (f"Images by: alice (CC-BY-4.0, 6 images); carol (CC-BY-NC-4.0, 1 images); "
+            f"negobs-synth ({ours}, 2 images).") in sheet  # bob's CC0 asks for none
+    for split in ("train", "val"):
+        coco = json.loads((rel / f"coco/{split}.json").read_text())
+        assert coco["info"]["version"] == "2.1.0"
+        assert coco["info"]["date_created"] == json.loads(
+            (rel / "release.json").read_text())["date"]
+        names = {lic["id"]: lic["name"] for lic in coco["licenses"]}
+        used = [rows[Path(img["file_name"]).stem] for img in coco["images"]]
+        assert [names[img["license"]] for img in coco["images"]] == [r["licence"] for r in used]
+        assert sorted(names.values()) == sorted({r["licence"] for r in used})
+        assert coco["info"]["contributor"] == ", ".join(sorted({r["contributor"] for r in used}))
+    assert verify_release(rel)["problems"] == []
+
+
+def test_failed_push_puts_back_the_previous_current_and_its_dvc_file(tmp_path: Path,
+                                                                     monkeypatch) -> None:
+    import negobs.release.build as build_module
+
+    root = _project(tmp_path, ["c1", "c2", "c3"])
+    build_release("1.0.0", root, tag=False, push=False, check_dvc=False)
+    releases = root / "releases"
+    (releases / "current.dvc").write_text("outs:\n- path: current  # committed to git\n")
+    (releases / ".current.previous").mkdir()  # a name the old code removed unasked
+    (releases / ".current.previous" / "mine.txt").write_text("mine\n")
+    before = snapshot(releases)
+    monkeypatch.setattr(build_module, "check_remote", lambda root, remote: None)
+
+    def push_then_fail(root, target, archive, remote, current):  # noqa: ANN001
+        (current.with_name("current.dvc")).write_text("outs: [rewritten by dvc add]\n")
+        (archive.with_name(archive.name + ".dvc")).write_text("outs: []\n")
+        raise RefusedError("`dvc push` failed: remote unreachable")
+
+    monkeypatch.setattr(build_module, "push_release", push_then_fail)
+    with pytest.raises(RefusedError, match="unreachable"):
+        build_release("1.1.0", root, tag=False, push=True, check_dvc=False)
+    assert snapshot(releases) == before  # 1.0.0, current, current.dvc, the user's folder
+    (releases / "negobs-dataset-1.2.0.tar.gz.sha256").write_text("left over\n")
+    with pytest.raises(RefusedError, match="exists without its release"):
+        build_release("1.2.0", root, tag=False, push=False, check_dvc=False)
+    assert (releases / "negobs-dataset-1.2.0.tar.gz.sha256").read_text() == "left over\n"
+
+
+def snapshot(folder: Path) -> dict[str, str]:
+    """Every file under ``folder`` with its sha256."""
+    return {p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}

@@ -15,6 +15,7 @@ from negobs.release.build import build_release
 
 REPO = Path(__file__).resolve().parents[1]
 URL = "https://github.com/<org>/negobs"
+STORAGE = "/path/to/negobs-dvc-storage"
 
 
 def consumer_commands() -> list[list[str]]:
@@ -63,7 +64,7 @@ def test_documented_consumer_commands_work(tmp_path: Path) -> None:
            "GIT_COMMITTER_EMAIL": "t@t"}
     root = _producer(tmp_path, env)
     blocks = consumer_commands()
-    assert len(blocks) == 3 and any("dvc update" in ln for ln in blocks[2])
+    assert len(blocks) == 4 and any("dvc update" in ln for ln in blocks[2])
     for k, block in enumerate(blocks):
         work = tmp_path / f"consumer{k}"
         work.mkdir()
@@ -71,9 +72,19 @@ def test_documented_consumer_commands_work(tmp_path: Path) -> None:
             git(work, "init", "-q")
             run("dvc init -q", work, env)
             git(work, "commit", "-qm", "dvc init")
+        if k == 3:  # from elsewhere: a clone (file://) whose configured storage is gone
+            moved = tmp_path / "moved-storage"
+            (tmp_path / "remote").rename(moved)
+            plain = block[0].replace(URL, f"file://{root}").split(" --remote-config")[0]
+            proc = subprocess.run(plain, shell=True, cwd=work, env=env, capture_output=True,
+                                  text=True)
+            assert proc.returncode != 0 and "failed to load directory" in proc.stderr
         for line in block:
+            if k == 3:
+                line = line.replace(URL, f"file://{root}").replace(STORAGE, str(moved))
             run(line.replace(URL, str(root)), work, env)
-    got = tmp_path / "consumer2/data/negobs"
-    assert '"version": "1.1.0"' in (got / "release.json").read_text()  # updated, not kept
-    assert len(list((got / "images").rglob("*.jpg"))) == 9
+    for got in (tmp_path / "consumer2/data/negobs", tmp_path / "consumer3/data/negobs"):
+        assert '"version": "1.1.0"' in (got / "release.json").read_text()  # updated
+        assert len(list((got / "images").rglob("*.jpg"))) == 9
     assert (tmp_path / "consumer0/negobs-dataset-1.1.0.tar.gz.sha256").is_file()
+    assert (tmp_path / "consumer3/negobs-1.1.0/release.json").is_file()

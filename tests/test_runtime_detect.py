@@ -138,3 +138,29 @@ def test_detect_truncated_video_warns(model: Path, tmp_path: Path, capsys) -> No
     assert 0 < len(report["frames"]) < 20 and report["annotated_video"] is None
     assert report["warnings"] and "of the 20 frames" in report["warnings"][0]
     assert "truncated" in capsys.readouterr().err
+
+
+def test_detect_refuses_a_depth_image_and_a_model_folder(model: Path, tmp_path: Path,
+                                                        capsys) -> None:
+    depth = tmp_path / "depth.png"
+    cv2.imwrite(str(depth), np.full((48, 80), 1500, np.uint16))  # 16-bit, 1 channel
+    assert main(["detect", str(depth), "-m", str(model), "-o", str(tmp_path / "o")]) == 3
+    err = capsys.readouterr().err
+    assert f"{depth}: looks like a depth image (16-bit, 1 channel)" in err
+    assert "detect takes colour images" in err and not (tmp_path / "o").exists()
+    # in a folder: reported per image, never a silent 0 detections
+    folder = tmp_path / "in"
+    _write_images(folder, 1)
+    depth.rename(folder / "depth.png")
+    assert main(["detect", str(folder), "-m", str(model), "-o", str(tmp_path / "o")]) == 1
+    assert "depth.png: looks like a depth image" in capsys.readouterr().err
+    report = json.loads((tmp_path / "o" / "detections.json").read_text())
+    assert [e["image"] for e in report["errors"]] == ["depth.png"]
+    # an 8-bit grey PNG is a (colour) image: detected on, not refused
+    grey = tmp_path / "grey.png"
+    cv2.imwrite(str(grey), np.full((48, 80), 120, np.uint8))
+    assert main(["detect", str(grey), "-m", str(model), "-o", str(tmp_path / "g")]) == 0
+    # a folder given as the model names the problem (usage error)
+    assert main(["detect", str(grey), "-m", str(model.parent), "-o", str(tmp_path / "f")]) == 2
+    err = " ".join(capsys.readouterr().err.replace("│", " ").split())  # unwrap click's box
+    assert f"{model.parent} is a folder, expected a .onnx file" in err

@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib
 import os
 import sys
+from pathlib import Path
 
 # Keep every dependency quiet and offline (see README, "Offline").
 for _var, _value in {
@@ -82,11 +83,37 @@ def _root(
 
 
 @app.command("summary")
-def summary_cmd() -> None:
+def summary_cmd(
+    headline: Path = typer.Option(None, "--headline", help="also write the headline numbers "
+                                  "(AP50, FPS, the rides' late and unsafe counts) to this "
+                                  "JSON (dvc metrics; docs/outputs.md)"),
+    markdown: Path = typer.Option(None, "--markdown", help="also write the results block "
+                                  "(every number of the run, with its commit, date and "
+                                  "machine) to this Markdown file"),
+    readme: Path = typer.Option(None, "--readme", help="put the block of --block into this "
+                                "README between its two 'negobs summary --readme' lines"),
+    block: Path = typer.Option(Path("eval/demo-results.md"), "--block",
+                               help="the run's results block (the summary stage writes it)"),
+) -> None:
     """Show where the pipeline's results are and print the headline tables."""
-    from negobs.summary import summarize
+    from negobs.summary import (
+        summarize,
+        write_headline,
+        write_readme_block,
+        write_results_markdown,
+    )
 
+    if readme is not None:
+        write_readme_block(readme, block)
+        typer.echo(f"-> {readme} (results block from {block})")
+        return
     summarize()
+    if headline is not None:
+        write_headline(headline)
+        typer.echo(f"-> {headline}")
+    if markdown is not None:
+        write_results_markdown(markdown)
+        typer.echo(f"-> {markdown}")
 
 
 def fail(err: NegobsError) -> int:

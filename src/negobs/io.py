@@ -1,6 +1,12 @@
 """Atomic output: every file negobs writes goes to a temp file first, then is renamed.
 
 An interrupted run therefore leaves either the old file or the new one, never half of one.
+Files and folders are created with mode ``0o666`` / ``0o777`` less the process's umask (as
+``open`` and ``mkdir`` do), never the ``0o600`` / ``0o700`` of :mod:`tempfile`.
+
+Temp names are ``.<name>.<token><suffix>``: random, or, inside :func:`temp_token`, the
+caller's recorded token, so that a later run can name (:func:`temp_name`) exactly the temp
+files an interrupted run may have left, and never has to guess them from a pattern.
 """
 
 from __future__ import annotations
@@ -9,11 +15,41 @@ import contextlib
 import hashlib
 import json
 import os
+import secrets
 import shutil
-import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
+
+#: The token of :func:`temp_token` (None: random temp names).
+_TOKEN: str | None = None
+
+
+def new_token() -> str:
+    """A fresh token for :func:`temp_token` (16 hex digits)."""
+    return secrets.token_hex(8)
+
+
+@contextlib.contextmanager
+def temp_token(token: str | None) -> Iterator[None]:
+    """Inside, this process's atomic writes name their temp files with ``token``.
+
+    Record the token (before writing) to find the temp files an interrupted run left:
+    :func:`temp_name`. One token names one temp file per target: use it for runs that write
+    each file once at a time (ingest). ``None`` keeps random names.
+    """
+    global _TOKEN
+    before, _TOKEN = _TOKEN, token
+    try:
+        yield
+    finally:
+        _TOKEN = before
+
+
+def temp_name(path: str | Path, token: str, suffix: str | None = None) -> Path:
+    """The temp file that an atomic write of ``path`` makes under ``token``."""
+    path = Path(path)
+    return path.parent / f".{path.name}.{token}{path.suffix if suffix is None else suffix}"
 
 
 def _fsync_dir(directory: Path) -> None:
@@ -25,21 +61,39 @@ def _fsync_dir(directory: Path) -> None:
             os.close(fd)
 
 
+def _new_file(path: Path) -> None:
+    os.close(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))  # umask applies
+
+
+def _new_dir(path: Path) -> None:
+    os.mkdir(path, 0o777)  # umask applies
+
+
+def _create_temp(path: Path, suffix: str, make: Callable[[Path], None]) -> Path:
+    """Create (exclusively) a temp file or folder beside ``path``; returns its path."""
+    if _TOKEN is not None:
+        tmp = temp_name(path, _TOKEN, suffix)
+        make(tmp)  # FileExistsError: the token was used twice for one target
+        return tmp
+    for _ in range(100):
+        tmp = temp_name(path, secrets.token_hex(4), suffix)
+        with contextlib.suppress(FileExistsError):
+            make(tmp)
+            return tmp
+    raise FileExistsError(f"no free temp name beside {path}")
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | Path, suffix: str | None = None) -> Iterator[Path]:
     """Yield a temp path beside ``path``; on success it is renamed onto ``path``.
 
     Use it for writers that need a file name (``cv2.imwrite``, ``torch.save``, ``onnx.save``).
-    ``suffix`` defaults to the target's suffix so that extension-sniffing writers work.
+    ``suffix`` defaults to the target's suffix so that extension-sniffing writers work. A
+    writer that replaces the temp file keeps the mode it gives it.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(
-        prefix=f".{path.name}.", suffix=path.suffix if suffix is None else suffix,
-        dir=path.parent,
-    )
-    os.close(fd)
-    tmp_path = Path(tmp)
+    tmp_path = _create_temp(path, path.suffix if suffix is None else suffix, _new_file)
     try:
         yield tmp_path
         os.replace(tmp_path, path)
@@ -79,14 +133,15 @@ def atomic_dir(path: str | Path, *, replace: bool = True) -> Iterator[Path]:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    tmp = _create_temp(path, ".tmp", _new_dir)
     try:
         yield tmp
         old = None
         if path.exists() and not replace:
             raise FileExistsError(path)
         if path.exists():
-            old = path.parent / f".{path.name}.old-{os.getpid()}"
+            old = _create_temp(path, ".old",  # empty: the rename replaces it
+                               _new_dir if path.is_dir() else _new_file)
             os.replace(path, old)
         os.replace(tmp, path)
         _fsync_dir(path.parent)

@@ -267,6 +267,19 @@ def precision_recall_curve(
     return PRCurve(precision, recall, scores, num_gt, iou_threshold)
 
 
+def pr_curve_rows(curve: PRCurve) -> list[dict[str, float]]:
+    """The curve as plot rows (``recall``, ``precision``, ``confidence``): recall 0 at
+    precision 1, then the first and last detection of each recall (the corners of the
+    line :func:`plot_pr_curve` draws: the same line), for ``dvc plots`` and CSV readers."""
+    rec, pre, conf = curve.recall, curve.precision, curve.scores
+    n = len(rec)
+    keep = [i for i in range(n) if i in (0, n - 1) or rec[i] != rec[i - 1]
+            or rec[i] != rec[i + 1]]
+    return [{"recall": 0.0, "precision": 1.0, "confidence": 1.0}] + [
+        {"recall": round(float(rec[i]), 6), "precision": round(float(pre[i]), 6),
+         "confidence": round(float(conf[i]), 6)} for i in keep]
+
+
 def plot_pr_curve(curves: Mapping[str, PRCurve], path: str | Path, *, title: str = "") -> Path:
     """Plot labelled PR curves into a PNG (written atomically)."""
     import matplotlib

@@ -37,12 +37,19 @@ def load_params(path: str | Path = DEFAULT_PARAMS, *, defaults: bool = False) ->
     if not path.exists():
         if defaults:
             return {}
-        raise InputError("no params file here (run in the project folder or pass --params)",
-                         path=path)
+        raise InputError(f"no params file: looked for {path.resolve()} (run in the project "
+                         "folder, or pass --params PATH)", path=path)
+    if path.is_dir():
+        raise InputError("is a folder, expected a params.yaml file", path=path)
     try:
         data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
     except yaml.YAMLError as exc:
-        raise InputError(f"not valid YAML: {exc}", path=path) from None
+        mark = getattr(exc, "problem_mark", None)
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise InputError(f"not valid YAML: {problem}", path=path,
+                         line=None if mark is None else mark.line + 1) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read: {exc}", path=path) from None
     if not isinstance(data, dict):
         raise InputError("expected a mapping at the top level", path=path)
     return data

@@ -48,8 +48,10 @@ from negobs.io import (
     atomic_write_bytes,
     atomic_write_json,
     exclusive_lock,
+    new_token,
     sha256_bytes,
     sha256_file,
+    temp_token,
 )
 from negobs.labels.problems import Problem
 from negobs.labels.types import Annotation
@@ -120,7 +122,8 @@ def process_one(item: dict[str, Any]) -> dict[str, Any]:
     shown: str = item["display"]
     problems: list[Problem] = []
     try:
-        return _process_one(item, problems)
+        with temp_token(item.get("temp_token")):
+            return _process_one(item, problems)
     except ImageError as err:
         problems.append(_problem(shown, err.code, err.message))
     except InputError as err:
@@ -399,15 +402,17 @@ class _Run:
         self.durations: dict[str, float] = {}
         self.problems: list[Problem] = []
         self.pkey = params.key()
+        self.token = new_token()  # names this run's temp files (recorded before writing)
 
     def run(self) -> IngestResult:
         previous = _previous_rows(self.out, self.problems)
         mine = outputs.owned(self.out, previous.values())
         found, provenance, names, local = self.scan_step()
         plan = self.plan_step(found.sources, previous, names)
-        foreign = outputs.claim(self.out, mine, bool(previous))  # before anything is written
         t = time.perf_counter()
         items = self.work_items(plan, names, local)
+        foreign = outputs.claim(self.out, mine, bool(previous),  # before anything is written
+                                items_outputs(items))
         new_rows = self.decode_step(items, mine)
         self.durations["process_s"] = time.perf_counter() - t
         t = time.perf_counter()
@@ -487,7 +492,7 @@ class _Run:
                                          .as_posix()) for f, p in src.labels.items()},
                 "class_names": names,
                 "yolo_classes": local.get(src.classes_file) if src.classes_file else None,
-                "params": self.params, "out": str(self.out),
+                "params": self.params, "out": str(self.out), "temp_token": self.token,
             })
         return items
 
@@ -499,7 +504,7 @@ class _Run:
             os.replace(out / MANIFEST, out / PREVIOUS_MANIFEST)
         with contextlib.suppress(FileNotFoundError):
             (out / REPORT).unlink()
-        outputs.write_pending(out, mine | set(items_outputs(items)))
+        outputs.write_pending(out, mine | set(items_outputs(items)), self.token)
         (out / "images").mkdir(parents=True, exist_ok=True)
         (out / "labels").mkdir(parents=True, exist_ok=True)
         results = _run_pool(items, self.workers, lambda n: _progress_bar(n, self.quiet))
@@ -519,16 +524,17 @@ class _Run:
 
         t = time.perf_counter()
         expected = outputs.row_outputs(rows) | {f"labels/{CLASSES_FILE}"}
-        removed = outputs.remove_stale(self.out, mine, expected)
+        removed = outputs.remove_stale(self.out, mine, expected, top=(MANIFEST, REPORT))
         self.problems += outputs.foreign_problems(foreign, self.out)
-        write_classes(names, self.out / "labels" / CLASSES_FILE)
         rows.sort(key=lambda r: r["id"])
         counts = self.counts(found, plan, rows, new_rows, carried, near, removed)
         self.durations["write_s"] = time.perf_counter() - t
         self.durations["total_s"] = time.perf_counter() - self.t0
         report = self.report(counts, names, len(new_rows))
-        atomic_write_json(self.out / REPORT, report)
-        write_manifest(self.out / MANIFEST, rows)  # last: its presence means "complete"
+        with temp_token(self.token):
+            write_classes(names, self.out / "labels" / CLASSES_FILE)
+            atomic_write_json(self.out / REPORT, report)
+            write_manifest(self.out / MANIFEST, rows)  # last: its presence means "complete"
         with contextlib.suppress(FileNotFoundError):
             (self.out / PREVIOUS_MANIFEST).unlink()
         outputs.clear_pending(self.out)

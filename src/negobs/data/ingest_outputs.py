@@ -2,8 +2,11 @@
 
 ``OUT`` carries :data:`negobs.io.OUTPUT_MARKER` once ingest has written into it. A file in
 ``OUT/images`` or ``OUT/labels`` is negobs's when the previous manifest lists it, when the
-pending list of an interrupted run (``OUT/.ingest.pending``) names it, or when it is a
-temporary file of negobs's atomic writes. Only such files are ever removed. Any other file
+pending list of an interrupted run (``OUT/.ingest.pending``) names it, or when it is the
+temp file (:func:`negobs.io.temp_name`) of one of those names under a run token that the
+pending list recorded before the run wrote anything. Temp files are never recognised by
+the look of their name (a user's ``.IMG_0001.txt.original`` is not ours). Only such files
+are ever removed. Any other file
 is the user's: in a folder without the marker and without a manifest (a first run into a
 user's folder) the run is refused before anything is written; otherwise it is left in place
 and listed.
@@ -13,20 +16,17 @@ from __future__ import annotations
 
 import contextlib
 import json
-import re
 from collections.abc import Iterable
 from pathlib import Path
 
 from negobs.errors import RefusedError
-from negobs.io import OUTPUT_MARKER, atomic_write_text, is_negobs_output, mark_output
+from negobs.io import OUTPUT_MARKER, atomic_write_text, is_negobs_output, mark_output, temp_name
 from negobs.labels.problems import Problem
 
 PENDING = ".ingest.pending"
 CLASSES_FILE = "classes.txt"
 FOLDERS = ("images", "labels")
 _EXTS = {"yolo": ".txt", "voc": ".xml"}
-#: ``atomic_path`` temp files: ``.<name>.<8 random characters><suffix>``.
-_TEMP = re.compile(r"^\..+\.[a-z0-9_]{8}(\.[A-Za-z0-9]+)?$")
 
 
 def row_outputs(rows: Iterable[dict]) -> set[str]:
@@ -41,21 +41,35 @@ def row_outputs(rows: Iterable[dict]) -> set[str]:
     return out
 
 
-def _pending(out: Path) -> set[str]:
+def _pending(out: Path) -> tuple[set[str], list[str]]:
+    """Names and run tokens of the pending list (``{"files": [...], "tokens": [...]}``)."""
     try:
-        names = json.loads((out / PENDING).read_text(encoding="utf-8"))
-        return {n for n in names if isinstance(n, str)}
-    except (OSError, ValueError, TypeError):
-        return set()
+        data = json.loads((out / PENDING).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return set(), []
+    if isinstance(data, list):  # written before tokens were recorded
+        data = {"files": data}
+    if not isinstance(data, dict):
+        return set(), []
+    files, tokens = data.get("files"), data.get("tokens")
+    return ({n for n in files if isinstance(n, str)} if isinstance(files, list) else set(),
+            [t for t in tokens if isinstance(t, str) and t.isalnum()]
+            if isinstance(tokens, list) else [])
 
 
 def owned(out: Path, previous_rows: Iterable[dict]) -> set[str]:
     """Relative paths of output files negobs wrote (module docstring)."""
     rows = list(previous_rows)
-    mine = row_outputs(rows) | _pending(out)
+    mine = row_outputs(rows) | _pending(out)[0]
     if rows or is_negobs_output(out):
         mine.add(f"labels/{CLASSES_FILE}")
     return mine
+
+
+def recorded_temps(out: Path, names: Iterable[str]) -> set[str]:
+    """The temp files that atomic writes of ``names`` make under the recorded run tokens."""
+    tokens = _pending(out)[1]
+    return {temp_name(n, t).as_posix() for n in names for t in tokens}
 
 
 def _files(out: Path) -> list[str]:
@@ -68,20 +82,27 @@ def _files(out: Path) -> list[str]:
     return found
 
 
-def _is_temp(rel: str) -> bool:
-    return _TEMP.match(rel.rsplit("/", 1)[-1]) is not None
+def _shown(files: list[str]) -> str:
+    return ", ".join(files[:5]) + (f" and {len(files) - 5} more" if len(files) > 5 else "")
 
 
-def claim(out: Path, mine: set[str], has_manifest: bool) -> list[str]:
-    """Refuse a user's folder; otherwise mark it as negobs's. Returns the foreign files."""
+def claim(out: Path, mine: set[str], has_manifest: bool, writes: Iterable[str] = ()
+          ) -> list[str]:
+    """Refuse a user's folder, or a user's file where this run would write (``writes``);
+    otherwise mark the folder as negobs's. Returns the foreign files."""
     ours = is_negobs_output(out) or has_manifest
-    foreign = [f for f in _files(out) if f not in mine and not (ours and _is_temp(f))]
+    temps = recorded_temps(out, mine) if ours else set()
+    foreign = [f for f in _files(out) if f not in mine and f not in temps]
     if foreign and not ours:
-        shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5
-                                          else "")
         raise RefusedError(f"{len(foreign)} file(s) in the output folder were not written by "
-                           f"negobs ({shown}); ingest never deletes or overwrites them: give "
-                           "an empty or new --out folder", path=out)
+                           f"negobs ({_shown(foreign)}); ingest never deletes or overwrites "
+                           "them: give an empty or new --out folder", path=out)
+    hit = sorted(set(foreign) & set(writes))
+    if hit:
+        raise RefusedError(f"{len(hit)} file(s) in the output folder were not written by "
+                           f"negobs and this run would replace them ({_shown(hit)}): move "
+                           "them away or give a new --out folder (ingest never overwrites "
+                           "them)", path=out)
     out.mkdir(parents=True, exist_ok=True)
     if not is_negobs_output(out):
         mark_output(out, "negobs ingest (docs/ingest.md): files not listed in manifest.csv "
@@ -89,26 +110,37 @@ def claim(out: Path, mine: set[str], has_manifest: bool) -> list[str]:
     return foreign
 
 
-def write_pending(out: Path, names: Iterable[str]) -> None:
-    """Name the files this run may write, before writing them (an interrupted run's are ours)."""
-    atomic_write_text(out / PENDING, json.dumps(sorted(names)))
+def write_pending(out: Path, names: Iterable[str], token: str) -> None:
+    """Name the files this run may write and its temp-file token, before writing anything
+    (an interrupted run's files are then known to be ours). Tokens of earlier interrupted
+    runs are kept until a run completes."""
+    tokens = [t for t in _pending(out)[1] if t != token] + [token]
+    atomic_write_text(out / PENDING, json.dumps({"files": sorted(names), "tokens": tokens}))
 
 
 def clear_pending(out: Path) -> None:
+    """Forget the pending list (the run completed)."""
     with contextlib.suppress(FileNotFoundError):
         (out / PENDING).unlink()
 
 
-def remove_stale(out: Path, mine: set[str], expected: set[str]) -> int:
-    """Remove negobs's own outputs that no row accounts for; returns how many photos/labels."""
+def remove_stale(out: Path, mine: set[str], expected: set[str], top: Iterable[str] = ()
+                 ) -> int:
+    """Remove negobs's own outputs that no row accounts for, and the recorded temp files of
+    negobs's runs (of these and of the ``top`` files of ``out``); returns how many
+    photos/labels were removed."""
+    for rel in sorted(recorded_temps(out, top)):
+        if (out / rel).is_file() and not (out / rel).is_symlink():
+            (out / rel).unlink()
+    temps = recorded_temps(out, mine | expected)
     removed = 0
     for rel in _files(out):
         path = out / rel
         if rel in expected or path.is_symlink() or not path.is_file():
             continue
-        if rel in mine or _is_temp(rel):
+        if rel in mine or rel in temps:
             path.unlink()
-            removed += not _is_temp(rel)
+            removed += rel not in temps
     return removed
 
 

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import typer
 
+from negobs.cli_options import out_option, params_option
+
 
 def _pct(x: float) -> str:
     return f"{100 * x:.1f} %"
@@ -20,7 +22,7 @@ def split_cmd(
                                 help="Ingested images (`<id>.jpg`)."),
     classes: Path | None = typer.Option(None, "--classes",
                                  help="classes.txt (default: beside the labels folder)."),
-    out: Path = typer.Option(Path("data/splits"), "--out", help="Output folder (replaced)."),
+    out: Path = out_option(Path("data/splits"), help="Output folder (replaced)."),
     dataset_yaml: Path = typer.Option(Path("data/dataset.yaml"), "--dataset-yaml",
                                       help="Ultralytics-style dataset file to write."),
     val_fraction: float | None = typer.Option(
@@ -33,7 +35,7 @@ def split_cmd(
     seed: int | None = typer.Option(
         None, "--seed", help="Split seed (default: params.yaml split.seed)."
     ),
-    params: Path = typer.Option(Path("params.yaml"), "--params", help="Params file."),
+    params: Path = params_option("split", "ingest", optional=True),
 ) -> None:
     """Split the dataset 80/10/10 (train/val/test) by verified duplicate group, stably."""
     from negobs.data.split import apply_split, check_fraction, load_dataset, write_split
@@ -63,13 +65,17 @@ def split_cmd(
 
 
 def _split_params(params: Path) -> tuple:
-    """The split section (its defaults when the params file is absent, as documented) and
+    """The split section (its defaults, with a note, when the params file is absent) and
     the ingest stage's near-duplicate hash maxima."""
     from negobs.data.split import SplitParams
     from negobs.params import check, section, section_params
 
-    cfg = section_params(SplitParams, "split", params, defaults=True)
-    ingest = section("ingest", params, defaults=True)
+    defaults = not params.exists()  # documented (docs/split.md): the defaults, said out loud
+    if defaults:
+        typer.secho(f"note: no params file {params}: using the built-in split defaults",
+                    fg=typer.colors.YELLOW, err=True)
+    cfg = section_params(SplitParams, "split", params, defaults=defaults)
+    ingest = section("ingest", params, defaults=defaults)
     hash_max = tuple(check(int, ingest.get(key, 10), f"ingest.{key}", path=params)
                      for key in ("near_duplicate_phash", "near_duplicate_dhash"))
     return cfg, hash_max  # type: ignore[return-value]

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import typer
 
+from negobs.cli_options import out_option, params_option
+
 
 @dataclass(frozen=True)
 class StatsParams:
@@ -30,8 +32,8 @@ def stats_cmd(
         None, "--truth", metavar="FILE",
         help="Per-image truth JSON with attributes, e.g. data/synthetic/scenes.json "
              "(repeatable; default: params.yaml stats.truth)."),
-    out: Path = typer.Option(Path("eval/dataset"), "--out", help="Output folder (replaced)."),
-    params: Path = typer.Option(Path("params.yaml"), "--params", help="Params file."),
+    out: Path = out_option(Path("eval/dataset"), help="Output folder (replaced)."),
+    params: Path = params_option("stats"),
 ) -> None:
     """Dataset statistics: counts, potholes per image, box sizes, Eq. 3.1, per split/attribute."""
     from negobs.data.split import load_dataset, read_split_lists

@@ -6,11 +6,12 @@ from pathlib import Path
 
 import typer
 
+from negobs.cli_options import model_argument, out_option, params_option
+
 
 def export_cmd(
     checkpoint: Path = typer.Argument(..., help="Trained checkpoint (training/<model>/best.pt)."),
-    out: Path = typer.Option(None, "--out", "-o",
-                             help="ONNX file to write [default: export/<checkpoint dir>.onnx]."),
+    out: Path = out_option(help="ONNX file to write [default: export/<checkpoint dir>.onnx]."),
     val: Path = typer.Option(Path("data/splits/test.txt"), "--test", "--val",
                              help="Split list for the parity check (the held-out test)."),
     root: Path = typer.Option(Path("."), "--root", help="Root the split list is relative to."),
@@ -47,9 +48,8 @@ def export_cmd(
 
 
 def quantize_cmd(
-    model: Path = typer.Argument(..., help="Exported float model (export/<model>.onnx)."),
-    out: Path = typer.Option(None, "--out", "-o",
-                             help="int8 model to write [default: <model>.int8.onnx]."),
+    model: Path = model_argument("Exported float model (export/<model>.onnx)."),
+    out: Path = out_option(help="int8 model to write [default: <model>.int8.onnx]."),
     mode: str = typer.Option(None, "--mode",
                              help="static (calibrated) or dynamic [params bench.int8_mode]."),
     calib: Path = typer.Option(Path("data/splits/train.txt"), "--calib",
@@ -63,14 +63,15 @@ def quantize_cmd(
                                 help="JSON report [default: <out>.json without .onnx]."),
     threads: int = typer.Option(0, "--threads", help="onnxruntime threads for the timing."),
     seconds: float = typer.Option(2.0, "--seconds", help="Time each model at least this long."),
+    params_file: Path = params_option("bench"),
 ) -> None:
     """Quantise an exported model to int8; report its AP50 change and speed-up."""
     from negobs.export.quantize import quantize_and_compare
     from negobs.params import section_params
     from negobs.runtime.bench import BenchParams
 
-    bench = section_params(BenchParams, "bench", overrides={"int8_mode": mode,
-                                                            "int8_calib_images": calib_images})
+    bench = section_params(BenchParams, "bench", params_file,
+                           overrides={"int8_mode": mode, "int8_calib_images": calib_images})
     mode, calib_images = bench.int8_mode, bench.int8_calib_images
     out = out or model.with_name(model.stem + ".int8.onnx")
     result = quantize_and_compare(

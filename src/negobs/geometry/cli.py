@@ -13,6 +13,7 @@ from pathlib import Path
 import typer
 
 from negobs.camera.mount import FLAG_HELP, flags
+from negobs.cli_options import deprecated_option, out_option, params_option
 from negobs.errors import InputError, UsageError
 
 geometry_app = typer.Typer(help="Synthetic evaluation and thesis reproduction of the "
@@ -119,7 +120,7 @@ def incline_cmd(
     yaw: float = typer.Option(0.0, "--yaw", help="IMU yaw, deg (no effect on slopes)"),
     frame: int = typer.Option(0, "--frame", help="depth frame index in a .bag"),
     preset: str = typer.Option("default", "--preset", help="default (1:12 gradient) | thesis"),
-    params_file: Path = typer.Option(Path("params.yaml"), "--params", help="params file"),
+    params_file: Path = params_option("geometry", "mount", optional=True),
     camera_height: float = typer.Option(None, "--camera-height",
                                         help=FLAG_HELP["--camera-height"]),
     tilt: float = typer.Option(None, "--tilt", help=FLAG_HELP["--tilt"]),
@@ -164,7 +165,7 @@ def edge_cmd(
     yaw: float = typer.Option(0.0, "--yaw", help="IMU yaw, deg (no effect)"),
     frame: int = typer.Option(0, "--frame", help="depth frame index in a .bag"),
     preset: str = typer.Option("default", "--preset", help="default | thesis"),
-    params_file: Path = typer.Option(Path("params.yaml"), "--params", help="params file"),
+    params_file: Path = params_option("geometry", "hazards", "mount", optional=True),
     camera_height: float = typer.Option(None, "--camera-height",
                                         help=FLAG_HELP["--camera-height"]),
     tilt: float = typer.Option(None, "--tilt", help=FLAG_HELP["--tilt"]),
@@ -213,10 +214,12 @@ def edge_cmd(
 
 @geometry_app.command("evaluate")
 def evaluate_cmd(
-    scenes: Path = typer.Option(Path("data/geometry"), "--scenes", help="scene folder"),
-    out: Path = typer.Option(Path("eval/geometry"), "--out", help="output folder"),
+    scenes: Path = typer.Argument(Path("data/geometry"),
+                                  help="Folder of depth scenes (negobs synth geometry)."),
+    scenes_old: Path = deprecated_option("--scenes", "the SCENES argument"),
+    out: Path = out_option(Path("eval/geometry"), help="Output folder."),
     preset: str = typer.Option("default", "--preset", help="default | thesis"),
-    params_file: Path = typer.Option(Path("params.yaml"), "--params", help="params file"),
+    params_file: Path = params_option("geometry", "hazards", "mount"),
     limit: int = typer.Option(None, "--limit", help="only the first N scenes"),
     camera_height: float = typer.Option(None, "--camera-height",
                                         help=FLAG_HELP["--camera-height"]),
@@ -236,6 +239,7 @@ def evaluate_cmd(
     from negobs.geometry.hazards import hazard_params
     from negobs.io import atomic_write_json, atomic_write_text
 
+    scenes = scenes_old or scenes
     mount = flags(camera_height, tilt, lateral_offset)
     inc = incline_params(preset, params_file, mount_overrides=mount)
     edg = edge_params(preset, params_file, mount_overrides=mount)

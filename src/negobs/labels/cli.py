@@ -11,6 +11,7 @@ from pathlib import Path
 
 import typer
 
+from negobs.cli_options import out_option, params_option
 from negobs.params import between
 
 labels_app = typer.Typer(
@@ -39,12 +40,13 @@ class LabelsParams:
 
 
 def _params(path: Path, *, optional: bool = True) -> LabelsParams:
-    """The ``labels:`` section; ``validate`` / ``convert`` use the defaults when the file is
-    absent (documented: "when it exists"), the pipeline's ``build`` needs it."""
+    """The ``labels:`` section; ``validate`` / ``convert`` use the defaults when the default
+    params.yaml is absent (a named file must exist), the pipeline's ``build`` needs it."""
     from negobs.errors import InputError
-    from negobs.params import section_params
+    from negobs.params import section_params, wants_defaults
 
-    p = section_params(LabelsParams, "labels", path, defaults=optional and not path.exists())
+    p = section_params(LabelsParams, "labels", path,
+                       defaults=optional and wants_defaults(path))
     if p.classes is not None and (not p.classes or not all(n.strip() for n in p.classes)):
         raise InputError("must be a list of class names", path=path, field="labels.classes")
     return p
@@ -103,8 +105,7 @@ def validate_cmd(
     require_labels: bool = typer.Option(
         False, "--require-labels", help="An image without a label is an error, not a warning."),
     json_path: Path | None = typer.Option(None, "--json", help="Write the JSON report here."),
-    params: Path = typer.Option(Path("params.yaml"), "--params",
-                                help="Tolerances from its `labels:` section, when it exists."),
+    params: Path = params_option("labels", optional=True),
     max_shown: int = typer.Option(30, "--max-shown", help="Problems printed (all in JSON)."),
 ) -> None:
     """Check every label against its image's real size; exit 1 when errors were found."""
@@ -146,7 +147,7 @@ def convert_cmd(
     src_dir: Path = typer.Argument(..., help="Labels folder (yolo/voc), or coco.json / its "
                                    "folder."),
     images: Path = typer.Option(..., "--images", help="Folder of the images."),
-    out: Path = typer.Option(..., "--out", help="Output folder."),
+    out: Path = out_option(..., help="Output folder."),
     src_fmt: str | None = typer.Option(None, "--from", help="yolo, voc or coco (default: the "
                                        "yolo and voc labels found, which must agree)."),
     to: str = typer.Option("yolo,voc,coco", "--to", help="Comma-separated outputs."),
@@ -154,7 +155,7 @@ def convert_cmd(
     skip_invalid: bool = typer.Option(
         False, "--skip-invalid", help="Drop images whose labels have errors (listed)."),
     json_path: Path | None = typer.Option(None, "--json", help="Write the JSON report here."),
-    params: Path = typer.Option(Path("params.yaml"), "--params", help="Tolerances."),
+    params: Path = params_option("labels", optional=True),
     max_shown: int = typer.Option(30, "--max-shown", help="Problems printed."),
 ) -> None:
     """Convert labels to OUT/yolo/, OUT/voc/, OUT/classes.txt, OUT/coco.json (validated)."""
@@ -172,8 +173,8 @@ def convert_cmd(
 def build_cmd(
     labels_dir: Path = typer.Option(Path("data/labels"), "--labels", help="Labels folder."),
     images: Path = typer.Option(Path("data/images"), "--images", help="Images folder."),
-    out: Path = typer.Option(Path("labels"), "--out", help="Output folder."),
-    params: Path = typer.Option(Path("params.yaml"), "--params", help="params.yaml."),
+    out: Path = out_option(Path("labels"), help="Output folder."),
+    params: Path = params_option("labels"),
     max_shown: int = typer.Option(30, "--max-shown", help="Problems printed."),
 ) -> None:
     """The `labels` pipeline stage: validate (OUT/report.json), then convert to OUT/."""

@@ -2,13 +2,14 @@
 
 Category ids are 1-based (class id ``i`` is category ``i + 1``); annotations carry ``area``
 (``w * h``) and ``iscrowd: 0``; ``attributes`` keeps VOC's ``difficult`` / ``truncated``.
-pycocotools reads the result as is.
+pycocotools reads the result as is. :func:`with_provenance` fills ``info`` and ``licenses``
+(a dataset release's COCO files).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from negobs.errors import InputError
@@ -58,6 +59,22 @@ def to_coco(
         "annotations": objects,
         "categories": categories,
     }
+
+
+def with_provenance(coco: Mapping[str, Any], info: Mapping[str, Any],
+                    licence_of: Mapping[str, str], url_of: Callable[[str], str]
+                    ) -> dict[str, Any]:
+    """A copy of ``coco`` with ``info`` set and ``licenses`` filled: one entry per licence its
+    images use (``{id, name, url}``, ids 1..L in name order); each image gets ``license``,
+    the id of its licence (``licence_of[file_name]``, ``unknown`` when absent)."""
+    images = [dict(img) for img in coco.get("images", [])]
+    names = [licence_of.get(img.get("file_name", ""), "unknown") for img in images]
+    ids = {name: i for i, name in enumerate(sorted(set(names)), start=1)}
+    for img, name in zip(images, names, strict=True):
+        img["license"] = ids[name]
+    return {**coco, "info": dict(info), "images": images,
+            "licenses": [{"id": i, "name": name, "url": url_of(name)}
+                         for name, i in ids.items()]}
 
 
 def _need(obj: Any, key: str, kind: type | tuple[type, ...], where: str) -> Any:

@@ -13,6 +13,7 @@ from typing import Any
 import typer
 
 from negobs.camera.mount import FLAG_HELP, flags
+from negobs.cli_options import model_option, out_option, params_option
 
 localize_app = typer.Typer(
     help=(
@@ -26,14 +27,14 @@ localize_app = typer.Typer(
 )
 
 
-def _config(*, defaults: bool = False, **overrides: Any):
-    """LocalizeConfig from params.yaml's ``localize:`` section, then CLI overrides."""
+def _config(params_file: Path, *, defaults: bool = False, **overrides: Any):
+    """LocalizeConfig from the params file's ``localize:`` section, then CLI overrides."""
     from negobs.localize.points import LocalizeConfig
-    from negobs.params import DEFAULT_PARAMS, section
+    from negobs.params import section
 
-    data = dict(section("localize", defaults=defaults))
+    data = dict(section("localize", params_file, defaults=defaults))
     data.update({k: v for k, v in overrides.items() if v is not None})
-    return LocalizeConfig.from_dict(data, path=DEFAULT_PARAMS)
+    return LocalizeConfig.from_dict(data, path=params_file)
 
 
 def _localize_bag(bag: Path, model: Path | None, cfg: Any, max_frames: int | None,
@@ -79,7 +80,7 @@ def localize_cmd(
         help="Intrinsics JSON of the colour stream (librealsense names: width, height, fx, fy, "
         "ppx, ppy, model, coeffs, depth_scale).",
     ),
-    model: Path = typer.Option(None, "--model", "-m", help="ONNX detector (export/<x>.onnx)."),
+    model: Path = model_option(help="ONNX detector (export/<x>.onnx)."),
     labels: Path = typer.Option(
         None, "--labels", help="Boxes from a YOLO .txt or VOC .xml file instead of a model."
     ),
@@ -116,6 +117,7 @@ def localize_cmd(
     tilt: float = typer.Option(None, "--tilt", help=FLAG_HELP["--tilt"]),
     lateral_offset: float = typer.Option(None, "--lateral-offset",
                                          help=FLAG_HELP["--lateral-offset"]),
+    params_file: Path = params_option("localize", "hazards", "mount", optional=True),
 ) -> None:
     """Localise potholes in one RGB-D frame and decide whether to warn (exit 0 either way)."""
     if ctx.invoked_subcommand is not None:
@@ -125,9 +127,10 @@ def localize_cmd(
     if all(v is None for v in (color, depth, intrinsics, model, labels, bag, json_out)):
         typer.echo(ctx.get_help())
         raise typer.Exit(0)
-    from negobs.params import DEFAULT_PARAMS, wants_defaults
+    from negobs.params import wants_defaults
 
-    cfg = _config(defaults=wants_defaults(DEFAULT_PARAMS), window_px=window,
+    defaults = wants_defaults(params_file)
+    cfg = _config(params_file, defaults=defaults, window_px=window,
                   warn_distance_m=warn_distance, margin_m=margin,
                   conf_threshold=conf, warn_on_invalid=warn_on_invalid)
     if json_out is None:
@@ -142,12 +145,14 @@ def localize_cmd(
     if missing:
         raise UsageError(f"missing {', '.join(missing)}")
     _localize_frame(color, depth, intrinsics, model, labels, cfg, json_out, image_out,
-                    pitch=pitch, roll=roll, mount=flags(camera_height, tilt, lateral_offset))
+                    pitch=pitch, roll=roll, mount=flags(camera_height, tilt, lateral_offset),
+                    params=(params_file, defaults))
 
 
 def _localize_frame(color: Path, depth: Path, intrinsics: Path, model: Path | None,
                     labels: Path | None, cfg: Any, json_out: Path, image_out: Path | None, *,
-                    pitch: float | None, roll: float, mount: dict[str, Any]) -> None:
+                    pitch: float | None, roll: float, mount: dict[str, Any],
+                    params: tuple[Path, bool]) -> None:
     """``negobs localize --color/--depth/--intrinsics``: one frame's JSON and annotated image."""
     import cv2
 
@@ -156,15 +161,14 @@ def _localize_frame(color: Path, depth: Path, intrinsics: Path, model: Path | No
     from negobs.io import atomic_path, atomic_write_json
     from negobs.localize.annotate import annotate
     from negobs.localize.pipeline import localize_files
-    from negobs.params import DEFAULT_PARAMS
 
     hp = imu = None
-    defaults = not DEFAULT_PARAMS.exists()
-    used = mount_params(defaults=defaults, **mount)  # checked (and recorded) even unused
+    params_file, defaults = params
+    used = mount_params(params_file, defaults=defaults, **mount)  # checked even unused
     if pitch is not None:
         from negobs.geometry.hazards import hazard_params
 
-        hp = hazard_params(defaults=defaults, mount_overrides=mount)
+        hp = hazard_params(params_file, defaults=defaults, mount_overrides=mount)
         imu = {"pitch_deg": pitch, "roll_deg": roll}
     result, image = localize_files(color, depth, intrinsics, model=model, labels=labels,
                                    cfg=cfg, imu=imu, hazards=hp)
@@ -181,13 +185,10 @@ def _localize_frame(color: Path, depth: Path, intrinsics: Path, model: Path | No
 @localize_app.command("evaluate")
 def evaluate_cmd(
     scenes: Path = typer.Argument(..., help="Folder of RGB-D scenes (e.g. data/rgbd)."),
-    model: Path = typer.Option(
-        None, "--model", "-m",
+    model: Path = model_option(
         help="Also evaluate end to end with this ONNX detector (skipped with a message when "
-        "the file does not exist).",
-    ),
-    out: Path = typer.Option(Path("eval/localize"), "--out", "-o",
-                             help="Output folder (replaced as a whole)."),
+        "the file does not exist)."),
+    out: Path = out_option(Path("eval/localize"), help="Output folder (replaced as a whole)."),
     fail_on_late: bool = typer.Option(
         False, "--fail-on-late",
         help="Exit 1 when the fused warning (detector or depth) is late in any run."
@@ -202,6 +203,7 @@ def evaluate_cmd(
     tilt: float = typer.Option(None, "--tilt", help=FLAG_HELP["--tilt"]),
     lateral_offset: float = typer.Option(None, "--lateral-offset",
                                          help=FLAG_HELP["--lateral-offset"]),
+    params_file: Path = params_option("localize", "hazards", "mount"),
 ) -> None:
     """Per-point errors, the error plot and the 1 m decision (early/late) over a scene folder.
 
@@ -211,12 +213,13 @@ def evaluate_cmd(
     from negobs.io import atomic_dir, atomic_write_json
     from negobs.localize.evaluate import error_series, evaluate_scenes, plot_errors
 
-    cfg = _config()
+    cfg = _config(params_file)
     hp = None
     if depth_channel:
         from negobs.geometry.hazards import hazard_params
 
-        hp = hazard_params(mount_overrides=flags(camera_height, tilt, lateral_offset))
+        hp = hazard_params(params_file,
+                           mount_overrides=flags(camera_height, tilt, lateral_offset))
     cache: dict[str, Any] = {}
     runs: dict[str, Any] = {"given_boxes": evaluate_scenes(scenes, cfg, None, hp, cache)}
     skipped = None
@@ -298,13 +301,14 @@ def reproduce_cmd(
     json_out: Path = typer.Option(None, "--json", help="Write the recomputed figures here."),
     plot: Path = typer.Option(None, "--plot", help="Error distribution plot (Fig. 4.17) PNG."),
     table: Path = typer.Option(None, "--table", help="Another table in Table 4.3's layout."),
+    params_file: Path = params_option("localize"),
 ) -> None:
     """Recompute the thesis's localisation figures (Table 4.3) and print them beside its own."""
     from negobs.io import atomic_write_json
     from negobs.localize.evaluate import plot_errors
     from negobs.localize.reproduce import read_table, report_text, reproduce
 
-    cfg = _config()
+    cfg = _config(params_file)
     r = reproduce(read_table(table), warn_distance_m=cfg.warn_distance_m)
     typer.echo(report_text(r))
     if plot is not None:

@@ -9,12 +9,18 @@ import json
 import os
 import shutil
 import subprocess
-from collections import Counter
+import sys
 from pathlib import Path
 from typing import Any
 
 from negobs.errors import RefusedError
-from negobs.io import atomic_dir, atomic_write_text, sha256_file
+from negobs.io import (
+    atomic_dir,
+    atomic_write_bytes,
+    atomic_write_text,
+    new_token,
+    sha256_file,
+)
 from negobs.release.archive import build_archive, read_members
 from negobs.release.contents import (
     CHECKSUMS,
@@ -25,10 +31,19 @@ from negobs.release.contents import (
     manifest_text,
     parse_manifest,
 )
+from negobs.release.datasheet import (
+    SPLITS,
+    SheetFacts,
+    datasheet,
+    formats,
+    resize_rule,
+    split_targets,
+    split_warnings,
+)
 from negobs.release.dvc import dvc_bin
+from negobs.release.names import licence_url, project_licence
 from negobs.release.version import Version, parse_version
 
-SPLITS = ("train", "val", "test")  # = negobs.data.split.SPLITS; test is optional (old splits)
 #: ``releases/current/``: the newest release under a path without its version.
 CURRENT = "current"
 TAG_PREFIX = "dataset-v"
@@ -120,20 +135,27 @@ def check_dvc_committed(root: Path, target: str | None = None) -> None:
 
 
 def check_remote(root: Path, remote: str | None) -> None:
-    """Refuse before building anything when there is no DVC remote to push to."""
+    """Refuse before building anything when there is no DVC remote to push to; warn (stderr)
+    when the remote is a local path, which a clone elsewhere cannot fetch from."""
     proc = subprocess.run([dvc_bin(), "remote", "list"], cwd=root, capture_output=True,
                           text=True, env={**os.environ, "DVC_NO_ANALYTICS": "1"})
-    names = [ln.split()[0] for ln in proc.stdout.splitlines() if ln.strip()]
-    if proc.returncode != 0 or not names or (remote and remote not in names):
+    urls = {f[0]: (f[1] if len(f) > 1 else "")  # "name  url  (default)"
+            for f in (ln.split() for ln in proc.stdout.splitlines()) if f}
+    if proc.returncode != 0 or not urls or (remote and remote not in urls):
         want = f"remote '{remote}'" if remote else "a DVC remote"
         raise RefusedError(f"no {want} configured: `dvc remote add -d NAME PATH_OR_URL` "
                            "(or --no-push)", path=root / ".dvc/config")
     if not remote:
-        default = subprocess.run([dvc_bin(), "remote", "default"], cwd=root,
-                                 capture_output=True, text=True).stdout.strip()
-        if not default:
+        remote = subprocess.run([dvc_bin(), "remote", "default"], cwd=root,
+                                capture_output=True, text=True).stdout.strip()
+        if not remote:
             raise RefusedError("no default DVC remote: `dvc remote default NAME` or --remote",
                                path=root / ".dvc/config")
+    url = urls.get(remote, "")
+    if "://" not in url:
+        print(f"warning: the DVC remote '{remote}' is a local path ({url}): a clone on another "
+              "machine cannot fetch this release without `--remote-config url=...` "
+              "(docs/release.md, \"The DVC remote\")", file=sys.stderr)
 
 
 def source_date(root: Path) -> dt.datetime:
@@ -210,6 +232,12 @@ def _contributor(src: dict[str, str], origin: str) -> str:
     return "negobs-synth" if origin == "synthetic" and who in ("", "unknown") else who
 
 
+def _licence(src: dict[str, str], origin: str) -> str:
+    """The image's licence; negobs generated a synthetic one: the project's licence."""
+    licence = _first(src, "licence", "license") or "unknown"
+    return project_licence() if origin == "synthetic" and licence == "unknown" else licence
+
+
 def collect_files(root: Path) -> tuple[dict[str, bytes | Path], list[dict[str, str]]]:
     """Every file of the release (relative path -> bytes or source path) and manifest rows."""
     files: dict[str, bytes | Path] = {}
@@ -253,7 +281,7 @@ def collect_files(root: Path) -> tuple[dict[str, bytes | Path], list[dict[str, s
                     "boxes": str(sum(1 for ln in label_bytes.decode().splitlines() if ln.strip())),
                     "source_sha256": _first(src, "source_sha256"),
                     "contributor": _contributor(src, origin),
-                    "licence": _first(src, "licence", "license"),
+                    "licence": _licence(src, origin),
                     "capture_time": _first(src, "capture_time"),
                     "duplicate_group": _first(src, "duplicate_group", "group"),
                     "batch": batch,
@@ -284,107 +312,42 @@ def collect_files(root: Path) -> tuple[dict[str, bytes | Path], list[dict[str, s
     return files, rows
 
 
-# --------------------------------------------------------------------------- datasheet
+# --------------------------------------------------------------------------- datasheet, COCO
 
 
-def _batch_table(rows: list[dict[str, str]]) -> list[str]:
-    """Crowdsourced batches (``negobs add``) in the release, one line each."""
-    batches: dict[str, list[dict[str, str]]] = {}
-    for r in rows:
-        if r.get("batch"):
-            batches.setdefault(r["batch"], []).append(r)
-    if not batches:
-        return []
-    lines = ["| batch (`negobs add`) | added | contributor | licence | images |",
-             "|---|---|---|---|---:|"]
-    for b, rs in sorted(batches.items()):
-        lines.append(f"| {b} | {rs[0].get('added', '')} | {rs[0]['contributor']} | "
-                     f"{rs[0]['licence']} | {len(rs)} |")
-    return [*lines, ""]
+def sheet_facts(root: Path, version: str, date: dt.datetime, previous: str | None,
+                commit: str, files: dict[str, bytes | Path]) -> SheetFacts:
+    """What the datasheet states besides the rows, read from the project."""
+    classes = files["classes.txt"]
+    text = classes.read_text() if isinstance(classes, Path) else classes.decode()
+    params = root / "params.yaml"
+    return SheetFacts(version, date, previous, commit,
+                      [ln.strip() for ln in text.splitlines() if ln.strip()],
+                      split_targets(params), resize_rule(params), formats(files))
 
 
-def _collection(rows: list[dict[str, str]]) -> list[str]:
-    """Where the images come from, in numbers (never claims a source that is not there)."""
-    origin = Counter(r.get("origin") or "unknown" for r in rows)
-    lines = []
-    if origin["contributed"]:
-        lines.append(f"{origin['contributed']} phone photos of road and footpath potholes, "
-                     "seen from 0.5-2 m, were contributed in batches (`negobs add`).")
-    if origin["synthetic"]:
-        lines.append(f"{origin['synthetic']} images are synthetic: generated by `negobs synth "
-                     "photos` (rendered scenes, not photographs).")
-    if origin["unknown"]:
-        lines.append(f"{origin['unknown']} images come from folders without a batch record "
-                     "(origin not recorded).")
-    return lines
+def release_coco(files: dict[str, bytes | Path], rows: list[dict[str, str]],
+                 facts: SheetFacts) -> None:
+    """Fill ``info`` (this release) and ``licenses`` (per image) of the COCO files, in place."""
+    from negobs.labels.coco import with_provenance
 
-
-def datasheet(version: str, rows: list[dict[str, str]], date: dt.datetime,
-              previous: str | None, commit: str) -> str:
-    """The release README: what is in it, where it comes from, and its limits."""
-    per_split = Counter(r["split"] for r in rows)
-    boxes = Counter()
-    for r in rows:
-        boxes[r["split"]] += int(r["boxes"] or 0)
-    contributors = Counter(r["contributor"] or "unknown" for r in rows)
-    licences = Counter(r["licence"] or "unknown" for r in rows)
-    lines = [
-        f"# negobs pothole dataset {version}",
-        "",
-        f"Released {date.date().isoformat()} from commit `{commit or 'unknown'}`"
-        + (f"; previous release {previous}." if previous else "; first release."),
-        "",
-        "## Contents",
-        "",
-        "| split | images | potholes |",
-        "|---|---:|---:|",
-        *[f"| {s} | {per_split[s]} | {boxes[s]} |" for s in SPLITS
-          if s in per_split or s != "test"],
-        f"| total | {len(rows)} | {sum(boxes.values())} |",
-        "",
-        "Formats: YOLO Darknet (`labels/`, `classes.txt`), Pascal VOC (`voc/`), COCO (`coco/`),",
-        "Ultralytics `dataset.yaml`. `manifest.csv` lists every image with the sha256 of its",
-        "image and label; `SHA256SUMS` covers every file (`negobs release verify`).",
-        "",
-        "## Sources",
-        "",
-        "| contributor | images |",
-        "|---|---:|",
-        *[f"| {c} | {n} |" for c, n in sorted(contributors.items())],
-        "",
-        "| licence | images |",
-        "|---|---:|",
-        *[f"| {lic} | {n} |" for lic, n in sorted(licences.items())],
-        "",
-        *_batch_table(rows),
-        "## Collection and preprocessing",
-        "",
-        *_collection(rows),
-        "Each image was turned upright (EXIF orientation), converted to 8-bit",
-        "RGB and resized so that its shorter side is 412 px (the thesis's published size),",
-        "re-encoded as JPEG without EXIF or GPS metadata. Exact duplicates were refused;",
-        "near-duplicates (perceptual hash) share a `duplicate_group` and always land in the",
-        "same split, so one pothole is never in both train and val. The split is 80/20 by a",
-        "hash of the group id, so adding images never moves an existing one.",
-        "",
-        "## Known limitations",
-        "",
-        "- One class (`pothole`); ramps, curbs and stairs are assessed from depth, not labelled.",
-        "- Images generated by `negobs synth photos` (contributor `negobs-synth`) are synthetic.",
-        "- Box extents of shallow, water-filled or leaf-filled potholes are ambiguous.",
-        "- Location metadata is removed. Contributed photos carry no capture time (`negobs add`",
-        "  keeps pixels only); a capture time is listed where an ingested file recorded one.",
-        "",
-        "## How to cite",
-        "",
-        "```",
-        f"negobs pothole dataset, version {version}. negobs project, {date.year}.",
-        "Built on: Negative Obstacle Detection and Localisation: A Combined Deep Learning and",
-        "Computer Vision Framework (PhD thesis, University of Kent).",
-        "```",
-        "",
-    ]
-    return "\n".join(lines)
+    licence_of = {Path(r["image"]).name: r["licence"] for r in rows}
+    for split in SPLITS:
+        rel = f"coco/{split}.json"
+        if rel not in files:
+            continue
+        content = files[rel]
+        coco = json.loads(content.read_bytes() if isinstance(content, Path) else content)
+        names = {img.get("file_name") for img in coco.get("images", [])}
+        who = sorted({r["contributor"] or "unknown" for r in rows
+                      if Path(r["image"]).name in names})
+        info = {"description": f"negobs pothole dataset {facts.version}, {split} split "
+                               "(README.md: the datasheet)",
+                "version": facts.version, "year": facts.date.year,
+                "date_created": facts.date.date().isoformat(),
+                "contributor": ", ".join(who)}
+        coco = with_provenance(coco, info, licence_of, licence_url)
+        files[rel] = (json.dumps(coco, indent=1) + "\n").encode()
 
 
 # --------------------------------------------------------------------------- build
@@ -434,6 +397,7 @@ def _check_can_release(root: Path, version: Version, releases_dir: Path, tag: bo
     """Refuse (exit 5) before anything is built; returns the tag name."""
     target = releases_dir / str(version)
     archive = releases_dir / archive_name(str(version))
+    leftovers = [archive.with_name(archive.name + ext) for ext in (".sha256", ".dvc")]
     if target.exists() or archive.exists() or version in existing_versions(releases_dir):
         raise RefusedError(f"release {version} already exists: versions are never overwritten",
                            path=target)
@@ -441,6 +405,11 @@ def _check_can_release(root: Path, version: Version, releases_dir: Path, tag: bo
     if tag and _git(root, "rev-parse", "-q", "--verify", f"refs/tags/{tag_name}",
                     check=False).returncode == 0:
         raise RefusedError(f"git tag {tag_name} already exists", path=root)
+    for p in leftovers:
+        if p.exists():
+            raise RefusedError(f"{p.name} exists without its release {version} (left by an "
+                               "interrupted run?): negobs never overwrites it; remove it",
+                               path=p)
     current = releases_dir / CURRENT
     if current.exists() and not (current / "release.json").is_file():
         raise RefusedError(f"{current} was not written by negobs (no release.json): it is "
@@ -518,9 +487,8 @@ def _publish_current(target: Path, version: Version) -> tuple[Path | None, Path 
     current = releases_dir / CURRENT
     old = None
     if current.exists():
-        old = releases_dir / f".{CURRENT}.previous"
-        shutil.rmtree(old, ignore_errors=True)
-        os.replace(current, old)
+        old = releases_dir / f".{CURRENT}.previous-{new_token()}"  # a fresh name: never
+        os.replace(current, old)  # an existing folder
     shutil.copytree(target, current, copy_function=_link_or_copy)
     return current, old
 
@@ -532,8 +500,10 @@ def _link_or_copy(src: str, dst: str) -> None:
         shutil.copy2(src, dst)
 
 
-def _undo(paths: list[Path], current: Path | None, old_current: Path | None) -> None:
-    """No partial release: the new folder, archive, alias and .dvc files go; data stays."""
+def _undo(paths: list[Path], current: Path | None, old_current: Path | None,
+          current_dvc: bytes | None) -> None:
+    """No partial release: what this run made goes (the new folder, archive, alias and
+    .dvc files, none of which existed before); the previous alias and its .dvc come back."""
     for p in paths:
         if p.is_dir():
             shutil.rmtree(p, ignore_errors=True)
@@ -541,9 +511,34 @@ def _undo(paths: list[Path], current: Path | None, old_current: Path | None) -> 
             p.unlink(missing_ok=True)
     if current is not None:
         shutil.rmtree(current, ignore_errors=True)
-        current.with_name(current.name + ".dvc").unlink(missing_ok=True)
+        dvc_file = current.with_name(current.name + ".dvc")
+        if current_dvc is None:
+            dvc_file.unlink(missing_ok=True)
+        else:
+            atomic_write_bytes(dvc_file, current_dvc)
         if old_current is not None:
             os.replace(old_current, current)
+
+
+def _publish(root: Path, target: Path, archive: Path, version: Version, push: bool,
+             remote: str | None) -> tuple[Path | None, bool]:
+    """``releases/current`` and the DVC push; on failure nothing of this release is left.
+    Returns (current or None, pushed)."""
+    sidecar = archive.with_name(archive.name + ".sha256")
+    made = [target, archive, sidecar, target.with_name(target.name + ".dvc"),
+            archive.with_name(archive.name + ".dvc")]  # _check_can_release: none existed
+    dvc_file = target.parent / f"{CURRENT}.dvc"
+    current_dvc = dvc_file.read_bytes() if dvc_file.is_file() else None
+    current, old_current = None, None
+    try:
+        current, old_current = _publish_current(target, version)
+        pushed = push and push_release(root, target, archive, remote, current)
+    except BaseException:
+        _undo(made, current, old_current, current_dvc)
+        raise
+    if old_current is not None:
+        shutil.rmtree(old_current, ignore_errors=True)
+    return current, bool(pushed)
 
 
 def build_release(
@@ -572,7 +567,11 @@ def build_release(
     date = source_date(root)
     changelog, diff = _changelog(version, rows, files, releases_dir, root, previous, date)
     files["CHANGELOG.md"] = changelog.encode()
-    files["README.md"] = datasheet(str(version), rows, date, previous, commit).encode()
+    facts = sheet_facts(root, str(version), date, previous, commit, files)
+    for warning in split_warnings(rows, facts.targets):
+        print(f"warning: release {version}: {warning}", file=sys.stderr)
+    files["README.md"] = datasheet(rows, facts).encode()
+    release_coco(files, rows, facts)
     files["release.json"] = (json.dumps({
         "version": str(version), "previous": previous, "commit": commit,
         "date": date.date().isoformat(), "images": len(rows),
@@ -581,18 +580,7 @@ def build_release(
     }, indent=2) + "\n").encode()
     files[CHECKSUMS] = checksums_text(files).encode()
     archive_sha = _write_release(target, archive, files, version)
-    sidecar = archive.with_name(archive.name + ".sha256")
-    made = [target, archive, sidecar, target.with_name(target.name + ".dvc"),
-            archive.with_name(archive.name + ".dvc")]
-    current, old_current = None, None
-    try:
-        current, old_current = _publish_current(target, version)
-        pushed = push and push_release(root, target, archive, remote, current)
-    except BaseException:
-        _undo(made, current, old_current)
-        raise
-    if old_current is not None:
-        shutil.rmtree(old_current, ignore_errors=True)
+    current, pushed = _publish(root, target, archive, version, push, remote)
     if tag:
         _git(root, "tag", "-a", tag_name, "-m", f"negobs dataset release {version}")
     return {"version": str(version), "folder": str(target), "archive": str(archive),

@@ -24,6 +24,44 @@ SPDX_IDS = frozenset({
 })
 
 
+#: Licences of :data:`SPDX_IDS` that ask for no attribution (public domain dedications).
+NO_ATTRIBUTION = frozenset({"CC0-1.0", "CC-PDDC", "PDDL-1.0", "Unlicense"})
+#: Licences of :data:`SPDX_IDS` whose adaptations must carry the same licence.
+SHARE_ALIKE = frozenset({"ODbL-1.0", "CDLA-Sharing-1.0", "GPL-3.0-only", "GPL-3.0-or-later"})
+
+
+def licence_terms(licence: str) -> list[str]:
+    """What ``licence`` asks of a user: ``attribution``, ``non-commercial``,
+    ``share-alike``, ``no-derivatives``; ``custom terms`` (``LicenseRef-``) or ``unknown``."""
+    if licence not in SPDX_IDS:
+        return ["custom terms" if _LICENSE_REF.match(licence or "") else "unknown"]
+    terms = [] if licence in NO_ATTRIBUTION else ["attribution"]
+    if "-NC" in licence:
+        terms.append("non-commercial")
+    if "-SA" in licence or licence in SHARE_ALIKE:
+        terms.append("share-alike")
+    if "-ND" in licence:
+        terms.append("no-derivatives")
+    return terms
+
+
+def licence_url(licence: str) -> str:
+    """The SPDX page of a licence id ("" for ``unknown`` and ``LicenseRef-``)."""
+    return f"https://spdx.org/licenses/{licence}.html" if licence in SPDX_IDS else ""
+
+
+def project_licence() -> str:
+    """negobs's own licence (the installed package's metadata, from pyproject.toml), which
+    the images negobs generates (``negobs synth photos``) carry; ``unknown`` if not found."""
+    from importlib.metadata import PackageNotFoundError, metadata
+
+    try:
+        meta = metadata("negobs")
+    except PackageNotFoundError:
+        return "unknown"
+    return (meta.get("License-Expression") or meta.get("License") or "unknown").strip()
+
+
 def check_licence(licence: str) -> str:
     """An SPDX licence id from :data:`SPDX_IDS`, or ``LicenseRef-<name>``."""
     licence = (licence or "").strip()

@@ -10,6 +10,7 @@ import typer
 from typer.core import TyperGroup
 
 from negobs.camera.mount import FLAG_HELP, flags
+from negobs.cli_options import model_option, out_option, params_option, quiet_option
 from negobs.errors import InputError
 
 
@@ -95,10 +96,10 @@ def _ride_geometry(params, geo):  # type: ignore[no-untyped-def]
 def ride_cmd(
     source: str = typer.Argument(..., help="a frame folder (docs/ride.md), a RealSense .bag, "
                                            "or 'camera' for a live RealSense camera"),
-    model: Path = typer.Option(None, "--model", help="ONNX detector (negobs export); without "
-                                                     "it the detector channel is off"),
-    out: Path = typer.Option(Path("runs/ride"), "--out", help="output folder"),
-    params_file: Path = typer.Option(Path("params.yaml"), "--params", help="params file"),
+    model: Path = model_option(help="ONNX detector (negobs export); without it the detector "
+                                    "channel is off"),
+    out: Path = out_option(Path("runs/ride"), help="output folder"),
+    params_file: Path = params_option("ride", "localize", "geometry", "hazards", "mount"),
     preset: str = typer.Option("default", "--preset", help="geometry preset"),
     pitch: float = typer.Option(None, "--pitch", help="fixed camera pitch (deg) for a source "
                                                       "without IMU"),
@@ -114,7 +115,7 @@ def ride_cmd(
     max_frames: int = typer.Option(None, "--max-frames", min=1, help="stop after N frames"),
     video: bool = typer.Option(True, "--video/--no-video", help="write ride.mp4"),
     budget: str = typer.Option(None, "--budget", help="live | always | off (ride.budget)"),
-    quiet: bool = typer.Option(False, "--quiet", help="no progress bar"),
+    quiet: bool = quiet_option(),
     realtime: bool = typer.Option(False, "--realtime", help="a frame folder played at its "
                                   "recorded rate in real time, like a camera: a slower loop "
                                   "skips frames (counted; ride.budget: live applies)"),
@@ -158,13 +159,12 @@ def evaluate_cmd(
     truth: Path = typer.Argument(..., help="a synthetic ride folder (negobs synth ride)"),
     ride: Path = typer.Option(Path("runs/ride"), "--ride", help="the `negobs ride` output "
                                                                 "folder of that ride"),
-    out: Path = typer.Option(Path("eval/ride"), "--out", help="metrics.json + timeline plot"),
-    params_file: Path = typer.Option(Path("params.yaml"), "--params", help="params file"),
+    out: Path = out_option(Path("eval/ride"), help="metrics.json + timeline plot"),
+    params_file: Path = params_option("ride"),
     held_out: Path = typer.Option(None, "--held-out", help="also ride and score the ride "
                                   "folders in this folder (negobs synth ride --held-out): "
                                   "held_out.json/.md"),
-    model: Path = typer.Option(None, "--model", help="the held-out rides' detector (default: "
-                                                     "off)"),
+    model: Path = model_option(help="the held-out rides' detector (default: off)"),
     fail_on_unsafe: bool = typer.Option(False, "--fail-on-unsafe", help="exit 1 on any late "
                                         "STOP, late warning or unsafe GO frame (held-out "
                                         "rides too)"),

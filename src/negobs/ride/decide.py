@@ -251,7 +251,8 @@ class Hysteresis:
         alarms = sum(r["decision"] in ALARMS for r in recent[-p.raise_m:])
         shown, why = self._rule(raw, window, alarms)
         self.shown = self.last_shown = shown
-        out = dict(raw, decision=shown, raw_decision=d, held=why in ("held", "waiting"))
+        out = dict(raw, decision=shown, raw_decision=d, held=why in ("held", "waiting"),
+                   limited_by=None)
         if why == "go":
             out.update(self._go(raw, recent[-p.clear_m:]))
             if d == WARN:
@@ -275,11 +276,12 @@ class Hysteresis:
         bounds = [(b, len(frames) - 1 - k, why) for k, r in enumerate(frames)
                   for b, why in [_bound(r, self.p)] if b is not None]
         if not bounds:  # (raw_decision never makes a GO without a bound)
-            return {"allowed_m": raw.get("allowed_m"), "reason": raw["reason"]}
+            return {"allowed_m": raw.get("allowed_m"), "reason": raw["reason"],
+                    "limited_by": raw.get("bound_why")}
         allowed, age, why = min(bounds)
         if age == 0:
-            return {"allowed_m": allowed, "reason": raw["reason"]}
-        return {"allowed_m": allowed,
+            return {"allowed_m": allowed, "reason": raw["reason"], "limited_by": why}
+        return {"allowed_m": allowed, "limited_by": f"{why} ({_frames(age)})",
                 "reason": f"GO {allowed:.2f} m (as seen {_frames(age)}: {why}; this frame: "
                           f"{raw['reason']})"}
 

@@ -44,6 +44,9 @@ STAGES = ("read", "detect", "localize", "hazards", "incline", "edge", "decide")
 # for both, so that the frames they run on compute the shared cloud and planes once
 ALTERNATE = {"edge": 1, "incline": 1}
 PREFETCH = 2  # frames of a recording read ahead in a background thread
+#: the version of every timeline.jsonl record (docs/ride-timeline.md: a field added keeps
+#: it; one removed, renamed or changed in meaning or unit raises it)
+TIMELINE_SCHEMA = 1
 
 
 @dataclass
@@ -183,8 +186,10 @@ def process_frame(frame: Frame, stages: Stages, st: LoopState, budget_on: bool,
     lat["total"] = round(read_ms + (time.perf_counter() - start) * 1000.0, 2)
     if not frame.problems and not skipped:  # what a frame costs with every stage
         st.ema_ms = lat["total"] if st.ema_ms == 0 else 0.8 * st.ema_ms + 0.2 * lat["total"]
-    row = {"frame": frame.index, "t": round(frame.t, 4), "decision": shown["decision"],
+    row = {"schema": TIMELINE_SCHEMA, "frame": frame.index, "t": round(frame.t, 4),
+           "decision": shown["decision"],
            "raw_decision": shown["raw_decision"], "allowed_m": shown["allowed_m"],
+           "limited_by": shown.get("limited_by"),
            "obstacle": _slim(shown.get("obstacle")), "reason": shown["reason"],
            "held": shown["held"], "blind_zone": {k: v for k, v in blind.items() if k != "ok"},
            "problems": frame.problems, "skipped": skipped,

@@ -11,12 +11,14 @@ from pathlib import Path
 
 import typer
 
+from negobs.cli_options import model_argument, model_option, out_option, params_option
+
 
 def detect_cmd(
     source: Path = typer.Argument(..., help="An image, a folder of images or a video file."),
-    model: Path = typer.Option(..., "--model", "-m", help="Exported model (export/<x>.onnx)."),
-    out: Path = typer.Option(Path("detections"), "--out", "-o",
-                             help="Output folder (replaced as a whole; never the source)."),
+    model: Path = model_option(..., help="Exported model (export/<x>.onnx)."),
+    out: Path = out_option(Path("detections"),
+                           help="Output folder (replaced as a whole; never the source)."),
     conf: float = typer.Option(0.60, "--conf", min=0.0, max=1.0,
                                help="Confidence threshold (the thesis's 60 %)."),
     iou: float = typer.Option(0.45, "--iou", min=0.0, max=1.0, help="NMS IoU threshold."),
@@ -46,9 +48,8 @@ def detect_cmd(
 
 
 def bench_cmd(
-    models: list[Path] = typer.Argument(..., help="Exported models to time."),
-    out: Path = typer.Option(Path("eval/bench.json"), "--out", "-o",
-                             help="JSON report (Markdown beside it, .md)."),
+    models: list[Path] = model_argument("Exported models to time (.onnx files)."),
+    out: Path = out_option(Path("eval/bench.json"), help="JSON report (Markdown beside it, .md)."),
     threads: int = typer.Option(None, "--threads", min=0,
                                 help="onnxruntime threads [params bench.threads; 0 = all]."),
     min_seconds: float = typer.Option(None, "--min-seconds",
@@ -57,6 +58,7 @@ def bench_cmd(
                                      help="Include a `negobs quantize` report."),
     peer_report: Path = typer.Option(None, "--peer-report",
                                      help="Include a peer comparison (benchmarks/bench_peer.py)."),
+    params_file: Path = params_option("bench", optional=True),
 ) -> None:
     """Latency p50/p95 and FPS at batch 1 on CPU, and the frames-per-metre table (Eq. 4.6)."""
     from negobs.errors import InputError
@@ -64,7 +66,7 @@ def bench_cmd(
     from negobs.params import section_params, wants_defaults
     from negobs.runtime.bench import BenchParams, bench_models, markdown
 
-    p = section_params(BenchParams, "bench", defaults=wants_defaults("params.yaml"),
+    p = section_params(BenchParams, "bench", params_file, defaults=wants_defaults(params_file),
                        overrides={"threads": threads, "min_seconds": min_seconds})
     report = bench_models(
         models, threads=p.threads, warmup=p.warmup, min_iterations=p.min_iterations,

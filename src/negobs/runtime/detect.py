@@ -27,6 +27,21 @@ from negobs.runtime.media import (
 )
 
 REPORT_NAME = "detections.json"
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def refuse_depth_image(path: Path) -> None:
+    """InputError for a 16-bit single-channel PNG: a depth frame, which as a colour image would
+    be read as near black (0 detections, no word)."""
+    try:
+        with path.open("rb") as f:
+            head = f.read(26)
+    except OSError:
+        return  # unreadable: the image reader says why
+    if head[:8] == _PNG_SIGNATURE and head[12:16] == b"IHDR" and head[24:26] == b"\x10\x00":
+        raise InputError("looks like a depth image (16-bit, 1 channel); detect takes colour "
+                         "images (depth goes to `negobs localize --depth`, `negobs edge`)",
+                         path=path)
 
 
 def _check_out_dir(out: Path, source: Path) -> None:
@@ -97,6 +112,7 @@ def _detect_images(
     started = time.perf_counter()
     for path in files:
         try:
+            refuse_depth_image(path)
             rgb = read_image_rgb(path)
         except InputError as err:
             if not source.is_dir():

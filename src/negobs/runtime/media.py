@@ -1,13 +1,16 @@
-"""Images and videos in and out of the runtime: read safely, annotate, write (numpy + OpenCV).
+"""Images and videos in and out of the runtime: read safely, annotate, write (numpy, OpenCV, PyAV).
 
 Images from the user are opened through :func:`negobs.imageio.open_untrusted` (format
 allow-list, bomb limit) and turned upright (EXIF orientation), so boxes are in the pixels of
-the image as displayed. Videos are read with OpenCV frame by frame.
+the image as displayed. Videos are read with OpenCV frame by frame and written through PyAV
+(H.264, :class:`VideoWriter`).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator, Sequence
+from fractions import Fraction
 from pathlib import Path
 
 import cv2
@@ -123,10 +126,81 @@ def detections_json(detections: np.ndarray, class_names: Sequence[str]) -> list[
     return rows
 
 
-def open_video_writer(path: Path, fps: float, size: tuple[int, int]) -> cv2.VideoWriter:
-    """An OpenCV writer for ``path`` (``.avi``: MJPG, else ``mp4v``); ``size`` is (w, h)."""
-    fourcc = "MJPG" if path.suffix.lower() == ".avi" else "mp4v"
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), fps, size)
-    if not writer.isOpened():
-        raise InputError(f"cannot write video with codec {fourcc}", path=path)
-    return writer
+#: Video suffix -> (container format, codec, pixel format) of :class:`VideoWriter`: H.264
+#: in yuv420p (what browsers and GitHub play) in the MP4 family, MJPEG in .avi.
+VIDEO_CODECS: dict[str, tuple[str, str, str]] = {
+    ".mp4": ("mp4", "libx264", "yuv420p"), ".m4v": ("mp4", "libx264", "yuv420p"),
+    ".mov": ("mov", "libx264", "yuv420p"), ".mkv": ("matroska", "libx264", "yuv420p"),
+    ".avi": ("avi", "mjpeg", "yuvj420p"),
+}
+#: libx264's settings: a steady quality; ``ultrafast`` because the ride loop encodes each
+#: frame in its own thread (640 x 480 on a shared 2-core machine: 5 ms a frame, about the
+#: size of OpenCV's mp4v at 2 ms; ``veryfast``: 15 ms, a fifth of the size)
+H264_OPTIONS = {"crf": "23", "preset": "ultrafast"}
+
+
+class VideoWriter:
+    """BGR uint8 frames of one size into a video file through PyAV (its wheel ships FFmpeg
+    and libx264). H.264 needs an even width and height: an odd one is padded by one black
+    column or row. Write to a temp path (:func:`negobs.io.atomic_path`) and rename it."""
+
+    def __init__(self, path: Path, fps: float, size: tuple[int, int]) -> None:
+        import av
+
+        path = Path(path)
+        if path.suffix.lower() not in VIDEO_CODECS:
+            raise InputError(f"no video codec for {path.suffix!r} (one of "
+                             f"{', '.join(sorted(VIDEO_CODECS))})", path=path)
+        fmt, codec, pix_fmt = VIDEO_CODECS[path.suffix.lower()]
+        if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0
+                and min(size) > 0):
+            raise InputError(f"cannot write a video of {size[0]}x{size[1]} px at {fps} "
+                             "frames/s", path=path)
+        self.path, self.size, self.frames = path, (int(size[0]), int(size[1])), 0
+        opts = {"movflags": "+faststart"} if fmt in ("mp4", "mov") else {}
+        try:
+            self._box = av.open(str(path), "w", format=fmt, container_options=opts)
+            self._stream = self._box.add_stream(
+                codec, rate=Fraction(fps).limit_denominator(1001),
+                options=H264_OPTIONS if codec == "libx264" else {})
+        except (av.FFmpegError, OSError, ValueError) as exc:
+            raise InputError(f"cannot write video with codec {codec}: {exc}", path=path) from None
+        w, h = self.size
+        self._stream.width, self._stream.height = w + w % 2, h + h % 2
+        self._stream.pix_fmt = pix_fmt
+
+    def write(self, bgr: np.ndarray) -> None:
+        """Encode one frame (``size`` pixels, BGR uint8)."""
+        import av
+
+        if bgr.shape[:2] != (self.size[1], self.size[0]):
+            raise ValueError(f"frame is {bgr.shape[1]}x{bgr.shape[0]}, the video "
+                             f"{self.size[0]}x{self.size[1]}")
+        pad_h, pad_w = self._stream.height - bgr.shape[0], self._stream.width - bgr.shape[1]
+        if pad_h or pad_w:
+            bgr = cv2.copyMakeBorder(bgr, 0, pad_h, 0, pad_w, cv2.BORDER_CONSTANT, value=0)
+        frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(bgr), format="bgr24")
+        frame.pts = self.frames
+        self.frames += 1
+        self._box.mux(self._stream.encode(frame))
+
+    def release(self) -> None:
+        """Flush the encoder and close the file (a second call does nothing)."""
+        if self._box is None:
+            return
+        box, self._box = self._box, None
+        try:
+            box.mux(self._stream.encode(None))
+        finally:
+            box.close()
+
+    def __enter__(self) -> VideoWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+def open_video_writer(path: Path, fps: float, size: tuple[int, int]) -> VideoWriter:
+    """A :class:`VideoWriter` for ``path`` (``.avi``: MJPEG, else H.264); ``size`` is (w, h)."""
+    return VideoWriter(path, fps, size)

@@ -6,17 +6,17 @@ from pathlib import Path
 
 import typer
 
+from negobs.cli_options import out_option, params_option
 from negobs.errors import InputError
 
 
 def photos_cmd(
-    out: Path = typer.Option(..., "--out", help="Output folder (replaced whole, atomically)."),
+    out: Path = out_option(..., help="Output folder (replaced whole, atomically)."),
     count: int | None = typer.Option(
         None, "--count", help="Number of image files (default: synth.count)."),
     seed: int | None = typer.Option(
         None, "--seed", help="Random seed (default: synth.seed, else the top-level seed)."),
-    params: Path = typer.Option(Path("params.yaml"), "--params",
-                                help="Params file; its `synth:` section sets the defaults."),
+    params: Path = params_option("synth"),
 ) -> None:
     """Generate synthetic phone photos of roads with potholes, labelled in YOLO and VOC."""
     import time
@@ -53,35 +53,38 @@ def photos_cmd(
 
 
 def synth_rgbd_cmd(
-    out: Path = typer.Option(Path("data/rgbd"), "--out", "-o",
-                             help="Output folder (replaced as a whole)."),
+    out: Path = out_option(Path("data/rgbd"), help="Output folder (replaced as a whole)."),
     count: int = typer.Option(None, "--count", min=1, help="Scenes (localize.synth.count)."),
     seed: int = typer.Option(None, "--seed", help="Random seed (params.yaml seed)."),
+    params_file: Path = params_option("localize"),
 ) -> None:
     """Synthetic RGB-D pothole scenes with exact truth (colour, aligned depth, labels, truth)."""
     from negobs.localize.points import LocalizeConfig
-    from negobs.params import DEFAULT_PARAMS, check, load_params, section
+    from negobs.params import check, load_params
     from negobs.synth.rgbd import SceneConfig, write_scenes
 
-    params = load_params()
-    localize = section("localize")
+    params = load_params(params_file)  # read once
+    localize = params.get("localize") or {}
+    if not isinstance(localize, dict):
+        raise InputError("section 'localize' must be a mapping", path=params_file,
+                         field="localize")
     synth = dict(localize.get("synth") or {})
     if count is not None:
         synth["count"] = count
     if seed is not None:
         synth["seed"] = seed
-    cfg = SceneConfig.from_dict(synth, seed=check(int, params.get("seed", 0), "seed"),
-                                path=DEFAULT_PARAMS)
-    cfg_warn = LocalizeConfig.from_dict(localize, path=DEFAULT_PARAMS).warn_distance_m
+    cfg = SceneConfig.from_dict(synth, seed=check(int, params.get("seed", 0), "seed",
+                                                  path=params_file), path=params_file)
+    cfg_warn = LocalizeConfig.from_dict(localize, path=params_file).warn_distance_m
     index = write_scenes(out, cfg, warn_distance_m=cfg_warn)
     warn = sum(t["warning"] for t in index)
     typer.echo(f"{len(index)} scenes ({warn} within {cfg_warn} m) -> {out}")
 
 
 def synth_geometry_cmd(
-    out: Path = typer.Option(Path("data/geometry"), "--out", help="output folder (replaced)"),
+    out: Path = out_option(Path("data/geometry"), help="output folder (replaced)"),
     seed: int = typer.Option(None, "--seed", help="random seed (default: params.yaml seed)"),
-    params_file: Path = typer.Option(Path("params.yaml"), "--params", help="params file"),
+    params_file: Path = params_option("geometry.scenes"),
     width: int = typer.Option(848, "--width", help="depth frame width (px)"),
     height: int = typer.Option(480, "--height", help="depth frame height (px)"),
     eval_seed: int = typer.Option(None, "--eval-seed", help="seed of the held-out scenes "
@@ -112,12 +115,12 @@ def synth_geometry_cmd(
 
 
 def synth_ride_cmd(
-    out: Path = typer.Option(Path("data/ride"), "--out", help="output folder (replaced)"),
+    out: Path = out_option(Path("data/ride"), help="output folder (replaced)"),
     seed: int = typer.Option(None, "--seed", help="random seed (default: params.yaml seed)"),
     speed: float = typer.Option(None, "--speed", help="m/s (default: ride.synth.speed_mps)"),
     held_out: bool = typer.Option(False, "--held-out", help="instead: the held-out rides of "
                                   "ride.evaluate, one folder each in --out"),
-    params_file: Path = typer.Option(Path("params.yaml"), "--params", help="params file"),
+    params_file: Path = params_option("ride.synth", "ride.evaluate"),
 ) -> None:
     """A synthetic RGB-D ride past potholes, a ramp and a curb, with exact truth (ride.synth)."""
     from negobs.params import load_params
