@@ -61,6 +61,10 @@ bench: install
 # (fastest, fastest_xl; thesis optionally); with WEIGHTS one set goes through the combos
 # benchmark too (its darknet model needs them). Every choice is made on the training sets' val.
 , := ,
+empty :=
+space := $(empty) $(empty)
+# the families WEIGHTS names (WEIGHTS='fastest=a.weights fastest_xl=b.weights' -> fastest,fastest_xl)
+weighted = $(subst $(space),$(,),$(strip $(foreach w,$(WEIGHTS),$(firstword $(subst =, ,$(w))))))
 bench-real: install
 	@test -n "$(DATASET)" || { echo "usage: make bench-real DATASET='path [path ...]' [MINUTES=8] [SYNTH=150] [FAMILY=f[,f]] [PREVIOUS=results.json] [WEIGHTS='family=path ...']"; exit 2; }
 	@if [ $(words $(DATASET)) -eq 1 ] && [ -z "$(WEIGHTS)" ]; then \
@@ -68,7 +72,7 @@ bench-real: install
 	    --family $(or $(FAMILY),cpu); \
 	else \
 	  $(BIN)/python benchmarks/bench_real_combos.py $(DATASET) --minutes $(or $(MINUTES),8) \
-	    --family $(or $(FAMILY),cpu$(,)real256$(,)real$(,)transfer) --synthetic $(or $(SYNTH),150) \
+	    --family $(or $(FAMILY),$(if $(WEIGHTS),$(weighted),cpu$(,)real256$(,)real$(,)transfer)) --synthetic $(or $(SYNTH),150) \
 	    $(foreach p,$(PREVIOUS),--previous $(p)) $(foreach w,$(WEIGHTS),--weights $(w)) \
 	    --results eval/results/real-photos-combos.md; \
 	fi

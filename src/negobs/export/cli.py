@@ -38,7 +38,8 @@ def export_cmd(
         return
     typer.echo(
         f"parity on {report['images']} images: raw max |diff| {report['raw_max_abs_diff']:.2e} "
-        f"(<= {report['raw_tolerance']:.0e}), decoded {report['decoded_max_abs_diff']:.2e}, "
+        f"({report['raw_max_beyond_rtol']:.2e} beyond {report['raw_rtol']:.0e} of the value, "
+        f"<= {report['raw_tolerance']:.0e}), decoded {report['decoded_max_abs_diff']:.2e}, "
         f"identical detections {report['images_with_identical_detections']}/{report['images']}"
         f" -> {report['parity_report']}"
     )

@@ -24,6 +24,9 @@ from negobs.runtime.metadata import INPUT_NAME
 from negobs.runtime.postprocess import select_detections
 
 RAW_TOLERANCE = 1e-4
+#: ... plus this share of the output's magnitude (numpy's allclose: |a - b| <= atol + rtol |a|;
+#: float32 error grows with the value: darknet logits reach |20|)
+RAW_RTOL = 1e-4
 
 
 def _same_detections(a: np.ndarray, b: np.ndarray, box_tol: float, score_tol: float) -> bool:
@@ -151,7 +154,7 @@ def parity_report(
     raw_session = _session_from_proto(raw_proto) if raw_proto is not None else None
     raw_names = list(ort_det.meta.outputs.get("raw") or [])
     names = list(image_names) if image_names is not None else [str(i) for i in range(len(images))]
-    max_raw, max_dec = 0.0, 0.0
+    max_raw, max_dec, max_excess = 0.0, 0.0, 0.0
     n_same, n_same_graph, n_dets = 0, 0, 0
     mismatched: list[str] = []
     near_ties: list[str] = []
@@ -165,7 +168,7 @@ def parity_report(
         chunk_names = names[start : start + len(chunk)]
         batch, _ = ort_det.preprocess(chunk)
         t_dec, o_dec, raw_diff = _batch_outputs(detector, ort_det, raw_session, raw_names, batch)
-        max_raw = max(max_raw, raw_diff)
+        max_raw, max_excess = max(max_raw, raw_diff[0]), max(max_excess, raw_diff[1])
         max_dec = max(max_dec, float(np.abs(t_dec - o_dec).max()))
         graph = (
             ort_det.detect_input_space(batch, conf_threshold, iou_threshold)
@@ -184,7 +187,9 @@ def parity_report(
         "model": str(onnx_path),
         "images": n,
         "raw_max_abs_diff": max_raw,
+        "raw_max_beyond_rtol": max_excess,  # max(|diff| - raw_rtol |torch|): <= raw_tolerance
         "raw_tolerance": raw_tolerance,
+        "raw_rtol": RAW_RTOL,
         "decoded_max_abs_diff": max_dec,
         "conf_threshold": conf_threshold,
         "iou_threshold": iou_threshold,
@@ -202,21 +207,24 @@ def parity_report(
         report["images_with_identical_graph_nms"] = n_same_graph
     if extra_conf_threshold is not None:
         report["at_evaluation_threshold"] = _finish(extra)
-    report["passed"] = bool(n > 0 and max_raw <= raw_tolerance and not mismatched)
+    report["passed"] = bool(n > 0 and max_excess <= raw_tolerance and not mismatched)
     return report
 
 
 def _batch_outputs(detector: nn.Module, ort_det: OnnxDetector, raw_session, raw_names: list,
-                   batch: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """Torch and ONNX decoded outputs of ``batch`` and the largest raw-output difference."""
+                   batch: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
+    """Torch and ONNX decoded outputs of ``batch``, the largest raw-output difference and the
+    largest difference beyond :data:`RAW_RTOL` of the value (what ``raw_tolerance`` bounds)."""
     t_dec, t_raw = _torch_outputs(detector, batch)
     o_dec, o_raw = _onnx_outputs(ort_det, raw_session, raw_names, batch)
     if len(o_raw) != len(t_raw):
         raise AssertionError(f"{len(o_raw)} raw ONNX outputs vs {len(t_raw)} torch outputs")
-    raw_diff = 0.0
+    raw_diff, excess = 0.0, 0.0
     for t, o in zip(t_raw, o_raw, strict=True):
-        raw_diff = max(raw_diff, float(np.abs(t - o).max()))
-    return t_dec, o_dec, raw_diff
+        diff = np.abs(t - o)
+        raw_diff = max(raw_diff, float(diff.max()))
+        excess = max(excess, float((diff - RAW_RTOL * np.abs(t)).max()))
+    return t_dec, o_dec, (raw_diff, excess)
 
 
 def _session_from_proto(proto: onnx.ModelProto):
