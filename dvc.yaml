@@ -211,6 +211,7 @@ stages:
         - labels/classes.txt
         - src/negobs/training
         - src/negobs/cli.py
+        - src/negobs/cli_options.py
         - src/negobs/dataset.py
         - src/negobs/errors.py
         - src/negobs/imageio.py

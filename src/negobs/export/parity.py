@@ -188,8 +188,7 @@ def parity_report(
         "images": n,
         "raw_max_abs_diff": max_raw,
         "raw_max_beyond_rtol": max_excess,  # max(|diff| - raw_rtol |torch|): <= raw_tolerance
-        "raw_tolerance": raw_tolerance,
-        "raw_rtol": RAW_RTOL,
+        "raw_tolerance": raw_tolerance, "raw_rtol": RAW_RTOL,
         "decoded_max_abs_diff": max_dec,
         "conf_threshold": conf_threshold,
         "iou_threshold": iou_threshold,
