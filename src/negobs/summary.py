@@ -180,6 +180,10 @@ README_MARKERS = ("<!-- negobs summary --readme: start (generated, do not edit) 
                   "<!-- negobs summary --readme: end -->")
 
 
+def _one_decimal(x: Any) -> str:
+    return f"{x:.1f}" if isinstance(x, (int, float)) else "n/a"
+
+
 def _pct(x: Any) -> str:
     return f"{100 * x:.1f} %" if isinstance(x, (int, float)) else "n/a"
 
@@ -199,8 +203,9 @@ def _run_line(root: Path) -> str:
             return ""
 
     commit = git("rev-parse", "--short", "HEAD") or "unknown commit"
-    dirty = " (uncommitted changes)" if git("status", "--porcelain", "--untracked-files=no") \
-        else ""
+    # dvc.lock is the pipeline's own record (dvc repro rewrites it): not a change of the code
+    dirty = " (uncommitted changes)" if git("status", "--porcelain", "--untracked-files=no",
+                                             "--", ".", ":(exclude)dvc.lock") else ""
     cpu = next((line.split(":", 1)[1].strip() for line in _cpuinfo()
                 if line.startswith("model name")), platform.processor() or "unknown CPU")
     date = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
@@ -291,7 +296,7 @@ def _ride_block(root: Path) -> list[str]:
     def row(name: str, r: dict) -> str:
         return (f"| {name} | {len(r.get('obstacles', []))} | **{r.get('stop_late')}** | "
                 f"**{r.get('late_warnings')}** | **{r.get('unsafe_go_frames')}** | "
-                f"{_number(r, 'false_warnings_per_100m')} |")
+                f"{_one_decimal(_number(r, 'false_warnings_per_100m'))} |")
 
     rows.append(row(f"seed {ride.get('seed')}, {ride.get('speed_mps')} m/s (detector on)",
                     ride))
