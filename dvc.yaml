@@ -21,11 +21,11 @@ stages:
       - eval/int8.json
       - eval/localize/metrics.json
       - eval/geometry/metrics.json
-      - src/negobs/summary.py
-      - src/negobs/cli.py
+      - src/negobs/lab/summary.py
+      - src/negobs/cli/__init__.py
       - src/negobs/__init__.py
-      - src/negobs/errors.py
-      - src/negobs/io.py
+      - src/negobs/core/errors.py
+      - src/negobs/core/io.py
     metrics:
       - eval/headline.json:
           cache: false
@@ -35,16 +35,17 @@ stages:
   synth:
     cmd: negobs synth photos --out data/synthetic
     deps:
-      - src/negobs/synth/photos.py
-      - src/negobs/synth/render.py
-      - src/negobs/synth/cli.py
-      - src/negobs/cli.py
-      - src/negobs/cli_options.py
-      - src/negobs/errors.py
-      - src/negobs/imageio.py
-      - src/negobs/io.py
+      - src/negobs/pipeline/synth/photos.py
+      - src/negobs/pipeline/synth/render.py
+      - src/negobs/cli/synth.py
+      - src/negobs/cli/__init__.py
+      - src/negobs/cli/options.py
+      - src/negobs/core/errors.py
+      - src/negobs/core/imageio.py
+      - src/negobs/core/io.py
       - src/negobs/labels/types.py
-      - src/negobs/params.py
+      - src/negobs/core/params.py
+      - src/negobs/__init__.py
     params:
       - seed
       - synth
@@ -57,24 +58,24 @@ stages:
     deps:
       - data/synthetic
       - data/raw
-      - src/negobs/imageio.py
-      - src/negobs/data/ingest.py
-      - src/negobs/data/ingest_outputs.py
-      - src/negobs/data/ingest_rows.py
-      - src/negobs/data/ingest_scan.py
+      - src/negobs/core/imageio.py
+      - src/negobs/pipeline/data/ingest.py
+      - src/negobs/pipeline/data/ingest_outputs.py
+      - src/negobs/pipeline/data/ingest_rows.py
+      - src/negobs/pipeline/data/ingest_scan.py
       - src/negobs/labels/masks.py
-      - src/negobs/data/manifest.py
-      - src/negobs/data/dedupe.py
-      - src/negobs/data/ingest_cli.py
+      - src/negobs/pipeline/data/manifest.py
+      - src/negobs/pipeline/data/dedupe.py
+      - src/negobs/cli/ingest.py
       - src/negobs/labels/yolo.py
       - src/negobs/labels/voc.py
       - src/negobs/labels/classes.py
-      - src/negobs/cli.py
-      - src/negobs/errors.py
-      - src/negobs/io.py
+      - src/negobs/cli/__init__.py
+      - src/negobs/core/errors.py
+      - src/negobs/core/io.py
       - src/negobs/labels/problems.py
       - src/negobs/labels/types.py
-      - src/negobs/params.py
+      - src/negobs/core/params.py
     params:
       - ingest
     outs:
@@ -95,12 +96,13 @@ stages:
       - data/labels
       - data/images
       - src/negobs/labels
-      - src/negobs/params.py
-      - src/negobs/cli.py
-      - src/negobs/cli_options.py
-      - src/negobs/errors.py
-      - src/negobs/imageio.py
-      - src/negobs/io.py
+      - src/negobs/core/params.py
+      - src/negobs/cli/__init__.py
+      - src/negobs/cli/options.py
+      - src/negobs/core/errors.py
+      - src/negobs/core/imageio.py
+      - src/negobs/core/io.py
+      - src/negobs/cli/labels.py
     params:
       - labels
     outs:
@@ -118,20 +120,20 @@ stages:
       - data/images
       - labels/yolo
       - labels/classes.txt
-      - src/negobs/data/split.py
-      - src/negobs/cli.py
-      - src/negobs/cli_options.py
-      - src/negobs/data/split_cli.py
-      - src/negobs/errors.py
-      - src/negobs/imageio.py
-      - src/negobs/io.py
+      - src/negobs/pipeline/data/split.py
+      - src/negobs/cli/__init__.py
+      - src/negobs/cli/options.py
+      - src/negobs/cli/split.py
+      - src/negobs/core/errors.py
+      - src/negobs/core/imageio.py
+      - src/negobs/core/io.py
       - src/negobs/labels/classes.py
       - src/negobs/labels/coco.py
       - src/negobs/labels/problems.py
       - src/negobs/labels/types.py
       - src/negobs/labels/yolo.py
-      - src/negobs/params.py
-      - src/negobs/data/dedupe.py
+      - src/negobs/core/params.py
+      - src/negobs/pipeline/data/dedupe.py
     params:
       - split
       - ingest.near_duplicate_phash
@@ -149,21 +151,21 @@ stages:
       - labels/classes.txt
       - data/splits
       - data/synthetic/scenes.json
-      - src/negobs/data/split.py
-      - src/negobs/data/dedupe.py
-      - src/negobs/data/stats.py
-      - src/negobs/cli.py
-      - src/negobs/cli_options.py
-      - src/negobs/data/stats_cli.py
-      - src/negobs/errors.py
-      - src/negobs/imageio.py
-      - src/negobs/io.py
+      - src/negobs/pipeline/data/split.py
+      - src/negobs/pipeline/data/dedupe.py
+      - src/negobs/pipeline/data/stats.py
+      - src/negobs/cli/__init__.py
+      - src/negobs/cli/options.py
+      - src/negobs/cli/stats.py
+      - src/negobs/core/errors.py
+      - src/negobs/core/imageio.py
+      - src/negobs/core/io.py
       - src/negobs/labels/classes.py
       - src/negobs/labels/coco.py
       - src/negobs/labels/problems.py
       - src/negobs/labels/types.py
       - src/negobs/labels/yolo.py
-      - src/negobs/params.py
+      - src/negobs/core/params.py
     params:
       - stats
     metrics:
@@ -209,22 +211,23 @@ stages:
         - data/images
         - labels/yolo
         - labels/classes.txt
-        - src/negobs/training
-        - src/negobs/cli.py
-        - src/negobs/cli_options.py
-        - src/negobs/dataset.py
-        - src/negobs/errors.py
-        - src/negobs/imageio.py
-        - src/negobs/io.py
+        - src/negobs/pipeline/training
+        - src/negobs/cli/__init__.py
+        - src/negobs/cli/options.py
+        - src/negobs/pipeline/dataset.py
+        - src/negobs/core/errors.py
+        - src/negobs/core/imageio.py
+        - src/negobs/core/io.py
         - src/negobs/labels/classes.py
         - src/negobs/labels/coco.py
         - src/negobs/labels/problems.py
         - src/negobs/labels/types.py
         - src/negobs/labels/yolo.py
-        - src/negobs/metrics.py
-        - src/negobs/params.py
-        - src/negobs/runtime/letterbox.py
-        - src/negobs/runtime/postprocess.py
+        - src/negobs/pipeline/metrics.py
+        - src/negobs/core/params.py
+        - src/negobs/deploy/runtime/letterbox.py
+        - src/negobs/deploy/runtime/postprocess.py
+        - src/negobs/cli/train.py
       params:
         - seed
         - train
@@ -252,33 +255,33 @@ stages:
         - data/splits/test.txt
         - data/images
         - labels/yolo
-        - src/negobs/eval/evaluate.py
-        - src/negobs/training/predict.py
-        - src/negobs/metrics.py
-        - src/negobs/cli.py
-        - src/negobs/dataset.py
-        - src/negobs/errors.py
-        - src/negobs/eval/cli.py
-        - src/negobs/imageio.py
-        - src/negobs/io.py
+        - src/negobs/pipeline/evaluation/evaluate.py
+        - src/negobs/pipeline/training/predict.py
+        - src/negobs/pipeline/metrics.py
+        - src/negobs/cli/__init__.py
+        - src/negobs/pipeline/dataset.py
+        - src/negobs/core/errors.py
+        - src/negobs/cli/evaluate.py
+        - src/negobs/core/imageio.py
+        - src/negobs/core/io.py
         - src/negobs/labels/classes.py
         - src/negobs/labels/coco.py
         - src/negobs/labels/problems.py
         - src/negobs/labels/types.py
         - src/negobs/labels/yolo.py
-        - src/negobs/params.py
-        - src/negobs/runtime/letterbox.py
-        - src/negobs/runtime/postprocess.py
-        - src/negobs/training/anchors.py
-        - src/negobs/training/augment.py
-        - src/negobs/training/backbones.py
-        - src/negobs/training/checkpoint.py
-        - src/negobs/training/darknet.py
-        - src/negobs/training/dataset.py
-        - src/negobs/training/detector.py
-        - src/negobs/training/distributed.py
-        - src/negobs/training/loss.py
-        - src/negobs/training/train.py
+        - src/negobs/core/params.py
+        - src/negobs/deploy/runtime/letterbox.py
+        - src/negobs/deploy/runtime/postprocess.py
+        - src/negobs/pipeline/training/anchors.py
+        - src/negobs/pipeline/training/augment.py
+        - src/negobs/pipeline/training/backbones.py
+        - src/negobs/pipeline/training/checkpoint.py
+        - src/negobs/pipeline/training/darknet.py
+        - src/negobs/pipeline/training/dataset.py
+        - src/negobs/pipeline/training/detector.py
+        - src/negobs/pipeline/training/distributed.py
+        - src/negobs/pipeline/training/loss.py
+        - src/negobs/pipeline/training/train.py
       params:
         - evaluate
       outs:
@@ -307,12 +310,12 @@ stages:
       - eval/resnet/metrics.json
       - eval/densenet/metrics.json
       - eval/bench.json
-      - src/negobs/eval/compare.py
+      - src/negobs/pipeline/evaluation/compare.py
       - src/negobs/reference/table_4_1_detectors.csv
-      - src/negobs/cli.py
-      - src/negobs/errors.py
-      - src/negobs/eval/cli.py
-      - src/negobs/io.py
+      - src/negobs/cli/__init__.py
+      - src/negobs/core/errors.py
+      - src/negobs/cli/evaluate.py
+      - src/negobs/core/io.py
     outs:
       - eval/compare.md:
           cache: false
@@ -333,24 +336,25 @@ stages:
         - training/${item}/best.pt
         - data/splits/test.txt
         - data/images
-        - src/negobs/export
-        - src/negobs/runtime
+        - src/negobs/pipeline/export
+        - src/negobs/deploy/runtime
         - src/negobs/__init__.py
-        - src/negobs/cli.py
-        - src/negobs/cli_options.py
-        - src/negobs/training/darknet.py
-        - src/negobs/dataset.py
-        - src/negobs/errors.py
-        - src/negobs/imageio.py
-        - src/negobs/io.py
+        - src/negobs/cli/__init__.py
+        - src/negobs/cli/options.py
+        - src/negobs/pipeline/training/darknet.py
+        - src/negobs/pipeline/dataset.py
+        - src/negobs/core/errors.py
+        - src/negobs/core/imageio.py
+        - src/negobs/core/io.py
         - src/negobs/labels/classes.py
         - src/negobs/labels/problems.py
         - src/negobs/labels/types.py
         - src/negobs/labels/yolo.py
-        - src/negobs/params.py
-        - src/negobs/training/backbones.py
-        - src/negobs/training/checkpoint.py
-        - src/negobs/training/detector.py
+        - src/negobs/core/params.py
+        - src/negobs/pipeline/training/backbones.py
+        - src/negobs/pipeline/training/checkpoint.py
+        - src/negobs/pipeline/training/detector.py
+        - src/negobs/cli/export.py
       params:
         - export
       outs:
@@ -371,23 +375,24 @@ stages:
       - data/splits/test.txt
       - data/images
       - labels/yolo
-      - src/negobs/runtime/bench.py
-      - src/negobs/export/quantize.py
-      - src/negobs/runtime
-      - src/negobs/cli.py
-      - src/negobs/cli_options.py
-      - src/negobs/dataset.py
-      - src/negobs/errors.py
-      - src/negobs/export/cli.py
-      - src/negobs/imageio.py
-      - src/negobs/io.py
+      - src/negobs/deploy/runtime/bench.py
+      - src/negobs/pipeline/export/quantize.py
+      - src/negobs/deploy/runtime
+      - src/negobs/cli/__init__.py
+      - src/negobs/cli/options.py
+      - src/negobs/pipeline/dataset.py
+      - src/negobs/core/errors.py
+      - src/negobs/cli/export.py
+      - src/negobs/core/imageio.py
+      - src/negobs/core/io.py
       - src/negobs/labels/classes.py
       - src/negobs/labels/coco.py
       - src/negobs/labels/problems.py
       - src/negobs/labels/types.py
       - src/negobs/labels/yolo.py
-      - src/negobs/metrics.py
-      - src/negobs/params.py
+      - src/negobs/pipeline/metrics.py
+      - src/negobs/core/params.py
+      - src/negobs/cli/runtime.py
     params:
       - bench
     outs:
@@ -407,33 +412,36 @@ stages:
       --plot eval/localize/reproduce_errors.png
     deps:
       - export/tinyyolo.onnx
-      - src/negobs/localize
-      - src/negobs/geometry/hazards
-      - src/negobs/camera
-      - src/negobs/geometry/cloud.py
-      - src/negobs/geometry/config.py
-      - src/negobs/geometry/imu.py
-      - src/negobs/synth/render.py
-      - src/negobs/synth/rgbd.py
-      - src/negobs/synth/depth_noise.py
-      - src/negobs/runtime
+      - src/negobs/deploy/localize
+      - src/negobs/deploy/geometry/hazards
+      - src/negobs/deploy/camera
+      - src/negobs/deploy/geometry/cloud.py
+      - src/negobs/deploy/geometry/config.py
+      - src/negobs/deploy/geometry/imu.py
+      - src/negobs/pipeline/synth/render.py
+      - src/negobs/pipeline/synth/rgbd.py
+      - src/negobs/pipeline/synth/depth_noise.py
+      - src/negobs/deploy/runtime
       - src/negobs/reference/table_4_3_pothole_localisation.csv
-      - src/negobs/camera/frames.py
-      - src/negobs/camera/intrinsics.py
-      - src/negobs/cli.py
-      - src/negobs/cli_options.py
-      - src/negobs/errors.py
-      - src/negobs/imageio.py
-      - src/negobs/io.py
+      - src/negobs/deploy/camera/frames.py
+      - src/negobs/deploy/camera/intrinsics.py
+      - src/negobs/cli/__init__.py
+      - src/negobs/cli/options.py
+      - src/negobs/core/errors.py
+      - src/negobs/core/imageio.py
+      - src/negobs/core/io.py
       - src/negobs/labels/classes.py
       - src/negobs/labels/problems.py
       - src/negobs/labels/types.py
       - src/negobs/labels/voc.py
       - src/negobs/labels/yolo.py
-      - src/negobs/params.py
-      - src/negobs/synth/cli.py
-      - src/negobs/synth/depth_noise.py
-      - src/negobs/synth/rgbd.py
+      - src/negobs/core/params.py
+      - src/negobs/cli/synth.py
+      - src/negobs/pipeline/synth/depth_noise.py
+      - src/negobs/pipeline/synth/rgbd.py
+      - src/negobs/cli/localize.py
+      - src/negobs/lab/localize/evaluate.py
+      - src/negobs/lab/localize/reproduce.py
     params:
       - seed
       - localize
@@ -462,26 +470,29 @@ stages:
       && negobs geometry evaluate data/geometry --out eval/geometry
       && negobs geometry reproduce --json eval/geometry/reproduce.json
     deps:
-      - src/negobs/geometry
-      - src/negobs/geometry/hazards
-      - src/negobs/camera
-      - src/negobs/synth/depth_noise.py
-      - src/negobs/synth/depth_scenes.py
+      - src/negobs/deploy/geometry
+      - src/negobs/deploy/geometry/hazards
+      - src/negobs/deploy/camera
+      - src/negobs/pipeline/synth/depth_noise.py
+      - src/negobs/pipeline/synth/depth_scenes.py
       - src/negobs/reference/table_5_1_incline_lab.csv
       - src/negobs/reference/table_5_2_incline_outdoor.csv
       - src/negobs/reference/table_6_1_curb_edge.csv
-      - src/negobs/cli.py
-      - src/negobs/cli_options.py
-      - src/negobs/errors.py
-      - src/negobs/imageio.py
-      - src/negobs/io.py
+      - src/negobs/cli/__init__.py
+      - src/negobs/cli/options.py
+      - src/negobs/core/errors.py
+      - src/negobs/core/imageio.py
+      - src/negobs/core/io.py
       - src/negobs/labels/problems.py
       - src/negobs/labels/types.py
       - src/negobs/labels/voc.py
       - src/negobs/labels/yolo.py
-      - src/negobs/params.py
-      - src/negobs/synth/cli.py
-      - src/negobs/synth/depth_scenes.py
+      - src/negobs/core/params.py
+      - src/negobs/cli/synth.py
+      - src/negobs/pipeline/synth/depth_scenes.py
+      - src/negobs/cli/geometry.py
+      - src/negobs/lab/geometry/evaluate.py
+      - src/negobs/lab/geometry/reproduce.py
     params:
       - seed
       - geometry
@@ -514,28 +525,30 @@ stages:
       --held-out data/ride_held_out --fail-on-unsafe
     deps:
       - export/tinyyolo.onnx
-      - src/negobs/ride
-      - src/negobs/synth/ride.py
-      - src/negobs/synth/road.py
-      - src/negobs/cli.py
-      - src/negobs/cli_options.py
-      - src/negobs/errors.py
-      - src/negobs/imageio.py
-      - src/negobs/io.py
+      - src/negobs/deploy/ride
+      - src/negobs/pipeline/synth/ride.py
+      - src/negobs/pipeline/synth/road.py
+      - src/negobs/cli/__init__.py
+      - src/negobs/cli/options.py
+      - src/negobs/core/errors.py
+      - src/negobs/core/imageio.py
+      - src/negobs/core/io.py
       - src/negobs/labels/problems.py
       - src/negobs/labels/types.py
       - src/negobs/labels/voc.py
       - src/negobs/labels/yolo.py
-      - src/negobs/params.py
-      - src/negobs/synth/cli.py
-      - src/negobs/synth/render.py
-      - src/negobs/synth/depth_scenes.py
-      - src/negobs/synth/depth_noise.py
-      - src/negobs/geometry/hazards
-      - src/negobs/geometry
-      - src/negobs/localize
-      - src/negobs/camera
-      - src/negobs/runtime
+      - src/negobs/core/params.py
+      - src/negobs/cli/synth.py
+      - src/negobs/pipeline/synth/render.py
+      - src/negobs/pipeline/synth/depth_scenes.py
+      - src/negobs/pipeline/synth/depth_noise.py
+      - src/negobs/deploy/geometry/hazards
+      - src/negobs/deploy/geometry
+      - src/negobs/deploy/localize
+      - src/negobs/deploy/camera
+      - src/negobs/deploy/runtime
+      - src/negobs/cli/ride.py
+      - src/negobs/lab/ride/evaluate.py
     params:
       - seed
       - ride

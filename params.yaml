@@ -482,7 +482,7 @@ geometry:
         mount: {camera_height_m: 0.5324}  # chapter 6's mount height
 
 hazards:
-  # Negative obstacles from one depth frame (`negobs.geometry.hazards`, docs/hazards.md): the hazard
+  # Negative obstacles from one depth frame (`negobs.deploy.geometry.hazards`, docs/hazards.md): the hazard
   # map of the ground ahead and the path decision. `negobs edge`, `negobs geometry evaluate`
   # and the depth channel of `negobs localize evaluate` use it; the camera height is `mount:`'s.
   ground_height_tol_m: 0.12   # the fitted ground must lie this close to that height ...

@@ -14,12 +14,12 @@ from typing import Any
 
 import numpy as np
 
-from negobs.camera.intrinsics import Intrinsics
-from negobs.camera.stereo import depth_rms_m
-from negobs.errors import NegobsError
-from negobs.geometry.cloud import Plane, cached_rays, check_depth, fit_plane_trimmed
-from negobs.geometry.hazards.params import HazardParams
-from negobs.geometry.imu import ImuReading, camera_to_level
+from negobs.core.errors import NegobsError
+from negobs.deploy.camera.intrinsics import Intrinsics
+from negobs.deploy.camera.stereo import depth_rms_m
+from negobs.deploy.geometry.cloud import Plane, cached_rays, check_depth, fit_plane_trimmed
+from negobs.deploy.geometry.hazards.params import HazardParams
+from negobs.deploy.geometry.imu import ImuReading, camera_to_level
 
 STEREO_BASELINE_M, STEREO_SUBPIXEL = 0.050, 0.08
 

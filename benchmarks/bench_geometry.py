@@ -22,8 +22,8 @@ GOAL_FPS = 15.0
 
 
 def _frames(n: int):
-    from negobs.camera.intrinsics import d435i_depth_intrinsics
-    from negobs.synth.depth_scenes import edge_scene, ramp_scene, render
+    from negobs.deploy.camera.intrinsics import d435i_depth_intrinsics
+    from negobs.pipeline.synth.depth_scenes import edge_scene, ramp_scene, render
 
     intr = d435i_depth_intrinsics(848, 480)
     rng = np.random.default_rng(0)
@@ -59,10 +59,10 @@ def main() -> int:
 
     from dataclasses import replace
 
-    from negobs.geometry import cloud
-    from negobs.geometry.config import edge_params, incline_params
-    from negobs.geometry.edge import assess_edge
-    from negobs.geometry.incline import assess_incline
+    from negobs.deploy.geometry import cloud
+    from negobs.deploy.geometry.config import edge_params, incline_params
+    from negobs.deploy.geometry.edge import assess_edge
+    from negobs.deploy.geometry.incline import assess_incline
 
     inc, edg = incline_params(), edge_params()
     intr, ramps, edges = _frames(args.frames)
@@ -78,7 +78,7 @@ def main() -> int:
     rows.append(("edge (default)", _fps(lambda d, i, m: assess_edge(d, i, m, edg),
                                         edges, intr, args.repeats)))
     original = cloud.filtered_cloud
-    import negobs.geometry.incline as incline_mod
+    import negobs.deploy.geometry.incline as incline_mod
 
     incline_mod.filtered_cloud = naive_filtered
     try:

@@ -3,9 +3,9 @@
 Goal: >= 15 FPS. Baselines in the same process, on the same frames: the hazard map before
 issue 19 (``baseline_hazard_map.py``, frozen: no sub-cell evidence, no edge bands, a
 sensor model instead of the frame's own noise), and ``negobs edge`` without the hazard map
-(``negobs.geometry.edge._assess_edge``: voxel grid, outlier filter, normals, RANSAC planes,
+(``negobs.deploy.geometry.edge._assess_edge``: voxel grid, outlier filter, normals, RANSAC planes,
 strips), the end-of-ground check a user had before. The frames come through the D4xx
-sensor model (``negobs.synth.depth_noise.apply_d4xx_noise``).
+sensor model (``negobs.pipeline.synth.depth_noise.apply_d4xx_noise``).
 The machine may be shared: the CPU-time figure is what one idle core would give.
 Run: ``.venv/bin/python benchmarks/bench_hazards.py [--frames N] [--repeats R]``.
 """
@@ -27,9 +27,14 @@ GOAL_FPS = 15.0
 
 
 def _frames(n: int):
-    from negobs.camera.intrinsics import d435i_depth_intrinsics
-    from negobs.synth.depth_noise import apply_d4xx_noise
-    from negobs.synth.depth_scenes import HAZARD_SCENE_KINDS, edge_scene, hazard_scene, render
+    from negobs.deploy.camera.intrinsics import d435i_depth_intrinsics
+    from negobs.pipeline.synth.depth_noise import apply_d4xx_noise
+    from negobs.pipeline.synth.depth_scenes import (
+        HAZARD_SCENE_KINDS,
+        edge_scene,
+        hazard_scene,
+        render,
+    )
 
     intr = d435i_depth_intrinsics(848, 480)
     rng = np.random.default_rng(0)
@@ -53,10 +58,10 @@ def main() -> int:
 
     from dataclasses import replace
 
-    from negobs.geometry.config import edge_params
-    from negobs.geometry.edge import _assess_edge
-    from negobs.geometry.frame import FrameGeometry
-    from negobs.geometry.hazards import build_hazard_map, decide_path, hazard_params
+    from negobs.deploy.geometry.config import edge_params
+    from negobs.deploy.geometry.edge import _assess_edge
+    from negobs.deploy.geometry.frame import FrameGeometry
+    from negobs.deploy.geometry.hazards import build_hazard_map, decide_path, hazard_params
 
     edg = edge_params()
     hp = replace(hazard_params(), camera_height_m=edg.camera_height_m)
@@ -67,7 +72,7 @@ def main() -> int:
 
     from baseline_hazard_map import build_hazard_map as build_before
 
-    from negobs.geometry.hazards.path import decide_path as decide
+    from negobs.deploy.geometry.hazards.path import decide_path as decide
 
     ours = _fps(hazards, frames, intr, args.repeats)
     before = _fps(lambda d, i, m: decide(build_before(d, i, m, hp), hp), frames, intr,

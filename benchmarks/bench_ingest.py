@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageOps
 
-from negobs.io import OUTPUT_MARKER, is_negobs_output
+from negobs.core.io import OUTPUT_MARKER, is_negobs_output
 
 GOAL_RATIO = 5.0
 GOAL_PSNR = 35.0
@@ -73,7 +73,7 @@ def cpu_seconds() -> float:
 
 
 def baseline(src: Path, out: Path, size: int, quality: int) -> tuple[float, float]:
-    from negobs.imageio import output_size
+    from negobs.core.imageio import output_size
 
     out.mkdir(parents=True, exist_ok=True)
     files = sorted(src.glob("*.jpg"))
@@ -101,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--dir", type=Path, default=None, help="work folder (default: /tmp)")
     args = parser.parse_args(argv)
 
-    from negobs.data.ingest import IngestParams, ingest
+    from negobs.pipeline.data.ingest import IngestParams, ingest
 
     params = IngestParams()
     work = args.dir or Path(tempfile.mkdtemp(prefix="negobs-bench-ingest-", dir="/tmp"))

@@ -1,6 +1,6 @@
 """Benchmark: localising one detection (goal: <= 1 ms) and detect + localize frames per second.
 
-On synthetic 640x480 RGB-D scenes (``negobs.synth.rgbd``), times
+On synthetic 640x480 RGB-D scenes (``negobs.pipeline.synth.rgbd``), times
 
 * ``localize_detection``: A-E windows, medians, deprojection, decision for one box (the goal);
 * the baseline a competent user would write, in the same process: read the depth at the
@@ -25,9 +25,14 @@ from pathlib import Path
 
 import numpy as np
 
-from negobs.camera.intrinsics import deproject_pixel_to_point, depth_to_points
-from negobs.localize.points import LocalizeConfig, localize_detection, localize_frame, point_pixels
-from negobs.synth.rgbd import SceneConfig, make_scene
+from negobs.deploy.camera.intrinsics import deproject_pixel_to_point, depth_to_points
+from negobs.deploy.localize.points import (
+    LocalizeConfig,
+    localize_detection,
+    localize_frame,
+    point_pixels,
+)
+from negobs.pipeline.synth.rgbd import SceneConfig, make_scene
 
 GOAL_MS_PER_DETECTION = 1.0
 
@@ -84,7 +89,7 @@ def main() -> int:
         print(f"detect + localize: skipped, no exported model at {model} "
               "(run `dvc repro export@tinyyolo`)")
         return 0
-    from negobs.runtime.detector import OnnxDetector
+    from negobs.deploy.runtime.detector import OnnxDetector
 
     detector = OnnxDetector(model)
     image = scene["color"]

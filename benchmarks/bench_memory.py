@@ -35,15 +35,16 @@ def status(key):
             return int(line.split()[1]) / 1024
 import numpy as np
 from PIL import Image
-import negobs.imageio, negobs.release.add, negobs.release.verify, negobs.release.archive
+import negobs.core.imageio, negobs.pipeline.release.add
+import negobs.pipeline.release.verify, negobs.pipeline.release.archive
 open("/proc/self/clear_refs", "w").write("5")  # reset the peak (VmHWM) to the current RSS
 before = status("VmRSS:")
 """
 CASES = {
     "add: zip bomb (1 GiB of zeros in a few KB)": """
 from pathlib import Path
-from negobs.release.incoming import Limits, read_inputs
-from negobs.release.problems import Problems
+from negobs.pipeline.release.incoming import Limits, read_inputs
+from negobs.pipeline.release.problems import Problems
 p, notes = Problems(), []
 import tempfile
 with tempfile.TemporaryDirectory() as t:
@@ -53,25 +54,26 @@ with tempfile.TemporaryDirectory() as t:
 assert p and "compression ratio" in p[0][1], p
 """,
     "ingest decode: 16-bit PNG 24 MP, reduce first": """
-negobs.imageio.load_rgb(sys.argv[1] + "/deep.png")
+negobs.core.imageio.load_rgb(sys.argv[1] + "/deep.png")
 """,
     "ingest decode: 16-bit PNG 24 MP, full-size conversion (before)": """
 img = Image.open(sys.argv[1] + "/deep.png"); img.load()
-small = negobs.imageio._to_rgb8(img, "white").resize((618, 412), Image.Resampling.LANCZOS)
+small = negobs.core.imageio._to_rgb8(img, "white").resize((618, 412), Image.Resampling.LANCZOS)
 """,
     "ingest decode: RGBA PNG 12 MP, reduce first": """
-negobs.imageio.load_rgb(sys.argv[1] + "/rgba.png")
+negobs.core.imageio.load_rgb(sys.argv[1] + "/rgba.png")
 """,
     "ingest decode: RGBA PNG 12 MP, full-size conversion (before)": """
 img = Image.open(sys.argv[1] + "/rgba.png"); img.load()
-small = negobs.imageio._to_rgb8(img, "white").resize((549, 412), Image.Resampling.LANCZOS)
+small = negobs.core.imageio._to_rgb8(img, "white").resize((549, 412), Image.Resampling.LANCZOS)
 """,
     "release verify: 300 MB archive, streamed": """
-r = negobs.release.verify.verify_release(__import__("pathlib").Path(sys.argv[1]) / "rel.tar.gz")
+from negobs.pipeline.release.verify import verify_release
+r = verify_release(__import__("pathlib").Path(sys.argv[1]) / "rel.tar.gz")
 assert not r["problems"], r
 """,
     "release verify: 300 MB archive, members in memory (before)": """
-files = negobs.release.archive.read_members(sys.argv[1] + "/rel.tar.gz")
+files = negobs.pipeline.release.archive.read_members(sys.argv[1] + "/rel.tar.gz")
 import hashlib; [hashlib.sha256(v).hexdigest() for v in files.values()]
 """,
 }
@@ -94,8 +96,8 @@ def make_inputs(work: Path) -> None:
 
 def make_release(work: Path) -> None:
     """A release folder of 300 x 1 MB incompressible 'images', packed like negobs does."""
-    from negobs.release.archive import build_archive
-    from negobs.release.contents import CHECKSUMS, checksums_text
+    from negobs.pipeline.release.archive import build_archive
+    from negobs.pipeline.release.contents import CHECKSUMS, checksums_text
 
     rel = work / "rel"
     (rel / "images/train").mkdir(parents=True)

@@ -5,7 +5,7 @@ downloaded), trained fully offline on CPU on the same train split for the same w
 budget as our tinyyolo (``train.families.<family>.models.tinyyolo.time_budget_minutes`` in
 params.yaml, or ``--minutes``), exported to ONNX at the same input size, and then both
 models are measured in this one run: AP50 on the same split with the same
-letterbox, NMS (IoU 0.45) and AP code (:func:`negobs.metrics.average_precision`), and
+letterbox, NMS (IoU 0.45) and AP code (:func:`negobs.pipeline.metrics.average_precision`), and
 onnxruntime CPU throughput at batch 1 with the same threads.
 
 Needs the optional extra ``peer`` (``pip install -e '.[peer]'``, i.e.
@@ -65,7 +65,7 @@ def recorded_path(path: Path, root: Path) -> str:
 
 
 def _budget_minutes(family: str | None) -> float:
-    from negobs.params import section
+    from negobs.core.params import section
 
     train = section("train")
     family = family or train.get("family", "cpu")
@@ -76,7 +76,7 @@ def _budget_minutes(family: str | None) -> float:
 def _ultralytics_dataset(work: Path, train: Path, val: Path,
                          root: Path) -> tuple[Path, list[str]]:
     """An Ultralytics layout (images/{train,val} links, labels from labels/yolo) in ``work``."""
-    from negobs.dataset import class_names, label_path, read_split
+    from negobs.pipeline.dataset import class_names, label_path, read_split
 
     names = class_names(root)
     for split, lst in (("train", train), ("val", val)):
@@ -118,14 +118,14 @@ class PeerOnnx:
     def __init__(self, path: Path, imgsz: int, threads: int) -> None:
         import onnxruntime as ort
 
-        from negobs.runtime.detector import session_options
+        from negobs.deploy.runtime.detector import session_options
 
         self.session = ort.InferenceSession(str(path), sess_options=session_options(threads),
                                             providers=["CPUExecutionProvider"])
         self.size = imgsz
 
     def batch(self, image: np.ndarray) -> tuple[np.ndarray, object]:
-        from negobs.runtime.letterbox import letterbox, to_tensor_layout
+        from negobs.deploy.runtime.letterbox import letterbox, to_tensor_layout
 
         canvas, lb = letterbox(image, self.size)
         return to_tensor_layout(canvas[None]), lb
@@ -134,7 +134,7 @@ class PeerOnnx:
         return self.session.run(None, {"images": batch})[0]
 
     def detect(self, image: np.ndarray, conf: float, iou: float) -> np.ndarray:
-        from negobs.runtime.postprocess import select_detections
+        from negobs.deploy.runtime.postprocess import select_detections
 
         batch, lb = self.batch(image)
         out = self.run(batch)[0].T  # [N, 4 + C]
@@ -149,9 +149,9 @@ class PeerOnnx:
 
 
 def _ap50(detect, val: Path, root: Path, num_classes: int) -> float:
-    from negobs.dataset import read_annotation, read_split
-    from negobs.metrics import average_precision
-    from negobs.runtime.media import read_image_rgb
+    from negobs.deploy.runtime.media import read_image_rgb
+    from negobs.pipeline.dataset import read_annotation, read_split
+    from negobs.pipeline.metrics import average_precision
 
     gt, preds = [], []
     for path in read_split(val, root):
@@ -200,9 +200,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"bench_peer: skipped - {need} not found (run `dvc repro export` first)")
             return 0
 
-    from negobs.io import atomic_write_json
-    from negobs.runtime.bench import sample_image, time_calls
-    from negobs.runtime.detector import OnnxDetector
+    from negobs.core.io import atomic_write_json
+    from negobs.deploy.runtime.bench import sample_image, time_calls
+    from negobs.deploy.runtime.detector import OnnxDetector
 
     ours = OnnxDetector(args.ours, threads=args.threads)
     imgsz = ours.input_size

@@ -44,7 +44,7 @@ from bench_real_photos import (  # noqa: E402
     stage_dataset,
 )
 
-from negobs.io import atomic_write_text  # noqa: E402
+from negobs.core.io import atomic_write_text  # noqa: E402
 
 
 def curate(sources: list[Path], synthetic: int, work: Path, params: Path, log) -> list[str]:  # noqa: ANN001
@@ -160,9 +160,9 @@ def box_size_line(work: Path, real: list[str], size: int) -> str:
     (the scale gap between the sets that the crossed cells must bridge)."""
     import numpy as np
 
-    from negobs.dataset import class_names, read_annotation, read_split
-    from negobs.imageio import displayed_size
-    from negobs.training.anchors import box_sizes
+    from negobs.core.imageio import displayed_size
+    from negobs.pipeline.dataset import class_names, read_annotation, read_split
+    from negobs.pipeline.training.anchors import box_sizes
 
     n = len(class_names(work))
     parts = []

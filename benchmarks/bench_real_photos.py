@@ -28,7 +28,7 @@ import time
 from datetime import datetime, timezone
 from pathlib import Path
 
-from negobs.io import OUTPUT_MARKER, is_negobs_output, mark_output
+from negobs.core.io import OUTPUT_MARKER, is_negobs_output, mark_output
 
 REPO = Path(__file__).resolve().parents[1]
 NEGOBS = [sys.executable, "-m", "negobs.cli"]

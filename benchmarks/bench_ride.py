@@ -62,7 +62,7 @@ CONFIGS = {"every frame": ("off", None, True), "budget": ("always", None, True),
 
 
 def _ride(folder: Path, frames: int, fps: float = 10.0) -> None:
-    from negobs.synth.ride import RideConfig, write_ride
+    from negobs.pipeline.synth.ride import RideConfig, write_ride
 
     # a short ride: a few frames of each obstacle approach
     cfg = RideConfig(layout="segments", speed_mps=3.5 * fps / max(frames // 3, 1), fps=fps,
@@ -76,8 +76,8 @@ def _child_realtime(folder: Path, video: bool, budget: str,
     """The folder played in real time with ``ride.budget`` ``budget``: what keeps up."""
     import numpy as np
 
-    from negobs.ride.loop import run_ride
-    from negobs.ride.sources import RealtimeSource
+    from negobs.deploy.ride.loop import run_ride
+    from negobs.deploy.ride.sources import RealtimeSource
 
     with tempfile.TemporaryDirectory() as out:
         src = RealtimeSource(folder)
@@ -105,17 +105,17 @@ def _child(folder: Path, cores: int, config: str, model: Path | None) -> dict:
     """One configuration, in this (pinned) process; returns its numbers."""
     from dataclasses import replace
 
-    from negobs.ride.cli import load_stages
-    from negobs.ride.loop import run_ride
-    from negobs.ride.sources import FolderSource
+    from negobs.deploy.ride.loop import run_ride
+    from negobs.deploy.ride.sources import FolderSource
+    from negobs.deploy.ride.stages import load_stages
 
     budget, only, parallel = CONFIGS.get(config, ("off", None, True))
     stages = load_stages(Path("params.yaml"), None, "default")
     stages = replace(stages, ride=replace(stages.ride, parallel=parallel,
                                           stages=only or stages.ride.stages))
     if model is not None:  # as `negobs ride --model` makes it, on this process's cores
-        from negobs.ride.cli import detector_threads
-        from negobs.runtime.detector import OnnxDetector
+        from negobs.deploy.ride.stages import detector_threads
+        from negobs.deploy.runtime.detector import OnnxDetector
 
         stages = replace(stages, detector=OnnxDetector(
             model, threads=detector_threads(stages.ride)))
@@ -197,7 +197,7 @@ def _realtime(avail: list[int], frames: int, model: Path | None) -> dict:
 
 
 def _write_json(results: dict, rt: dict, avail: list[int], load0: tuple, model) -> None:  # noqa: ANN001
-    from negobs.io import atomic_write_json
+    from negobs.core.io import atomic_write_json
 
     base = results[2, "budget, serial"]["fps"]
     doc = {"command": sys.argv, "machine": {"cores": len(avail), "cpu_count": os.cpu_count(),

@@ -23,9 +23,9 @@ FPS_GOAL = 60.0
 
 def _untrained(model: str, family: str, out: Path):
     """(detector, meta, onnx path) of an untrained model of ``family`` from params.yaml."""
-    from negobs.export.to_onnx import export_onnx
-    from negobs.params import section
-    from negobs.training.detector import build_detector
+    from negobs.core.params import section
+    from negobs.pipeline.export.to_onnx import export_onnx
+    from negobs.pipeline.training.detector import build_detector
 
     fam = section("train").get("families", {}).get(family, {})
     size = int(fam.get("input_size", 320))
@@ -52,9 +52,8 @@ def main(argv: list[str] | None = None) -> int:
 
     import torch
 
-    from negobs.export.quantize import quantize_model
-    from negobs.params import section
-    from negobs.runtime.bench import (
+    from negobs.core.params import section
+    from negobs.deploy.runtime.bench import (
         bench_model,
         environment,
         frames_per_metre_table,
@@ -62,7 +61,8 @@ def main(argv: list[str] | None = None) -> int:
         sample_image,
         time_calls,
     )
-    from negobs.runtime.detector import OnnxDetector
+    from negobs.deploy.runtime.detector import OnnxDetector
+    from negobs.pipeline.export.quantize import quantize_model
 
     family = args.family or section("train").get("family", "cpu")
     if args.threads:
@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
             exported = REPO / "export" / f"{name}.onnx"
             ckpt = REPO / "training" / name / "best.pt"
             if exported.is_file() and ckpt.is_file():
-                from negobs.training.checkpoint import load_checkpoint
+                from negobs.pipeline.training.checkpoint import load_checkpoint
 
                 det, _ = load_checkpoint(ckpt)
                 path, source = exported, "export/"

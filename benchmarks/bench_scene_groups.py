@@ -5,7 +5,7 @@ Runs the real pipeline (`ingest` then the split's grouping) on
     file names carry the highway, the road segment and the position in metres; two photos
     in one group are a **false merge** when they are on different highways/segments or more
     than `--near-m` apart;
-  * synthetic re-shots (`negobs.synth.photos`, a high re-shot/re-encode fraction): a false
+  * synthetic re-shots (`negobs.pipeline.synth.photos`, a high re-shot/re-encode fraction): a false
     merge joins two different scenes; recall = derived photos grouped with their original.
 and prints, for `method: none` (hashes only, union-find: the old behaviour) and the
 `split.scene_check` of params.yaml, the groups, the false-merge rate (false pairs / pairs
@@ -36,7 +36,7 @@ def _place(image_id: str) -> tuple[str, int]:
 
 
 def _measure(dataset, check, same: Callable[[str, str], bool], hash_max, fractions) -> dict:
-    from negobs.data.split import apply_split, split_summary, verify_groups
+    from negobs.pipeline.data.split import apply_split, split_summary, verify_groups
 
     ds = copy.deepcopy(dataset)
     t0 = time.perf_counter()
@@ -63,8 +63,8 @@ def _measure(dataset, check, same: Callable[[str, str], bool], hash_max, fractio
 
 
 def _ingested(src: Path, out: Path):
-    from negobs.data.ingest import ingest
-    from negobs.data.split import load_dataset
+    from negobs.pipeline.data.ingest import ingest
+    from negobs.pipeline.data.split import load_dataset
 
     if not (out / "manifest.csv").is_file():
         ingest([src], out, workers=2)
@@ -90,7 +90,7 @@ def brazil(work: Path, checks, hash_max, fractions, near_m: float) -> list[dict]
 
 
 def synthetic(work: Path, checks, hash_max, fractions, count: int) -> list[dict]:
-    from negobs.synth.photos import SynthConfig, generate_photos
+    from negobs.pipeline.synth.photos import SynthConfig, generate_photos
 
     src = work / "synth_src"
     if not (src / "scenes.json").is_file():
@@ -120,8 +120,8 @@ def synthetic(work: Path, checks, hash_max, fractions, count: int) -> list[dict]
 
 
 def main(argv: list[str] | None = None) -> int:
-    from negobs.data.dedupe import SceneCheck
-    from negobs.params import section
+    from negobs.core.params import section
+    from negobs.pipeline.data.dedupe import SceneCheck
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--work", type=Path, default=Path("/tmp/negobs-scene-groups"))

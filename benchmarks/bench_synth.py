@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 from PIL import Image
 
-from negobs.synth.photos import SynthConfig, generate_photos
+from negobs.pipeline.synth.photos import SynthConfig, generate_photos
 
 GOAL_CPU_S = 120.0
 

@@ -34,7 +34,7 @@ done
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 # Inputs made by the full install: a small exported detector (the test suite's toy model,
-# through negobs.export), RGB-D scenes and depth frames from the synthetic generators.
+# through negobs.pipeline.export), RGB-D scenes and depth frames from the synthetic generators.
 "$FULL/bin/python" - "$work/model.onnx" <<'PY'
 import sys
 from pathlib import Path

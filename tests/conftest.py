@@ -30,8 +30,8 @@ def real_photos() -> Path:
 
 
 def small_ride_config():
-    """A short synthetic ride (flat, then a curb) at test size (negobs.synth.ride)."""
-    from negobs.synth.ride import RideConfig
+    """A short synthetic ride (flat, then a curb) at test size (negobs.pipeline.synth.ride)."""
+    from negobs.pipeline.synth.ride import RideConfig
 
     return RideConfig(layout="segments", speed_mps=2.0, fps=10.0, flat_m=1.0,
                       approach_m=(2.6, 0.6),
@@ -41,7 +41,7 @@ def small_ride_config():
 @pytest.fixture(scope="module")
 def ride_folder(tmp_path_factory) -> Path:
     """That ride written once per test module."""
-    from negobs.synth.ride import write_ride
+    from negobs.pipeline.synth.ride import write_ride
 
     out = tmp_path_factory.mktemp("ride") / "ride"
     write_ride(out, small_ride_config())

@@ -15,9 +15,9 @@ import pytest
 from PIL import Image
 
 from negobs.cli import main
-from negobs.errors import InputError, RefusedError, UsageError
-from negobs.io import sha256_file
-from negobs.release.add import add_batch, add_labels, check_licence
+from negobs.core.errors import InputError, RefusedError, UsageError
+from negobs.core.io import sha256_file
+from negobs.pipeline.release.add import add_batch, add_labels, check_licence
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -309,7 +309,7 @@ def test_licence_ids() -> None:
 
 def test_interrupted_add_leaves_nothing_behind(tmp_path: Path, contrib: Path,
                                               monkeypatch) -> None:
-    import negobs.release.add as add_module
+    import negobs.pipeline.release.add as add_module
 
     root = project(tmp_path / "proj")
     real, calls = add_module._write_tree, []

@@ -15,8 +15,8 @@ import pytest
 from PIL import Image, PngImagePlugin
 
 from negobs.cli import main
-from negobs.errors import InputError, RefusedError
-from negobs.release.add import add_batch
+from negobs.core.errors import InputError, RefusedError
+from negobs.pipeline.release.add import add_batch
 from test_add_batch import project, smooth_photo
 
 SECRETS = (b"SpyCam", b"Jane Secret", b"SERIAL-12345", b"Owner Name", b"MAKERNOTE",
@@ -220,7 +220,7 @@ def test_lock_held_by_another_process_refuses(tmp_path: Path) -> None:
     (tmp_path / "c").mkdir()
     (tmp_path / "c/a.jpg").write_bytes(smooth_photo(60))
     holder = subprocess.Popen(
-        [sys.executable, "-c", "import sys, time; from negobs.io import exclusive_lock\n"
+        [sys.executable, "-c", "import sys, time; from negobs.core.io import exclusive_lock\n"
          "with exclusive_lock(sys.argv[1], 'test'):\n print('held', flush=True)\n"
          " time.sleep(30)", str(root / "data")],
         stdout=subprocess.PIPE, text=True,
@@ -263,7 +263,7 @@ def test_hostile_task_list_and_batch_record_are_exit_3(tmp_path: Path) -> None:
 
 
 def test_sixteen_bit_png_is_reduced_first_or_refused(tmp_path: Path) -> None:
-    from negobs.data.ingest import IngestParams, ingest
+    from negobs.pipeline.data.ingest import IngestParams, ingest
 
     src = tmp_path / "src"
     src.mkdir()

@@ -128,7 +128,7 @@ def test_family_choice_ignores_crossed_val_and_darknet_families_get_their_model(
 
 
 def test_box_size_line_measures_the_test_boxes(tmp_path: Path) -> None:
-    from negobs.training.toydata import make_toy_dataset
+    from negobs.pipeline.training.toydata import make_toy_dataset
 
     root = make_toy_dataset(tmp_path / "w", 3, 1, width=160, height=120)
     (root / "lists").mkdir()

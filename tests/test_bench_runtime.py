@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from negobs.cli import main
-from negobs.runtime.bench import MPH_TO_MS, frames_per_metre_table, time_calls
-from negobs.runtime.detector import OnnxDetector
+from negobs.deploy.runtime.bench import MPH_TO_MS, frames_per_metre_table, time_calls
+from negobs.deploy.runtime.detector import OnnxDetector
 from test_export_toy import export_toy, random_images
 
 
@@ -113,7 +113,7 @@ def test_quantize_reports_ap50_change_and_speedup(tmp_path: Path, monkeypatch,
 def test_int8_keeps_heads_and_decoding_float(tmp_path: Path) -> None:
     import onnx
 
-    from negobs.export.quantize import float_tail, quantize_model
+    from negobs.pipeline.export.quantize import float_tail, quantize_model
 
     model = export_toy(tmp_path / "toy.onnx")[1]
     kept = float_tail(model)

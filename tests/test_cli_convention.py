@@ -15,12 +15,12 @@ import click
 import pytest
 import typer.main
 
-from negobs import errors
-from negobs.camera.mount import FLAGS as MOUNT_FLAGS
 from negobs.cli import app, main
-from negobs.cli_options import PARAMS_FILE
-from negobs.errors import EXIT_INPUT, EXIT_USAGE
-from negobs.params import DEFAULT_PARAMS
+from negobs.cli.options import PARAMS_FILE
+from negobs.core import errors
+from negobs.core.errors import EXIT_INPUT, EXIT_USAGE
+from negobs.core.params import DEFAULT_PARAMS
+from negobs.deploy.camera.mount import FLAGS as MOUNT_FLAGS
 
 #: Every command (its words after ``negobs``) -> what it takes: model, out, params, quiet.
 SPECS: dict[str, set[str]] = {

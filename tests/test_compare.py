@@ -6,7 +6,7 @@ import csv
 import json
 
 from negobs.cli import main
-from negobs.eval.compare import COLUMNS, thesis_rows
+from negobs.pipeline.evaluation.compare import COLUMNS, thesis_rows
 
 
 def _metrics(model: str, ap50: float) -> dict:

@@ -8,8 +8,14 @@ from pathlib import Path
 
 import pytest
 
-from negobs.errors import InputError, NegobsError
-from negobs.io import atomic_dir, atomic_path, atomic_write_json, atomic_write_text, sha256_file
+from negobs.core.errors import InputError, NegobsError
+from negobs.core.io import (
+    atomic_dir,
+    atomic_path,
+    atomic_write_json,
+    atomic_write_text,
+    sha256_file,
+)
 
 
 def test_atomic_write_replaces_and_leaves_no_temp(tmp_path: Path) -> None:
@@ -84,7 +90,7 @@ def test_outputs_get_the_users_umask_not_tempfiles_0600(tmp_path: Path, umask: i
 
 
 def test_temp_token_names_the_temp_file_a_killed_write_leaves(tmp_path: Path) -> None:
-    from negobs.io import new_token, temp_name, temp_token
+    from negobs.core.io import new_token, temp_name, temp_token
 
     token = new_token()
     with temp_token(token), atomic_path(tmp_path / "images" / "a.jpg") as tmp:

@@ -6,8 +6,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from negobs.runtime.letterbox import letterbox, letterbox_params
-from negobs.runtime.postprocess import box_iou, nms, select_detections
+from negobs.deploy.runtime.letterbox import letterbox, letterbox_params
+from negobs.deploy.runtime.postprocess import box_iou, nms, select_detections
 
 
 def test_letterbox_549x412_into_320() -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from negobs.summary import headlines
+from negobs.lab.summary import headlines
 
 
 def test_headlines_from_outputs(tmp_path: Path) -> None:
@@ -34,8 +34,8 @@ def _put(root: Path, rel: str, obj: object) -> None:
 def test_headline_gathers_the_stages_numbers(tmp_path: Path) -> None:
     import pytest
 
-    from negobs.errors import InputError
-    from negobs.summary import HEADLINE_FILES, write_headline
+    from negobs.core.errors import InputError
+    from negobs.lab.summary import HEADLINE_FILES, write_headline
 
     with pytest.raises(InputError, match="no pipeline result"):
         write_headline(tmp_path / "eval/headline.json", tmp_path)
@@ -81,7 +81,7 @@ def _demo_outputs(root: Path) -> None:
 
 
 def test_results_block_carries_every_number_of_the_run(tmp_path: Path) -> None:
-    from negobs.summary import results_markdown
+    from negobs.lab.summary import results_markdown
 
     _demo_outputs(tmp_path)
     text = results_markdown(tmp_path)
@@ -98,8 +98,8 @@ def test_results_block_carries_every_number_of_the_run(tmp_path: Path) -> None:
 def test_readme_block_replaced_between_its_markers_only(tmp_path: Path) -> None:
     import pytest
 
-    from negobs.errors import InputError
-    from negobs.summary import README_MARKERS, write_readme_block, write_results_markdown
+    from negobs.core.errors import InputError
+    from negobs.lab.summary import README_MARKERS, write_readme_block, write_results_markdown
 
     _demo_outputs(tmp_path)
     readme = tmp_path / "README.md"

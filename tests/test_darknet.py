@@ -14,9 +14,9 @@ import pytest
 import torch
 
 from conftest import SHARED
-from negobs.errors import EXIT_MODEL, InputError, ModelError
-from negobs.training import darknet
-from negobs.training.darknet import DarknetDetector, parse_cfg, read_weights, write_weights
+from negobs.core.errors import EXIT_MODEL, InputError, ModelError
+from negobs.pipeline.training import darknet
+from negobs.pipeline.training.darknet import DarknetDetector, parse_cfg, read_weights, write_weights
 
 WEIGHTS = SHARED / "weights"
 FASTEST = WEIGHTS / "yolo-fastest-1.1"
@@ -289,11 +289,11 @@ def test_train_cli_refuses_a_wrong_weights_file_with_exit_4(tmp_path: Path, caps
 
 def test_train_export_parity_on_a_small_darknet(tmp_path: Path) -> None:
     """The loss, training loop, checkpoint, ONNX export and parity on a Darknet model."""
-    from negobs.export.parity import parity_report
-    from negobs.export.to_onnx import export_onnx
-    from negobs.training.checkpoint import load_checkpoint
-    from negobs.training.toydata import make_toy_dataset
-    from negobs.training.train import train
+    from negobs.pipeline.export.parity import parity_report
+    from negobs.pipeline.export.to_onnx import export_onnx
+    from negobs.pipeline.training.checkpoint import load_checkpoint
+    from negobs.pipeline.training.toydata import make_toy_dataset
+    from negobs.pipeline.training.train import train
 
     root = make_toy_dataset(tmp_path / "toy", 8, 4, width=96, height=64)
     (tmp_path / "small.cfg").write_text(SMALL_CFG)
@@ -316,7 +316,7 @@ def test_train_export_parity_on_a_small_darknet(tmp_path: Path) -> None:
 
 
 def test_darknet_loss_uses_the_darknet_decoding() -> None:
-    from negobs.training.loss import YoloLoss
+    from negobs.pipeline.training.loss import YoloLoss
 
     model = _model(1).train()
     loss = YoloLoss(model.anchors, model.strides, 1, box_param=model.box_param)
@@ -366,8 +366,8 @@ def test_yolo_fastest_finds_dog_bicycle_and_car_on_dog_jpg(name: str, expect: fl
         pytest.skip(f"{FASTEST} not found")
     from PIL import Image
 
-    from negobs.runtime.letterbox import letterbox
-    from negobs.runtime.postprocess import select_detections
+    from negobs.deploy.runtime.letterbox import letterbox
+    from negobs.deploy.runtime.postprocess import select_detections
 
     names = (FASTEST / "coco.names").read_text().split("\n")
     model = DarknetDetector((FASTEST / f"{name}.cfg").read_text(), None, 320, cfg_name=name)

@@ -1,4 +1,4 @@
-"""The D4xx sensor model of the evaluation (`negobs.synth.depth_noise.apply_d4xx_noise`):
+"""The D4xx sensor model of the evaluation (`negobs.pipeline.synth.depth_noise.apply_d4xx_noise`):
 correlated error, side bands, flying pixels, blob holes, far garbage, determinism, speed."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from negobs.synth.depth_noise import SensorModel, apply_d4xx_noise, correlated_field
+from negobs.pipeline.synth.depth_noise import SensorModel, apply_d4xx_noise, correlated_field
 
 H, W = 480, 848
 #: everything off: each test turns on the one effect it measures

@@ -102,4 +102,4 @@ def test_the_check_sees_a_missing_dep(monkeypatch) -> None:
     spec = dict(real["split"])
     spec["deps"] = [d for d in spec["deps"] if "split.py" not in str(d)]
     monkeypatch.setitem(globals(), "stages", lambda: {"split": spec})
-    assert "src/negobs/data/split.py" in missing_deps()["split"]
+    assert "src/negobs/pipeline/data/split.py" in missing_deps()["split"]

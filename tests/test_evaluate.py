@@ -10,8 +10,8 @@ import pytest
 import yaml
 
 from negobs.cli import main
-from negobs.training.toydata import make_toy_dataset
-from negobs.training.train import train
+from negobs.pipeline.training.toydata import make_toy_dataset
+from negobs.pipeline.training.train import train
 
 PARAMS = {"families": {"t": {
     "input_size": 96, "batch_size": 4, "lr": 0.01, "epochs": 100, "ema_decay": 0.9,

@@ -12,10 +12,10 @@ import pytest
 import torch
 
 from negobs.cli import main
-from negobs.export.nms_graph import add_nms
-from negobs.export.parity import parity_report
-from negobs.runtime.detector import OnnxDetector
-from negobs.runtime.postprocess import select_detections
+from negobs.deploy.runtime.detector import OnnxDetector
+from negobs.deploy.runtime.postprocess import select_detections
+from negobs.pipeline.export.nms_graph import add_nms
+from negobs.pipeline.export.parity import parity_report
 from test_export_toy import export_toy, random_images, toy_meta
 
 
@@ -119,8 +119,8 @@ def test_nms_in_graph_export_agrees_with_numpy_runtime(tmp_path: Path) -> None:
 
 def _tiny_checkpoint(tmp_path: Path) -> Path:
     """A real (untrained) negobs Detector checkpoint, saved the way training saves it."""
-    from negobs.training.checkpoint import save_checkpoint
-    from negobs.training.detector import Detector
+    from negobs.pipeline.training.checkpoint import save_checkpoint
+    from negobs.pipeline.training.detector import Detector
 
     meta = toy_meta(64)
     meta.update(model="tinyyolo", config={"width": 0.125}, strides=[16, 32],

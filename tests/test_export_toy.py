@@ -105,7 +105,7 @@ def test_toy_follows_contract() -> None:
 def export_toy(path, *, size: int = 64, class_names=("pothole",), nms: bool = False,
                with_decode: bool = True, seed: int = 0):
     """Export a toy detector to ``path``; return (detector, path, raw_proto)."""
-    from negobs.export.to_onnx import export_onnx
+    from negobs.pipeline.export.to_onnx import export_onnx
 
     cls = ToyDetectorWithDecode if with_decode else ToyDetector
     det = cls(num_classes=len(class_names), seed=seed)

@@ -6,7 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from negobs.errors import EXIT_MISSING_EXTRA, OPTIONAL_MODULES, missing_extra
+from negobs.core.errors import EXIT_MISSING_EXTRA, OPTIONAL_MODULES, missing_extra
 
 # Run `negobs` in a fresh interpreter in which `import <module>` fails as if not installed.
 SCRIPT = """

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from negobs.camera.intrinsics import d435i_depth_intrinsics
 from negobs.cli import main
-from negobs.geometry.imu import ImuReading
-from negobs.io import atomic_write_json
-from negobs.synth.depth_scenes import edge_scene, ramp_scene, write_scenes
+from negobs.core.io import atomic_write_json
+from negobs.deploy.camera.intrinsics import d435i_depth_intrinsics
+from negobs.deploy.geometry.imu import ImuReading
+from negobs.pipeline.synth.depth_scenes import edge_scene, ramp_scene, write_scenes
 
 INTR = d435i_depth_intrinsics(212, 120)
 REPO_PARAMS = Path(__file__).resolve().parents[1] / "params.yaml"
@@ -27,7 +27,7 @@ geometry:
 
 @pytest.fixture
 def frame(tmp_path: Path) -> dict[str, Path]:
-    from negobs.synth.depth_scenes import ramp_polygons, raycast_depth
+    from negobs.pipeline.synth.depth_scenes import ramp_polygons, raycast_depth
 
     depth = raycast_depth(INTR, ImuReading(30.0),
                           ramp_polygons(8.0, 1.2, 1.0, up=True, height_m=0.53))
@@ -66,7 +66,7 @@ def test_incline_prints_and_renders(frame, capsys) -> None:
 
 
 def test_edge_command(frame, capsys) -> None:
-    from negobs.synth.depth_scenes import edge_polygons, raycast_depth
+    from negobs.pipeline.synth.depth_scenes import edge_polygons, raycast_depth
 
     depth = raycast_depth(INTR, ImuReading(31.06), edge_polygons(1.6, height_m=0.5324))
     npy = frame["dir"] / "curb.npy"

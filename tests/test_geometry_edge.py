@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from negobs.camera.intrinsics import d435i_depth_intrinsics
-from negobs.geometry.config import CloudParams, EdgeParams, PlaneParams
-from negobs.geometry.edge import assess_edge, min_safe_distance
-from negobs.geometry.imu import ImuReading
-from negobs.geometry.incline import CANNOT_ASSESS, NOT_TRAVERSABLE, TRAVERSABLE
-from negobs.synth.depth_scenes import edge_polygons, raycast_depth
+from negobs.deploy.camera.intrinsics import d435i_depth_intrinsics
+from negobs.deploy.geometry.config import CloudParams, EdgeParams, PlaneParams
+from negobs.deploy.geometry.edge import assess_edge, min_safe_distance
+from negobs.deploy.geometry.imu import ImuReading
+from negobs.deploy.geometry.incline import CANNOT_ASSESS, NOT_TRAVERSABLE, TRAVERSABLE
+from negobs.pipeline.synth.depth_scenes import edge_polygons, raycast_depth
 
 INTR = d435i_depth_intrinsics(212, 120)
 H = 0.5324

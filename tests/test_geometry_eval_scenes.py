@@ -1,4 +1,4 @@
-"""The held-out hazard scenes (`negobs.synth.depth_scenes.held_out_scenes`, their own
+"""The held-out hazard scenes (`negobs.pipeline.synth.depth_scenes.held_out_scenes`, their own
 `geometry.scenes.eval_seed`) and the per-kind report of `negobs geometry evaluate`."""
 
 from __future__ import annotations
@@ -10,12 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from negobs.camera.intrinsics import d435i_depth_intrinsics
 from negobs.cli import main
-from negobs.errors import InputError
-from negobs.geometry.evaluate import kind_report, margin_eaten
-from negobs.params import build, load_params
-from negobs.synth.depth_scenes import (
+from negobs.core.errors import InputError
+from negobs.core.params import build, load_params
+from negobs.deploy.camera.intrinsics import d435i_depth_intrinsics
+from negobs.lab.geometry.evaluate import kind_report, margin_eaten
+from negobs.pipeline.synth.depth_scenes import (
     HELD_OUT_KINDS,
     SCALE_ERRORS,
     SceneGrid,

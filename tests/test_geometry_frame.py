@@ -1,4 +1,4 @@
-"""One frame's geometry shared by the assessors (negobs.geometry.frame): computed once, the
+"""One frame's geometry shared by the assessors (negobs.deploy.geometry.frame): computed once, the
 same results as without sharing."""
 
 from __future__ import annotations
@@ -6,14 +6,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from negobs.camera.intrinsics import d435i_depth_intrinsics
-from negobs.geometry import frame as frame_mod
-from negobs.geometry.config import CloudParams, EdgeParams, InclineParams
-from negobs.geometry.edge import assess_edge
-from negobs.geometry.frame import FrameGeometry
-from negobs.geometry.hazards import HazardParams, build_hazard_map
-from negobs.geometry.incline import assess_incline
-from negobs.synth.depth_scenes import ramp_scene, render
+from negobs.deploy.camera.intrinsics import d435i_depth_intrinsics
+from negobs.deploy.geometry import frame as frame_mod
+from negobs.deploy.geometry.config import CloudParams, EdgeParams, InclineParams
+from negobs.deploy.geometry.edge import assess_edge
+from negobs.deploy.geometry.frame import FrameGeometry
+from negobs.deploy.geometry.hazards import HazardParams, build_hazard_map
+from negobs.deploy.geometry.incline import assess_incline
+from negobs.pipeline.synth.depth_scenes import ramp_scene, render
 
 
 @pytest.fixture(scope="module")
@@ -72,7 +72,7 @@ def test_edge_uses_the_callers_hazard_map(ramp_frame, monkeypatch):
     def no_second_map(*args, **kwargs):
         raise AssertionError("edge built a second hazard map")
 
-    monkeypatch.setattr("negobs.geometry.edge.build_hazard_map", no_second_map)
+    monkeypatch.setattr("negobs.deploy.geometry.edge.build_hazard_map", no_second_map)
     _same(alone, assess_edge(depth, intr, imu, edge, hp, shared=geo))
 
 

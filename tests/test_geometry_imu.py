@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from negobs.errors import InputError
-from negobs.geometry.imu import (
+from negobs.core.errors import InputError
+from negobs.deploy.geometry.imu import (
     ImuReading,
     camera_to_level,
     imu_from_accel,

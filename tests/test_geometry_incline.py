@@ -8,19 +8,24 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from negobs.camera.intrinsics import d435i_depth_intrinsics
-from negobs.errors import InputError
-from negobs.geometry.config import CloudParams, InclineParams, gradient_to_deg, incline_params
-from negobs.geometry.imu import ImuReading
-from negobs.geometry.incline import (
+from negobs.core.errors import InputError
+from negobs.deploy.camera.intrinsics import d435i_depth_intrinsics
+from negobs.deploy.geometry.config import (
+    CloudParams,
+    InclineParams,
+    gradient_to_deg,
+    incline_params,
+)
+from negobs.deploy.geometry.imu import ImuReading
+from negobs.deploy.geometry.incline import (
     CANNOT_ASSESS,
     NOT_TRAVERSABLE,
     TRAVERSABLE,
     assess_incline,
     decide_incline,
 )
-from negobs.synth.depth_noise import apply_d435i_noise
-from negobs.synth.depth_scenes import (
+from negobs.pipeline.synth.depth_noise import apply_d435i_noise
+from negobs.pipeline.synth.depth_scenes import (
     Scene,
     SceneTruth,
     edge_polygons,
@@ -135,7 +140,7 @@ def test_a_slope_detached_from_the_chairs_ground_is_not_the_ramp() -> None:
     # the chair cannot drive onto it, so it must not be assessed as "the ramp"
     import math as m
 
-    from negobs.synth.depth_scenes import _quad
+    from negobs.pipeline.synth.depth_scenes import _quad
 
     t = m.tan(m.radians(5.0))
     polys = [_quad(-2.0, -0.53, 1.2, -0.53, -8, 8),

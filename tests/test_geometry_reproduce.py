@@ -8,8 +8,8 @@ from importlib import resources
 
 import pytest
 
-from negobs.geometry import reproduce
-from negobs.geometry.reproduce import EDGE, OUTDOOR, reproduce_all
+from negobs.lab.geometry import reproduce
+from negobs.lab.geometry.reproduce import EDGE, OUTDOOR, reproduce_all
 
 
 def _by_metric(figures, table_prefix: str) -> dict[str, str]:
@@ -76,7 +76,7 @@ def test_figures_are_recomputed_not_hard_coded(monkeypatch) -> None:
 
 
 def test_bad_reference_cell_is_named(monkeypatch) -> None:
-    from negobs.errors import InputError
+    from negobs.core.errors import InputError
 
     def corrupt(rows):
         rows[3]["width"] = "wide"

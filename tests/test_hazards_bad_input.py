@@ -7,11 +7,16 @@ import math
 import numpy as np
 import pytest
 
-from negobs.camera.intrinsics import d435i_depth_intrinsics
-from negobs.errors import InputError
-from negobs.geometry.hazards import HazardParams, build_hazard_map, decide_path, hazard_params
-from negobs.geometry.imu import ImuReading
-from negobs.synth.depth_scenes import _quad, raycast_depth
+from negobs.core.errors import InputError
+from negobs.deploy.camera.intrinsics import d435i_depth_intrinsics
+from negobs.deploy.geometry.hazards import (
+    HazardParams,
+    build_hazard_map,
+    decide_path,
+    hazard_params,
+)
+from negobs.deploy.geometry.imu import ImuReading
+from negobs.pipeline.synth.depth_scenes import _quad, raycast_depth
 
 INTR = d435i_depth_intrinsics(212, 120)
 H = 0.53
@@ -87,9 +92,10 @@ def test_deployable_imports_no_torch_and_no_synth() -> None:
     import subprocess
     import sys
 
-    code = ("import sys; import negobs.geometry.hazards, negobs.localize.fusion; "
-            "import negobs.geometry.edge; "
-            "bad = [m for m in sys.modules if m == 'torch' or m.startswith('negobs.synth') "
-            "or m.startswith('negobs.training')]; print(bad); sys.exit(1 if bad else 0)")
+    code = ("import sys; import negobs.deploy.geometry.hazards, negobs.deploy.localize.fusion; "
+            "import negobs.deploy.geometry.edge; "
+            "bad = [m for m in sys.modules if m == 'torch' "
+            "or m.startswith('negobs.pipeline.synth') "
+            "or m.startswith('negobs.pipeline.training')]; print(bad); sys.exit(1 if bad else 0)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr

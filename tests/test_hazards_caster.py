@@ -1,5 +1,5 @@
 """Caster-sized hazards, depth scale and attitude errors, on depth the tests ray-cast and
-pass through the D4xx sensor model (``negobs.synth.depth_noise.apply_d4xx_noise``: the
+pass through the D4xx sensor model (``negobs.pipeline.synth.depth_noise.apply_d4xx_noise``: the
 map never uses it; it measures its noise from the frame)."""
 
 from __future__ import annotations
@@ -9,12 +9,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from negobs.camera.intrinsics import d435i_depth_intrinsics
-from negobs.geometry.cloud import cached_rays
-from negobs.geometry.hazards import HazardParams, build_hazard_map, decide_path
-from negobs.geometry.imu import ImuReading, camera_to_level
-from negobs.synth.depth_noise import SensorModel, apply_d4xx_noise
-from negobs.synth.depth_scenes import _quad, hole_polygons, raycast_depth
+from negobs.deploy.camera.intrinsics import d435i_depth_intrinsics
+from negobs.deploy.geometry.cloud import cached_rays
+from negobs.deploy.geometry.hazards import HazardParams, build_hazard_map, decide_path
+from negobs.deploy.geometry.imu import ImuReading, camera_to_level
+from negobs.pipeline.synth.depth_noise import SensorModel, apply_d4xx_noise
+from negobs.pipeline.synth.depth_scenes import _quad, hole_polygons, raycast_depth
 
 INTR = d435i_depth_intrinsics(848, 480)
 #: the thesis's mount, a low one that sees the floor only from 0.5 m, a steep low one,

@@ -8,11 +8,11 @@ from pathlib import Path
 
 import numpy as np
 
-from negobs.camera.intrinsics import d435i_depth_intrinsics
 from negobs.cli import main
-from negobs.geometry.config import EdgeParams
-from negobs.geometry.evaluate import hazard_summary
-from negobs.synth.depth_scenes import hazard_scene, write_scenes
+from negobs.deploy.camera.intrinsics import d435i_depth_intrinsics
+from negobs.deploy.geometry.config import EdgeParams
+from negobs.lab.geometry.evaluate import hazard_summary
+from negobs.pipeline.synth.depth_scenes import hazard_scene, write_scenes
 
 INTR = d435i_depth_intrinsics(424, 240)
 SMALL = """

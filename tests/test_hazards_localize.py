@@ -12,11 +12,11 @@ import pytest
 from typer.testing import CliRunner
 
 from negobs.cli import app
-from negobs.geometry.hazards import HazardParams
-from negobs.localize.evaluate import evaluate_scenes
-from negobs.localize.fusion import depth_channel, fuse
-from negobs.localize.points import LocalizeConfig, localize_frame
-from negobs.synth.rgbd import SceneConfig, make_scene, write_scenes
+from negobs.deploy.geometry.hazards import HazardParams
+from negobs.deploy.localize.fusion import depth_channel, fuse
+from negobs.deploy.localize.points import LocalizeConfig, localize_frame
+from negobs.lab.localize.evaluate import evaluate_scenes
+from negobs.pipeline.synth.rgbd import SceneConfig, make_scene, write_scenes
 
 
 class BlindDetector:

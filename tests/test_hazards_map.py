@@ -1,17 +1,17 @@
-"""The hazard map and path decision on depth frames the tests ray-cast (negobs.synth)."""
+"""The hazard map and path decision on depth frames the tests ray-cast (negobs.pipeline.synth)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from negobs.camera.intrinsics import d435i_depth_intrinsics
-from negobs.geometry.cloud import cached_rays
-from negobs.geometry.hazards import HazardParams, build_hazard_map, decide_path
-from negobs.geometry.hazards.map import UNKNOWN, corridor_columns
-from negobs.geometry.imu import ImuReading, camera_to_level
-from negobs.synth.depth_noise import apply_d435i_noise
-from negobs.synth.depth_scenes import _quad, edge_polygons, hole_polygons, raycast_depth
+from negobs.deploy.camera.intrinsics import d435i_depth_intrinsics
+from negobs.deploy.geometry.cloud import cached_rays
+from negobs.deploy.geometry.hazards import HazardParams, build_hazard_map, decide_path
+from negobs.deploy.geometry.hazards.map import UNKNOWN, corridor_columns
+from negobs.deploy.geometry.imu import ImuReading, camera_to_level
+from negobs.pipeline.synth.depth_noise import apply_d435i_noise
+from negobs.pipeline.synth.depth_scenes import _quad, edge_polygons, hole_polygons, raycast_depth
 
 # 424x240 at stride 1 samples the ground as densely as 848x480 at the default stride 2
 INTR = d435i_depth_intrinsics(424, 240)

@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 
 from conftest import REPO, SHARED
-from negobs.camera.frames import load_depth
-from negobs.camera.intrinsics import load_intrinsics
-from negobs.geometry.hazards import HazardParams, build_hazard_map, decide_path
-from negobs.geometry.imu import ImuReading, camera_to_level
-from negobs.params import section
+from negobs.core.params import section
+from negobs.deploy.camera.frames import load_depth
+from negobs.deploy.camera.intrinsics import load_intrinsics
+from negobs.deploy.geometry.hazards import HazardParams, build_hazard_map, decide_path
+from negobs.deploy.geometry.imu import ImuReading, camera_to_level
 
 GMRPD = SHARED / "datasets" / "realsense-wheelchair-gmrpd"
 SAMPLES = ("gmrpd_sample1", "gmrpd_sample2")
@@ -52,7 +52,7 @@ def _drivable_footprint(depth: np.ndarray, intr, imu, label: np.ndarray,
                         height: float) -> dict[int, tuple[float, float]]:
     """Per 0.25 m of forward distance: the lateral extent (2nd-98th percentile) of the
     level-frame points of the labelled drivable pixels."""
-    from negobs.geometry.cloud import cached_rays
+    from negobs.deploy.geometry.cloud import cached_rays
 
     pts = cached_rays(intr) @ camera_to_level(imu).T * depth[..., None]
     ok = (label == 1) & (depth > 0.2) & (depth < 6.0)
@@ -100,7 +100,7 @@ def test_real_objects_on_the_floor_are_raised(real) -> None:
 
     n, comp = cv2.connectedComponents((label == 2).astype(np.uint8), connectivity=8)
     plane = hmap.ground_plane
-    from negobs.geometry.cloud import cached_rays
+    from negobs.deploy.geometry.cloud import cached_rays
 
     pts = cached_rays(intr) @ camera_to_level(imu).T * depth[..., None]
     above = pts @ np.asarray(plane.normal) + plane.offset

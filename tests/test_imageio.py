@@ -1,4 +1,4 @@
-"""negobs.imageio: safe opening, fast reduced decoding, modes, orientation, metadata."""
+"""negobs.core.imageio: safe opening, fast reduced decoding, modes, orientation, metadata."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from PIL import Image, ImageFile
 
-from negobs.errors import InputError
-from negobs.imageio import (
+from negobs.core.errors import InputError
+from negobs.core.imageio import (
     ImageError,
     capture_time,
     displayed_size,

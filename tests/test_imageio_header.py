@@ -10,7 +10,13 @@ from pathlib import Path
 import pytest
 from PIL import Image
 
-from negobs.imageio import ImageError, displayed_size, exif_orientation, header_size, open_untrusted
+from negobs.core.imageio import (
+    ImageError,
+    displayed_size,
+    exif_orientation,
+    header_size,
+    open_untrusted,
+)
 
 
 def pil_size(path: Path) -> tuple[int, int]:

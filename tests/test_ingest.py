@@ -13,14 +13,14 @@ import pytest
 from PIL import Image
 
 from negobs.cli import main
-from negobs.data import ingest as ingest_mod
-from negobs.data.ingest import IngestParams, ingest
-from negobs.data.manifest import COLUMNS
-from negobs.errors import InputError
-from negobs.io import sha256_file
+from negobs.core.errors import InputError
+from negobs.core.io import sha256_file
+from negobs.core.params import build
 from negobs.labels.voc import read_voc
 from negobs.labels.yolo import read_yolo
-from negobs.params import build
+from negobs.pipeline.data import ingest as ingest_mod
+from negobs.pipeline.data.ingest import IngestParams, ingest
+from negobs.pipeline.data.manifest import COLUMNS
 
 P1 = IngestParams()
 
@@ -366,7 +366,7 @@ def test_report_problem_dicts(tmp_path: Path) -> None:
 def test_second_run_on_the_same_folder_is_refused(tmp_path: Path) -> None:
     import fcntl
 
-    from negobs.errors import RefusedError
+    from negobs.core.errors import RefusedError
 
     src, out = tmp_path / "src", tmp_path / "out"
     photo(src / "a.jpg")

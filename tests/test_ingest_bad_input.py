@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-import negobs.io
-from negobs.data import ingest as ingest_mod
-from negobs.data.ingest import ingest
-from negobs.io import sha256_file
+import negobs.core.io
+from negobs.core.io import sha256_file
+from negobs.pipeline.data import ingest as ingest_mod
+from negobs.pipeline.data.ingest import ingest
 
 
 def photo(path: Path, w: int = 800, h: int = 600, seed: int = 0, **save) -> Path:
@@ -108,7 +108,7 @@ def test_unreadable_file(tmp_path: Path, monkeypatch) -> None:
                 raise PermissionError(13, "Permission denied", str(file))
             return real_open(file, *args, **kwargs)
 
-        monkeypatch.setattr(negobs.io, "open", guarded_open, raising=False)
+        monkeypatch.setattr(negobs.core.io, "open", guarded_open, raising=False)
         monkeypatch.setattr(ingest_mod, "open", guarded_open, raising=False)
     try:
         res = ingest([src], out, workers=1)
@@ -161,7 +161,7 @@ def test_failure_in_one_worker_does_not_stop_the_run(tmp_path: Path, monkeypatch
 
 @pytest.mark.parametrize("name", ["images", "labels"])
 def test_output_inside_source_is_refused(tmp_path: Path, name: str) -> None:
-    from negobs.errors import UsageError
+    from negobs.core.errors import UsageError
 
     src = tmp_path / "data"
     photo(src / name / "a.jpg")

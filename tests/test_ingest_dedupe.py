@@ -1,4 +1,4 @@
-"""negobs.data.dedupe: Hamming distances of perceptual hashes and duplicate groups."""
+"""negobs.pipeline.data.dedupe: Hamming distances of perceptual hashes and duplicate groups."""
 
 from __future__ import annotations
 
@@ -8,8 +8,13 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from negobs.data import dedupe
-from negobs.data.dedupe import duplicate_groups, hamming, image_hashes, near_duplicate_pairs
+from negobs.pipeline.data import dedupe
+from negobs.pipeline.data.dedupe import (
+    duplicate_groups,
+    hamming,
+    image_hashes,
+    near_duplicate_pairs,
+)
 
 
 def test_pairs_need_both_hashes_within_threshold() -> None:
@@ -55,7 +60,7 @@ def test_hashes_survive_reencoding_but_separate_different_images(tmp_path) -> No
 
 
 def test_complete_linkage_never_chains() -> None:
-    from negobs.data.dedupe import complete_linkage
+    from negobs.pipeline.data.dedupe import complete_linkage
 
     holds = {(0, 1), (1, 2), (3, 4)}  # 0~1 and 1~2 hold, 0~2 does not
 
@@ -82,7 +87,7 @@ def _texture(seed: int, size: tuple[int, int] = (400, 300)) -> np.ndarray:
 def test_scene_groups_verify_pairs_on_drawn_photos(tmp_path: Path) -> None:
     import cv2
 
-    from negobs.data.dedupe import SceneCheck, scene_groups
+    from negobs.pipeline.data.dedupe import SceneCheck, scene_groups
 
     a = _texture(1)
     h = np.array([[1.02, 0.03, -6], [-0.02, 0.99, 4], [1e-5, 2e-5, 1]])

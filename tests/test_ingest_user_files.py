@@ -1,6 +1,6 @@
 """A user's own files inside ingest's output folders are never deleted or replaced.
 
-Temp files are known by the run token recorded before writing (negobs.io.temp_name), never
+Temp files are known by the run token recorded before writing (negobs.core.io.temp_name), never
 by the look of their name: a user's ``.IMG_0001.txt.original`` survives every run.
 """
 
@@ -15,9 +15,9 @@ from pathlib import Path
 
 import pytest
 
-from negobs.data.ingest import ingest
-from negobs.errors import RefusedError
-from negobs.io import sha256_file, temp_name
+from negobs.core.errors import RefusedError
+from negobs.core.io import sha256_file, temp_name
+from negobs.pipeline.data.ingest import ingest
 from test_ingest import manifest, photo
 
 SRC = str(Path(__file__).resolve().parents[1] / "src")
@@ -97,8 +97,8 @@ def test_a_killed_ingest_then_a_rerun_removes_only_its_own_temp_file(tmp_path: P
 #: Ingest in a child process that stops, half-way through writing p3's image, until killed.
 _KILLED_RUN = """
 import sys, time
-from negobs.data import ingest as mod
-from negobs.io import atomic_path
+from negobs.pipeline.data import ingest as mod
+from negobs.core.io import atomic_path
 
 real = mod._process_one
 

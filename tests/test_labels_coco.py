@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from negobs.errors import InputError
+from negobs.core.errors import InputError
 from negobs.labels.coco import from_coco, to_coco
 from negobs.labels.types import Annotation, Box
 from negobs.labels.voc import format_voc, read_voc

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from negobs.errors import InputError
+from negobs.core.errors import InputError
 from negobs.labels.classes import read_classes, write_classes
 from negobs.labels.types import Annotation, Box
 from negobs.labels.yolo import _diagnose, format_yolo, parse_yolo, read_yolo, write_yolo

@@ -13,44 +13,29 @@ from pathlib import Path
 
 import pytest
 
-from negobs.errors import OPTIONAL_MODULES
+from negobs.core.errors import OPTIONAL_MODULES
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 
-#: Floors, bottom up: a component may import any component of a lower floor.
-FLOORS: list[tuple[str, list[str]]] = [
-    ("foundations", ["negobs", "negobs.errors", "negobs.io", "negobs.params",
-                     "negobs.cli_options", "negobs.labels.types", "negobs.labels.problems"]),
-    ("shared", ["negobs.labels", "negobs.imageio", "negobs.camera", "negobs.metrics",
-                "negobs.dataset", "negobs.runtime.letterbox", "negobs.runtime.postprocess",
-                "negobs.runtime.metadata"]),
-    ("stages", ["negobs.data", "negobs.training", "negobs.export", "negobs.eval",
-                "negobs.localize", "negobs.geometry", "negobs.ride",
-                "negobs.release", "negobs.synth", "negobs.runtime", "negobs.summary"]),
-    ("cli", ["negobs.cli"]),
+#: The folders of src/negobs, bottom up, one per install profile (docs/architecture.md): a
+#: module may import its own folder and the folders below it, never one above.
+FOLDERS: list[tuple[str, str]] = [
+    ("negobs.core", "base: errors, files, the typed params, image decoding"),
+    ("negobs.labels", "base: boxes, YOLO / VOC / COCO, validation"),
+    ("negobs.deploy", "base: what the wheelchair runs"),
+    ("negobs.pipeline", "extras data / train: dataset and detector pipeline"),
+    ("negobs.lab", "extras: the evaluations and reproductions only a researcher runs"),
+    ("negobs.cli", "base, lazy extras: the typer app, one module per command group"),
 ]
-#: Imports allowed between components of the same floor (importer -> imported).
-SIDEWAYS: dict[str, set[str]] = {
-    "negobs.params": {"negobs.errors"},
-    "negobs.io": {"negobs.errors"},
-    "negobs.cli_options": {"negobs.errors"},
-    "negobs.labels": {"negobs.imageio"},
-    "negobs.camera": {"negobs.labels", "negobs.imageio"},
-    "negobs.metrics": {"negobs.labels", "negobs.runtime.postprocess"},
-    "negobs.dataset": {"negobs.labels", "negobs.imageio"},
-    "negobs.eval": {"negobs.training", "negobs.runtime"},
-    "negobs.export": {"negobs.training", "negobs.runtime"},
-    "negobs.localize": {"negobs.runtime", "negobs.geometry"},  # the depth channel: hazards
-    "negobs.ride": {"negobs.runtime", "negobs.localize", "negobs.geometry"},
-    "negobs.synth": {"negobs.geometry", "negobs.localize"},
-    "negobs.release": {"negobs.data"},
-}
-#: What runs on the wheelchair's computer (the base install): never reaches these.
-DEPLOYABLE = ["negobs.runtime", "negobs.camera", "negobs.localize", "negobs.geometry",
-              "negobs.ride"]
-NOT_DEPLOYABLE = ["negobs.training", "negobs.synth", "negobs.export", "negobs.eval",
-                  "negobs.data", "negobs.release"]
+#: Inside deploy/, bottom up (the same rule): the camera, the detector runtime, the depth
+#: geometry (with its hazard map), localisation (detector + depth), the ride loop.
+DEPLOY_ORDER = ["camera", "runtime", "geometry", "localize", "ride"]
+#: What may import a negobs module inside a function: the CLI (its commands import their
+#: library when run, so `negobs --help` and the deployed commands stay light). Elsewhere an
+#: import inside a function must say why on its line (``# lazy: <reason>``).
+LAZY_ALLOWED = ("negobs",)  # the move's first commit: checked from the next
 HEAVY = {name for name, extra in OPTIONAL_MODULES.items() if extra in ("train", "data")}
+DEPLOYABLE = ("negobs", "negobs.core", "negobs.labels", "negobs.deploy")
 
 
 def module_names(src: Path) -> dict[str, Path]:
@@ -92,24 +77,19 @@ def imports_of(name: str, path: Path, known: set[str]) -> list[tuple[str, int, b
     return found
 
 
-def component(module: str) -> str | None:
-    """The longest component prefix of a negobs module (None outside negobs)."""
-    best = None
-    for _, comps in FLOORS:
-        for c in comps:
-            match = module == c if c == "negobs" else (module == c or module.startswith(c + "."))
-            if match and (best is None or len(c) > len(best)):
-                best = c
-    return best
+def folder(module: str) -> str | None:
+    """The folder of FOLDERS a negobs module lies in (the root ``negobs`` counts as core)."""
+    if module == "negobs":
+        return "negobs.core"
+    return next((f for f, _ in FOLDERS if module == f or module.startswith(f + ".")), None)
 
 
-def floor_of(comp: str) -> int:
-    return next(i for i, (_, comps) in enumerate(FLOORS) if comp in comps)
-
-
-def allowed(src_comp: str, dst_comp: str) -> bool:
-    return (src_comp == dst_comp or floor_of(dst_comp) < floor_of(src_comp)
-            or dst_comp in SIDEWAYS.get(src_comp, set()))
+def rank(module: str) -> tuple[int, int]:
+    """Where a module stands: its folder's floor, then (inside deploy/) its subpackage's."""
+    f = folder(module)
+    names = [name for name, _ in FOLDERS]
+    sub = module.split(".")[2] if f == "negobs.deploy" and module.count(".") >= 2 else None
+    return names.index(f), (DEPLOY_ORDER.index(sub) if sub in DEPLOY_ORDER else -1)
 
 
 def _closure(start: list[str], graph: dict[str, set[str]]) -> dict[str, list[str]]:
@@ -125,36 +105,52 @@ def _closure(start: list[str], graph: dict[str, set[str]]) -> dict[str, list[str
     return chains
 
 
-def violations(src: Path) -> list[str]:
+def _import_problems(name: str, path: Path, rel: Path, known: set[str],
+                     graph: dict, top_graph: dict, lazy_allowed: tuple[str, ...]) -> list[str]:
+    """[folder], [layers], [deploy-order] and [lazy] problems of one module's imports."""
+    problems = []
+    lines = path.read_text(encoding="utf-8").splitlines()
+    for target, line, module_level in imports_of(name, path, known):
+        graph[name].add(target)
+        if module_level:
+            top_graph[name].add(target)
+        if (not module_level and not name.startswith(lazy_allowed)
+                and "# lazy:" not in lines[line - 1]):
+            problems.append(f"[lazy] {rel}:{line}: {name} imports {target} inside a function "
+                            "without saying why (`# lazy: <reason>` on the line)")
+        if target.split(".")[0] != "negobs":
+            continue
+        if folder(target) is None:
+            problems.append(f"[folder] {rel}:{line}: {target} lies in no folder of FOLDERS")
+            continue
+        (src_floor, src_sub), (dst_floor, dst_sub) = rank(name), rank(target)
+        if dst_floor > src_floor:
+            problems.append(f"[layers] {rel}:{line}: {name} imports {target}: "
+                            f"{folder(name)} may not import {folder(target)} (a folder above)")
+        elif dst_floor == src_floor and 0 <= src_sub < dst_sub:
+            problems.append(f"[deploy-order] {rel}:{line}: {name} imports {target}: deploy's "
+                            f"{DEPLOY_ORDER[src_sub]} may not import its {DEPLOY_ORDER[dst_sub]}")
+    return problems
+
+
+def violations(src: Path, lazy_allowed: tuple[str, ...] = LAZY_ALLOWED) -> list[str]:
     """Every broken contract in the tree under ``src``, one line each, naming the contract."""
     mods = module_names(src)
     known = set(mods)
     graph: dict[str, set[str]] = {m: set() for m in mods}
     top_graph: dict[str, set[str]] = {m: set() for m in mods}
-    problems = []
+    problems = [f"[folder] {p.relative_to(src)}: {m} lies in no folder of FOLDERS"
+                for m, p in mods.items() if folder(m) is None]
     for name, path in mods.items():
-        src_comp = component(name)
-        for target, line, module_level in imports_of(name, path, known):
-            graph[name].add(target)
-            if module_level:
-                top_graph[name].add(target)
-            dst_comp = component(target) if target.split(".")[0] == "negobs" else None
-            if src_comp is None or dst_comp is None:
-                continue
-            if not allowed(src_comp, dst_comp):
-                problems.append(
-                    f"[layers] {path.relative_to(src)}:{line}: {name} imports {target}: "
-                    f"{src_comp} ({FLOORS[floor_of(src_comp)][0]}) may not import {dst_comp} "
-                    f"({FLOORS[floor_of(dst_comp)][0]})")
-    for comp in DEPLOYABLE:
-        start = [m for m in mods if m == comp or m.startswith(comp + ".")]
-        for reached, chain in _closure(start, graph).items():
-            top = reached.split(".")[0]
-            bad_pkg = next((p for p in NOT_DEPLOYABLE
-                            if reached == p or reached.startswith(p + ".")), None)
-            if top in HEAVY or bad_pkg:
-                problems.append(f"[deployable] {comp} reaches {reached}: "
-                                f"{' -> '.join(chain)}")
+        if folder(name) is not None:
+            problems += _import_problems(name, path, path.relative_to(src), known, graph,
+                                         top_graph, lazy_allowed)
+    start = [m for m in mods if folder(m) in DEPLOYABLE and m != "negobs.cli"]
+    for reached, chain in _closure(start, graph).items():
+        outside = reached.split(".")[0] == "negobs" and folder(reached) not in DEPLOYABLE
+        if reached.split(".")[0] in HEAVY or outside:
+            problems.append(f"[deployable] the base install's {chain[0]} reaches {reached}: "
+                            f"{' -> '.join(chain)}")
     for reached, chain in _closure(["negobs.cli"], top_graph).items():
         if reached.split(".")[0] in OPTIONAL_MODULES:
             problems.append(f"[cli-base] `negobs` imports {reached} at start-up: "
@@ -164,9 +160,11 @@ def violations(src: Path) -> list[str]:
 
 
 def package_cycles(graph: dict[str, set[str]]) -> list[str]:
-    """One line per cycle among the packages (negobs.<first part>) of the import graph."""
+    """One line per cycle among the packages (folder + subpackage, e.g.
+    ``negobs.pipeline.data``) of the import graph."""
     def pkg(m: str) -> str:
-        return ".".join(m.split(".")[:2])
+        parts = m.split(".")
+        return ".".join(parts[:3] if len(parts) > 2 and parts[1] != "core" else parts[:2])
 
     pg: dict[str, set[str]] = {}
     for m, deps in graph.items():
@@ -191,9 +189,9 @@ def package_cycles(graph: dict[str, set[str]]) -> list[str]:
     return cycles
 
 
-def test_every_module_has_a_component() -> None:
-    missing = [m for m in module_names(SRC) if component(m) is None]
-    assert not missing, f"modules outside docs/architecture.md's floors: {missing}"
+def test_every_module_lies_in_a_folder() -> None:
+    missing = [m for m in module_names(SRC) if folder(m) is None]
+    assert not missing, f"modules outside docs/architecture.md's folders: {missing}"
 
 
 def test_layering_contracts_hold() -> None:
@@ -201,9 +199,16 @@ def test_layering_contracts_hold() -> None:
     assert not problems, "broken layering contracts:\n" + "\n".join(problems)
 
 
-def test_sideways_edges_have_no_cycle() -> None:
-    looped = [c for c in SIDEWAYS if c in _closure(sorted(SIDEWAYS[c]), SIDEWAYS)]
-    assert not looped, f"the same-floor edges of SIDEWAYS loop through {looped}"
+def test_folders_are_the_documented_ones() -> None:
+    """docs/architecture.md's table of folders names exactly FOLDERS, in order."""
+    doc = (SRC.parent / "docs" / "architecture.md").read_text(encoding="utf-8")
+    rows = [line.split("|")[1].strip().strip("`") for line in doc.splitlines()
+            if line.startswith("| `negobs.")]
+    assert [f.removeprefix("negobs.") for f, _ in FOLDERS] == [
+        r.removeprefix("negobs.").rstrip("/") for r in rows[:len(FOLDERS)]]
+    on_disk = sorted(p.name for p in (SRC / "negobs").iterdir()
+                     if p.is_dir() and (p / "__init__.py").is_file())
+    assert on_disk == sorted(f.split(".")[1] for f, _ in FOLDERS)
 
 
 def _tree(root: Path, files: dict[str, str]) -> Path:
@@ -219,28 +224,32 @@ def _tree(root: Path, files: dict[str, str]) -> Path:
 
 
 @pytest.mark.parametrize(("files", "contract", "needle"), [
-    ({"negobs/labels/yolo.py": "def f():\n    import negobs.data.split\n"},
-     "[layers]", "negobs.labels (shared) may not import negobs.data"),
-    ({"negobs/localize/points.py": "from negobs.training import train\n",
-      "negobs/training/train.py": ""}, "[deployable]", "negobs.localize reaches"),
-    ({"negobs/geometry/cloud.py": "def f():\n    import torch\n"},
+    ({"negobs/labels/yolo.py": "import negobs.pipeline.data.split\n"},
+     "[layers]", "negobs.labels may not import negobs.pipeline"),
+    ({"negobs/deploy/localize/points.py": "from negobs.pipeline.training import train\n",
+      "negobs/pipeline/training/train.py": ""}, "[layers]", "negobs.deploy may not import"),
+    ({"negobs/deploy/localize/points.py": "import negobs.deploy.ride.loop\n",
+      "negobs/deploy/ride/loop.py": ""}, "[deploy-order]", "localize may not import its ride"),
+    ({"negobs/deploy/geometry/cloud.py": "def f():\n    import torch  # lazy: a test\n"},
      "[deployable]", "reaches torch"),
-    ({"negobs/ride/loop.py": "import negobs.synth.rgbd\n", "negobs/synth/rgbd.py": ""},
-     "[layers]", "negobs.ride (stages) may not import negobs.synth"),
-    ({"negobs/cli.py": "import negobs.training.cli\n",
-      "negobs/training/cli.py": "import albumentations\n"}, "[cli-base]", "albumentations"),
-    ({"negobs/data/split.py": "import negobs.release.build\n",
-      "negobs/release/build.py": "import negobs.data.split\n"}, "[no-cycle]",
-     "negobs.data -> negobs.release -> negobs.data"),
+    ({"negobs/deploy/geometry/cloud.py": "def f():\n    import numpy\n"},
+     "[lazy]", "inside a function without saying why"),
+    ({"negobs/tools.py": ""}, "[folder]", "negobs.tools lies in no folder"),
+    ({"negobs/cli/__init__.py": "import negobs.cli.train\n",
+      "negobs/cli/train.py": "import albumentations\n"}, "[cli-base]", "albumentations"),
+    ({"negobs/pipeline/data/split.py": "import negobs.pipeline.release.build\n",
+      "negobs/pipeline/release/build.py": "import negobs.pipeline.data.split\n"}, "[no-cycle]",
+     "negobs.pipeline.data -> negobs.pipeline.release -> negobs.pipeline.data"),
 ])
 def test_checker_catches_a_violation(tmp_path: Path, files, contract, needle) -> None:
-    problems = violations(_tree(tmp_path, files))
+    problems = violations(_tree(tmp_path, files), lazy_allowed=("negobs.cli",))
     hits = [p for p in problems if p.startswith(contract)]
     assert hits and any(needle in p for p in hits), problems
 
 
 def test_checker_passes_a_clean_tree(tmp_path: Path) -> None:
-    files = {"negobs/localize/points.py": "from negobs.runtime import detector\n",
-             "negobs/runtime/detector.py": "from negobs.errors import InputError\n",
-             "negobs/errors.py": ""}
-    assert violations(_tree(tmp_path, files)) == []
+    files = {"negobs/deploy/localize/points.py": "from negobs.deploy.runtime import detector\n",
+             "negobs/deploy/runtime/detector.py": "from negobs.core.errors import InputError\n",
+             "negobs/cli/detect.py": "def f():\n    import negobs.deploy.runtime.detector\n",
+             "negobs/core/errors.py": ""}
+    assert violations(_tree(tmp_path, files), lazy_allowed=("negobs.cli",)) == []

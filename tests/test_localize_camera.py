@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from negobs.camera.intrinsics import (
+from negobs.core.errors import InputError
+from negobs.deploy.camera.intrinsics import (
     MODELS,
     Intrinsics,
     d435i_color_intrinsics,
@@ -19,7 +20,6 @@ from negobs.camera.intrinsics import (
     load_intrinsics,
     project_point_to_pixel,
 )
-from negobs.errors import InputError
 
 COEFFS = {
     "none": (0.0,) * 5,

@@ -12,11 +12,11 @@ import cv2
 import numpy as np
 import pytest
 
-from negobs.camera.intrinsics import d435i_color_intrinsics, pixel_rays
 from negobs.cli import main
-from negobs.localize.evaluate import evaluate_scenes
-from negobs.localize.points import LocalizeConfig
-from negobs.synth.rgbd import SceneConfig, cast_depth, write_scenes
+from negobs.deploy.camera.intrinsics import d435i_color_intrinsics, pixel_rays
+from negobs.deploy.localize.points import LocalizeConfig
+from negobs.lab.localize.evaluate import evaluate_scenes
+from negobs.pipeline.synth.rgbd import SceneConfig, cast_depth, write_scenes
 
 
 @pytest.fixture(scope="module")
@@ -203,8 +203,8 @@ def test_usage_errors(scenes: Path, tmp_path: Path) -> None:
 
 
 def test_bag_without_pyrealsense2_is_a_clear_error(tmp_path: Path, monkeypatch) -> None:
-    from negobs.camera.playback import read_bag_frames
-    from negobs.errors import InputError
+    from negobs.core.errors import InputError
+    from negobs.deploy.camera.playback import read_bag_frames
 
     monkeypatch.setitem(sys.modules, "pyrealsense2", None)  # as if not installed
     with pytest.raises(InputError, match="needs pyrealsense2"):
@@ -217,8 +217,8 @@ def test_localize_path_is_torch_free(scenes: Path, tmp_path: Path) -> None:
     args = [*_frame_args(scenes), "--labels", str(scenes / "scene_0001.txt"),
             "--json", str(tmp_path / "o.json")]
     code = (
-        "import sys, negobs.localize\n"
-        "from negobs.localize.pipeline import localize_files\n"
+        "import sys, negobs.deploy.localize\n"
+        "from negobs.deploy.localize.pipeline import localize_files\n"
         "from negobs.cli import main\n"
         f"rc = main({args!r})\n"
         "assert rc == 0, rc\n"
@@ -233,7 +233,7 @@ def _constant_onnx(path: Path, box_input_px: list[float], score: float) -> Path:
     import onnx
     from onnx import TensorProto, helper
 
-    from negobs.runtime.metadata import encode_metadata
+    from negobs.deploy.runtime.metadata import encode_metadata
 
     row = np.array([[[*box_input_px, score, 1.0]]], np.float32)
     nodes = [
@@ -279,7 +279,7 @@ def test_localize_one_frame_with_a_model(scenes: Path, tmp_path: Path) -> None:
     assert main([*_frame_args(scenes), "--model", str(low), "--json", str(out)]) == 0
     assert json.loads(out.read_text()) == {"warning": False, "detections": [],
                                            "source": "model"}
-    from negobs.runtime.detector import OnnxDetector
+    from negobs.deploy.runtime.detector import OnnxDetector
 
     run = evaluate_scenes(scenes, LocalizeConfig(), OnnxDetector(model))
     assert run["cases"][1]["detected"] is True

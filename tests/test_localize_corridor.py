@@ -10,20 +10,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import negobs.localize.fusion as fusion
-from negobs.camera.intrinsics import d435i_color_intrinsics
-from negobs.geometry.hazards import HazardParams, hazard_params
-from negobs.geometry.hazards.map import Hazard, HazardMap
-from negobs.localize.evaluate import (
+import negobs.deploy.localize.fusion as fusion
+from negobs.core.params import load_params
+from negobs.deploy.camera.intrinsics import d435i_color_intrinsics
+from negobs.deploy.geometry.hazards import HazardParams, hazard_params
+from negobs.deploy.geometry.hazards.map import Hazard, HazardMap
+from negobs.deploy.localize.fusion import depth_channel
+from negobs.deploy.localize.points import LocalizeConfig
+from negobs.lab.localize.evaluate import (
     decision_case,
     evaluate_scenes,
     noisy_imu,
     truth_in_corridor,
 )
-from negobs.localize.fusion import depth_channel
-from negobs.localize.points import LocalizeConfig
-from negobs.params import load_params
-from negobs.synth.rgbd import SceneConfig, cast_depth, make_scene, write_scenes
+from negobs.pipeline.synth.rgbd import SceneConfig, cast_depth, make_scene, write_scenes
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from negobs.synth.depth_noise import apply_d435i_noise, depth_rms_m
+from negobs.pipeline.synth.depth_noise import apply_d435i_noise, depth_rms_m
 
 
 def _noisy(depth: np.ndarray, **kw) -> np.ndarray:

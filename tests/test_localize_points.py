@@ -5,15 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from negobs.camera.intrinsics import Intrinsics, deproject_pixel_to_point
-from negobs.errors import InputError
-from negobs.localize.evaluate import decision_case
-from negobs.localize.points import (
+from negobs.core.errors import InputError
+from negobs.deploy.camera.intrinsics import Intrinsics, deproject_pixel_to_point
+from negobs.deploy.localize.points import (
     LocalizeConfig,
     localize_detection,
     localize_frame,
     point_pixels,
 )
+from negobs.lab.localize.evaluate import decision_case
 
 INTR = Intrinsics(160, 120, 100.0, 100.0, 79.5, 59.5, "none")
 BOX = (40.0, 30.0, 100.0, 80.0)
@@ -138,7 +138,7 @@ def test_early_and_late_are_counted_apart() -> None:
 
 
 def test_batched_window_medians_equal_numpy_median() -> None:
-    from negobs.localize.points import _windows, window_depth, window_depths
+    from negobs.deploy.localize.points import _windows, window_depth, window_depths
 
     rng = np.random.default_rng(0)
     depth = rng.uniform(0.5, 3.0, (120, 160))

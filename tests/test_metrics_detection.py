@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from negobs.labels.types import Annotation, Box
-from negobs.metrics import (
+from negobs.pipeline.metrics import (
     COCO_IOU_THRESHOLDS,
     average_precision,
     coco_ap,

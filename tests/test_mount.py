@@ -10,15 +10,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from negobs.camera.intrinsics import d435i_depth_intrinsics
-from negobs.camera.mount import MOVED_KEYS, Mount, mount_params
-from negobs.camera.playback import check_depth_scale, intrinsics_depth_scale
 from negobs.cli import main
-from negobs.errors import EXIT_INPUT, EXIT_USAGE, InputError, UsageError
-from negobs.geometry.config import edge_params, incline_params
-from negobs.geometry.hazards import hazard_params
-from negobs.geometry.imu import ImuReading
-from negobs.io import atomic_write_json
+from negobs.core.errors import EXIT_INPUT, EXIT_USAGE, InputError, UsageError
+from negobs.core.io import atomic_write_json
+from negobs.deploy.camera.intrinsics import d435i_depth_intrinsics
+from negobs.deploy.camera.mount import MOVED_KEYS, Mount, mount_params
+from negobs.deploy.camera.playback import check_depth_scale, intrinsics_depth_scale
+from negobs.deploy.geometry.config import edge_params, incline_params
+from negobs.deploy.geometry.hazards import hazard_params
+from negobs.deploy.geometry.imu import ImuReading
 
 INTR = d435i_depth_intrinsics(212, 120)
 REPO_PARAMS = Path(__file__).resolve().parents[1] / "params.yaml"
@@ -95,7 +95,7 @@ def test_a_bad_flag_is_a_usage_error_naming_it() -> None:
 
 @pytest.fixture
 def curb(tmp_path: Path) -> dict[str, Path]:
-    from negobs.synth.depth_scenes import edge_polygons, raycast_depth
+    from negobs.pipeline.synth.depth_scenes import edge_polygons, raycast_depth
 
     depth = raycast_depth(INTR, ImuReading(31.06), edge_polygons(1.6, height_m=0.53))
     npy = tmp_path / "curb.npy"
@@ -216,7 +216,7 @@ def test_a_recording_with_a_disagreeing_intrinsics_json_is_refused(tmp_path: Pat
     err = capsys.readouterr().err
     assert rc == EXIT_INPUT and "wrong.json" in err and bag.name in err
     assert "0.0001" in err and "0.001" in err
-    from negobs.geometry.cli import _read_bag  # negobs edge / incline on a recording
+    from negobs.cli.geometry import _read_bag  # negobs edge / incline on a recording
 
     with pytest.raises(InputError) as info:
         _read_bag(bag, 0, wrong)

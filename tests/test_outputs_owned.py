@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 
 from negobs.cli import main
-from negobs.data.ingest import ingest
-from negobs.errors import RefusedError
-from negobs.io import sha256_file
+from negobs.core.errors import RefusedError
+from negobs.core.io import sha256_file
+from negobs.pipeline.data.ingest import ingest
 from test_ingest import photo
 from test_labels_validate import make_dataset
 from test_release_build import _project
@@ -51,7 +51,7 @@ def test_ingest_lock_is_held_across_processes(tmp_path: Path) -> None:
     src, out = tmp_path / "src", tmp_path / "out"
     photo(src / "a.jpg")
     holder = subprocess.Popen(
-        [sys.executable, "-c", "import sys, time; from negobs.io import exclusive_lock\n"
+        [sys.executable, "-c", "import sys, time; from negobs.core.io import exclusive_lock\n"
          "with exclusive_lock(sys.argv[1], 'test'):\n print('held', flush=True)\n"
          " time.sleep(30)", str(out)],
         stdout=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": SRC})
@@ -86,7 +86,7 @@ def test_labels_convert_never_replaces_a_source_or_a_users_folder(tmp_path: Path
 
 
 def test_verify_ignores_reader_caches_and_refuses_bad_text(tmp_path: Path, capsys) -> None:
-    from negobs.release.build import build_release, verify_release
+    from negobs.pipeline.release.build import build_release, verify_release
 
     root = _project(tmp_path, ["v1", "v2", "v3"])
     rel = Path(build_release("1.0.0", root, tag=False, push=False, check_dvc=False)["folder"])
@@ -103,7 +103,7 @@ def test_verify_ignores_reader_caches_and_refuses_bad_text(tmp_path: Path, capsy
 
 
 def test_datasheet_of_an_all_synthetic_release(tmp_path: Path) -> None:
-    from negobs.release.build import build_release
+    from negobs.pipeline.release.build import build_release
 
     root = _project(tmp_path, ["s1", "s2", "s3"])
     manifest = root / "data/manifest.csv"

@@ -7,11 +7,11 @@ from dataclasses import dataclass, field
 import pytest
 
 from negobs.cli import main
-from negobs.errors import EXIT_INPUT, InputError
-from negobs.geometry.config import incline_params
-from negobs.localize.points import LocalizeConfig
-from negobs.params import between, build, load_params, section_params
-from negobs.runtime.bench import BenchParams
+from negobs.core.errors import EXIT_INPUT, InputError
+from negobs.core.params import between, build, load_params, section_params
+from negobs.deploy.geometry.config import incline_params
+from negobs.deploy.localize.points import LocalizeConfig
+from negobs.deploy.runtime.bench import BenchParams
 
 
 @dataclass(frozen=True)
@@ -198,22 +198,22 @@ def test_build_checks_keys_and_values_of_typed_mappings() -> None:
 
 
 def _typed_sections():
-    from negobs.camera.mount import mount_params
-    from negobs.data.ingest import IngestParams
-    from negobs.data.split import SplitParams
-    from negobs.data.stats_cli import StatsParams
-    from negobs.eval.evaluate import EvaluateParams
-    from negobs.export.stage import ExportParams
-    from negobs.geometry.config import edge_params
-    from negobs.geometry.hazards import HazardParams
-    from negobs.labels.cli import LabelsParams
-    from negobs.params import check
-    from negobs.release.add import AddParams
-    from negobs.ride.decide import RideParams
-    from negobs.synth.depth_scenes import SceneGrid
-    from negobs.synth.photos import SynthConfig
-    from negobs.synth.rgbd import SceneConfig
-    from negobs.training.config import TrainParams
+    from negobs.cli.labels import LabelsParams
+    from negobs.cli.stats import StatsParams
+    from negobs.core.params import check
+    from negobs.deploy.camera.mount import mount_params
+    from negobs.deploy.geometry.config import edge_params
+    from negobs.deploy.geometry.hazards import HazardParams
+    from negobs.deploy.ride.decide import RideParams
+    from negobs.pipeline.data.ingest import IngestParams
+    from negobs.pipeline.data.split import SplitParams
+    from negobs.pipeline.evaluation.evaluate import EvaluateParams
+    from negobs.pipeline.export.stage import ExportParams
+    from negobs.pipeline.release.add import AddParams
+    from negobs.pipeline.synth.depth_scenes import SceneGrid
+    from negobs.pipeline.synth.photos import SynthConfig
+    from negobs.pipeline.synth.rgbd import SceneConfig
+    from negobs.pipeline.training.config import TrainParams
 
     p = load_params()
     return {

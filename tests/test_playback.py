@@ -29,7 +29,7 @@ def _recording(tmp_path: Path, frames: int) -> Path:
 def test_a_slow_consumer_loses_no_frame(tmp_path: Path) -> None:
     import pyrealsense2 as rs
 
-    from negobs.camera.playback import open_recording
+    from negobs.deploy.camera.playback import open_recording
 
     rec = _recording(tmp_path, 24)
     seen = []
@@ -47,7 +47,7 @@ def test_a_slow_consumer_loses_no_frame(tmp_path: Path) -> None:
 
 
 def test_read_bag_frames_aligned_and_stops_early(tmp_path: Path) -> None:
-    from negobs.camera.playback import read_bag_frames
+    from negobs.deploy.camera.playback import read_bag_frames
 
     rec = _recording(tmp_path, 6)
     frames = list(read_bag_frames(rec))
@@ -62,8 +62,8 @@ def test_read_bag_frames_aligned_and_stops_early(tmp_path: Path) -> None:
 
 def test_a_missing_recording_is_an_input_error(tmp_path: Path) -> None:
     rs = pytest.importorskip("pyrealsense2")
-    from negobs.camera.playback import open_recording
-    from negobs.errors import InputError
+    from negobs.core.errors import InputError
+    from negobs.deploy.camera.playback import open_recording
 
     with pytest.raises(InputError, match="no such"), open_recording(rs, tmp_path / "x.bag"):
         pass

@@ -13,10 +13,10 @@ import pytest
 from PIL import Image
 
 from negobs.cli import main
-from negobs.errors import InputError, RefusedError, UsageError
-from negobs.release.archive import build_archive, safe_members
-from negobs.release.build import build_release, verify_release
-from negobs.release.version import parse_version
+from negobs.core.errors import InputError, RefusedError, UsageError
+from negobs.pipeline.release.archive import build_archive, safe_members
+from negobs.pipeline.release.build import build_release, verify_release
+from negobs.pipeline.release.version import parse_version
 
 
 def _project(root: Path, ids: list[str], boxes: dict[str, str] | None = None) -> Path:
@@ -181,7 +181,7 @@ def test_push_without_remote_is_refused_before_anything_is_built(tmp_path: Path)
 
 def test_failed_push_or_interrupt_leaves_no_partial_release(tmp_path: Path,
                                                            monkeypatch) -> None:
-    import negobs.release.build as build_module
+    import negobs.pipeline.release.build as build_module
 
     root = _project(tmp_path, ["f1", "f2"])
     _git_init(root)
@@ -300,7 +300,7 @@ def test_licences_contributors_to_cite_and_coco_provenance(tmp_path: Path) -> No
 
 def test_failed_push_puts_back_the_previous_current_and_its_dvc_file(tmp_path: Path,
                                                                      monkeypatch) -> None:
-    import negobs.release.build as build_module
+    import negobs.pipeline.release.build as build_module
 
     root = _project(tmp_path, ["c1", "c2", "c3"])
     build_release("1.0.0", root, tag=False, push=False, check_dvc=False)

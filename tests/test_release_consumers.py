@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from negobs.release.build import build_release
+from negobs.pipeline.release.build import build_release
 
 REPO = Path(__file__).resolve().parents[1]
 URL = "https://github.com/<org>/negobs"

@@ -22,8 +22,8 @@ import yaml
 from PIL import Image
 
 from negobs.cli import main
-from negobs.release.build import build_release
-from negobs.release.dvc import dvc_bin
+from negobs.pipeline.release.build import build_release
+from negobs.pipeline.release.dvc import dvc_bin
 from test_add_batch import reencoded, smooth_photo, snapshot
 
 REPO = Path(__file__).resolve().parents[1]

@@ -1,4 +1,4 @@
-"""The blind zone of `negobs ride` (negobs.ride.blind): GO only over ground seen clear."""
+"""The blind zone of `negobs ride` (negobs.deploy.ride.blind): GO only over ground seen clear."""
 
 from __future__ import annotations
 
@@ -9,10 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from negobs.errors import InputError
-from negobs.ride.blind import BlindZoneMemory, apply_blind_zone
-from negobs.ride.decide import CANNOT, GO, STOP, WARN, RideParams, raw_decision
-from negobs.ride.sources import Frame
+from negobs.core.errors import InputError
+from negobs.deploy.ride.blind import BlindZoneMemory, apply_blind_zone
+from negobs.deploy.ride.decide import CANNOT, GO, STOP, WARN, RideParams, raw_decision
+from negobs.deploy.ride.sources import Frame
 
 P = RideParams()
 BLIND, SEEN_TO = 0.6, 3.0
@@ -146,12 +146,12 @@ def test_blind_zone_params() -> None:
 
 
 def test_the_hazard_map_measures_the_blind_zone() -> None:
-    from negobs.camera.intrinsics import d435i_depth_intrinsics
-    from negobs.geometry.hazards import build_hazard_map, decide_path
-    from negobs.geometry.hazards.params import HazardParams
-    from negobs.geometry.imu import ImuReading
-    from negobs.synth.depth_scenes import raycast_depth
-    from negobs.synth.ride import RideConfig, _world
+    from negobs.deploy.camera.intrinsics import d435i_depth_intrinsics
+    from negobs.deploy.geometry.hazards import build_hazard_map, decide_path
+    from negobs.deploy.geometry.hazards.params import HazardParams
+    from negobs.deploy.geometry.imu import ImuReading
+    from negobs.pipeline.synth.depth_scenes import raycast_depth
+    from negobs.pipeline.synth.ride import RideConfig, _world
 
     intr = d435i_depth_intrinsics(424, 240)
     imu = ImuReading(30.0, 0.0)
@@ -166,7 +166,7 @@ def test_the_hazard_map_measures_the_blind_zone() -> None:
 
 
 def _small_ride(tmp_path: Path) -> Path:
-    from negobs.synth.ride import RideConfig, write_ride
+    from negobs.pipeline.synth.ride import RideConfig, write_ride
 
     cfg = RideConfig(layout="segments", speed_mps=1.0, fps=10.0, flat_m=1.5,
                      segments=("flat", "flat"), color_size=(320, 240), depth_size=(424, 240))
@@ -176,9 +176,9 @@ def _small_ride(tmp_path: Path) -> Path:
 
 
 def _ride(folder: Path, out: Path, **ride) -> tuple[list[dict], dict]:
-    from negobs.ride.cli import load_stages
-    from negobs.ride.loop import run_ride
-    from negobs.ride.sources import FolderSource
+    from negobs.deploy.ride.loop import run_ride
+    from negobs.deploy.ride.sources import FolderSource
+    from negobs.deploy.ride.stages import load_stages
 
     stages = load_stages(Path("params.yaml"), None, "default")
     stages = replace(stages, ride=replace(stages.ride, stages=("hazards",), **ride))
@@ -209,7 +209,7 @@ def test_the_loop_refuses_go_at_each_start_and_without_odometry(tmp_path: Path) 
     assert summary["blind_zone"]["go_refused"] >= 2 * 3 and summary["blind_zone"]["warning"] \
         is None
     # the evaluation counts those start-up frames apart: never false warnings
-    from negobs.ride.evaluate import evaluate_ride
+    from negobs.lab.ride.evaluate import evaluate_ride
 
     m = evaluate_ride(folder, tmp_path / "run", P)
     assert m["startup_frames"] == m["cannot_assess_frames"] >= 2 * 3

@@ -138,10 +138,10 @@ def _record_bag(path: Path, color: np.ndarray, depth_mm: np.ndarray, intr, frame
 
 def test_ride_a_realsense_recording(tmp_path: Path, capsys) -> None:
     pytest.importorskip("pyrealsense2")
-    from negobs.camera.intrinsics import Intrinsics
-    from negobs.geometry.imu import ImuReading
-    from negobs.synth.depth_scenes import raycast_depth
-    from negobs.synth.ride import _world
+    from negobs.deploy.camera.intrinsics import Intrinsics
+    from negobs.deploy.geometry.imu import ImuReading
+    from negobs.pipeline.synth.depth_scenes import raycast_depth
+    from negobs.pipeline.synth.ride import _world
 
     intr = Intrinsics(424, 240, 212.0, 212.0, 212.0, 120.0)
     depth = raycast_depth(intr, ImuReading(30.0), _world("flat", 0.0, SMALL, {}))
@@ -245,9 +245,9 @@ def test_budget_policy_every_third_frame(ride_folder: Path, tmp_path: Path) -> N
 def test_frames_read_ahead_stop_at_max_frames(ride_folder: Path, tmp_path: Path) -> None:
     """A recording's frames are read ahead in a thread, but never past ``max_frames``: a
     bad frame after them is not read, so not reported."""
-    from negobs.ride.cli import load_stages
-    from negobs.ride.loop import run_ride
-    from negobs.ride.sources import FolderSource
+    from negobs.deploy.ride.loop import run_ride
+    from negobs.deploy.ride.sources import FolderSource
+    from negobs.deploy.ride.stages import load_stages
 
     bad = _copy(ride_folder, tmp_path / "bad")
     (bad / "depth" / "000003.png").unlink()
@@ -266,10 +266,10 @@ def test_detector_beside_the_depth_channels_gives_the_serial_timeline(
     """ride.parallel: the detector's thread changes the latencies, never a finding."""
     from dataclasses import replace
 
-    from negobs.ride.cli import detector_threads, load_stages
-    from negobs.ride.loop import run_ride
-    from negobs.ride.sources import FolderSource
-    from negobs.runtime.detector import OnnxDetector
+    from negobs.deploy.ride.loop import run_ride
+    from negobs.deploy.ride.sources import FolderSource
+    from negobs.deploy.ride.stages import detector_threads, load_stages
+    from negobs.deploy.runtime.detector import OnnxDetector
     from test_localize_cli import _constant_onnx
 
     model = _constant_onnx(tmp_path / "m.onnx", [24.0, 36.0, 40.0, 50.0], 0.9)
@@ -299,8 +299,8 @@ def test_detector_threads_follow_the_cores_this_process_may_use(monkeypatch) -> 
     import os
     from dataclasses import replace
 
-    from negobs.ride.cli import detector_threads
-    from negobs.ride.decide import RideParams
+    from negobs.deploy.ride.decide import RideParams
+    from negobs.deploy.ride.stages import detector_threads
 
     ride = RideParams()
     for cores, parallel, want in ((2, True, 1), (2, False, 2), (1, True, 1), (4, False, 4)):

@@ -1,11 +1,11 @@
-"""Decisions and hysteresis of `negobs ride` (negobs.ride.decide)."""
+"""Decisions and hysteresis of `negobs ride` (negobs.deploy.ride.decide)."""
 
 from __future__ import annotations
 
 import pytest
 
-from negobs.errors import InputError
-from negobs.ride.decide import CANNOT, GO, STOP, WARN, Hysteresis, RideParams, raw_decision
+from negobs.core.errors import InputError
+from negobs.deploy.ride.decide import CANNOT, GO, STOP, WARN, Hysteresis, RideParams, raw_decision
 
 P = RideParams()
 
@@ -118,7 +118,7 @@ def test_cannot_assess_never_counts_as_go() -> None:
     # after unknown frames a GO needs clear_n GO frames first
     assert _run([CANNOT, GO, GO, GO]) == [CANNOT, CANNOT, CANNOT, GO]
     # a blind-zone refusal (raw cannot_assess with a bound) is never shown GO
-    from negobs.ride.blind import apply_blind_zone
+    from negobs.deploy.ride.blind import apply_blind_zone
 
     h = Hysteresis(P)
     for d in WARM:
@@ -139,16 +139,19 @@ def test_params_are_validated() -> None:
 
 
 def test_the_ride_loop_is_deployable() -> None:
-    """negobs.ride imports neither torch nor negobs.training nor negobs.synth."""
+    """negobs.deploy.ride imports neither torch nor negobs.pipeline.training nor
+    negobs.pipeline.synth."""
     import subprocess
     import sys
 
-    code = ("import sys; import negobs.ride.cli, negobs.ride.loop, negobs.ride.sources, "
-            "negobs.ride.evaluate, negobs.ride.annotate, negobs.ride.hazards; "
-            "from negobs.ride.cli import load_stages; from pathlib import Path; "
+    code = ("import sys; import negobs.cli.ride, negobs.deploy.ride.loop, "
+            "negobs.deploy.ride.sources, "
+            "negobs.lab.ride.evaluate, negobs.deploy.ride.annotate, negobs.deploy.ride.hazards; "
+            "from negobs.deploy.ride.stages import load_stages; from pathlib import Path; "
             "load_stages(Path('params.yaml'), None, 'default'); "
             "bad = [m for m in sys.modules if m == 'torch' or m.startswith(('torch.', "
-            "'negobs.training', 'negobs.synth'))]; print(bad); sys.exit(1 if bad else 0)")
+            "'negobs.pipeline.training', 'negobs.pipeline.synth'))]; "
+            "print(bad); sys.exit(1 if bad else 0)")
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert run.returncode == 0, run.stdout + run.stderr
 
@@ -162,8 +165,8 @@ def test_ride_stages_param() -> None:
 
 def _reused_of(found: dict, age_frames: int, dt_s: float, p: RideParams = P) -> dict:
     """What the loop reuses of ``found`` (a stage's result) ``age_frames`` frames later."""
-    from negobs.ride.loop import LoopState, _reused
-    from negobs.ride.sources import Frame
+    from negobs.deploy.ride.loop import LoopState, _reused
+    from negobs.deploy.ride.sources import Frame
 
     st = LoopState(Hysteresis(p))
     st.last["edge"] = (10, 1.0, found)
@@ -198,8 +201,8 @@ def test_a_skipped_stage_never_turns_unknown_into_go() -> None:
 
 def _never_run() -> dict:
     """What the loop reuses of a stage skipped before it ever ran."""
-    from negobs.ride.loop import LoopState, _reused
-    from negobs.ride.sources import Frame
+    from negobs.deploy.ride.loop import LoopState, _reused
+    from negobs.deploy.ride.sources import Frame
 
     return _reused("edge", Frame(3, 0.3), LoopState(Hysteresis(P)), P)
 
@@ -211,8 +214,8 @@ def test_ride_geometry_overrides_reach_the_ride_only(tmp_path) -> None:
 
     import yaml
 
-    from negobs.geometry.config import edge_params, incline_params
-    from negobs.ride.cli import load_stages
+    from negobs.deploy.geometry.config import edge_params, incline_params
+    from negobs.deploy.ride.stages import load_stages
 
     data = yaml.safe_load(Path("params.yaml").read_text())
     data["ride"]["geometry"] = {"pixel_stride": 5, "voxel_m": 0.11, "ransac_iterations": 77,
@@ -242,7 +245,7 @@ def test_ride_geometry_overrides_reach_the_ride_only(tmp_path) -> None:
 def test_prefetched_keeps_order_bounds_and_raises() -> None:
     import threading
 
-    from negobs.ride.loop import prefetched
+    from negobs.deploy.ride.loop import prefetched
 
     made: list[int] = []
     seen = threading.Event()
@@ -287,8 +290,8 @@ def test_an_obstacle_at_no_number_is_a_stop_never_a_go() -> None:
 def test_the_incline_channel_reports_no_number_as_none() -> None:
     from types import SimpleNamespace
 
-    from negobs.geometry.incline import NOT_TRAVERSABLE
-    from negobs.ride.channels import incline_channel
+    from negobs.deploy.geometry.incline import NOT_TRAVERSABLE
+    from negobs.deploy.ride.channels import incline_channel
 
     res = SimpleNamespace(verdict=NOT_TRAVERSABLE, reason="too steep", near_end_m=float("nan"),
                           angle_deg=float("nan"), width_m=None)

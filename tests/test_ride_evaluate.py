@@ -10,8 +10,8 @@ import pytest
 import yaml
 
 from negobs.cli import main
-from negobs.ride.decide import RideParams
-from negobs.ride.evaluate import evaluate_ride, unsafe_findings, warnable_road_m
+from negobs.deploy.ride.decide import RideParams
+from negobs.lab.ride.evaluate import evaluate_ride, unsafe_findings, warnable_road_m
 
 P = RideParams()  # warn_m 1.8, stop_m 1.0: the match window is 2.8 m
 STEP = 0.1
@@ -171,7 +171,7 @@ def test_held_out_rides_are_synthesized_ridden_and_scored(tmp_path: Path, capsys
 
 
 def test_a_warning_on_the_sensors_unread_ground_is_counted_apart(tmp_path: Path) -> None:
-    from negobs.ride.evaluate import summary_markdown
+    from negobs.lab.ride.evaluate import summary_markdown
 
     flat = [(None, "GO", 1.5) for _ in range(30)]
     for i in (5, 6, 15, 16, 17, 25):
@@ -211,8 +211,8 @@ def test_a_warning_carried_on_from_an_obstacle_onto_clear_road_is_not_raised_the
 
 
 def test_held_out_folder_negobs_did_not_write_is_refused_untouched(tmp_path: Path) -> None:
-    from negobs.errors import RefusedError
-    from negobs.ride.evaluate import held_out_rides
+    from negobs.core.errors import RefusedError
+    from negobs.lab.ride.evaluate import held_out_rides
 
     rides = tmp_path / "held" / "seed1_1mps"
     rides.mkdir(parents=True)

@@ -13,7 +13,7 @@ from types import SimpleNamespace
 import pytest
 
 from negobs.cli import main
-from negobs.ride.sources import Frame, Newest, RealtimeSource, _camera_feed
+from negobs.deploy.ride.sources import Frame, Newest, RealtimeSource, _camera_feed
 
 
 def test_newest_keeps_only_the_newest_and_counts_the_rest() -> None:
@@ -46,8 +46,8 @@ def test_newest_get_waits_for_the_producer() -> None:
 
 def _slow_ride(ride_folder: Path, tmp_path: Path, monkeypatch, delay_s: float) -> dict:
     """A real-time ride (the recording's 10 frames/s) whose depth stage sleeps ``delay_s``."""
-    import negobs.ride.loop as loop
-    from negobs.ride.cli import load_stages
+    import negobs.deploy.ride.loop as loop
+    from negobs.deploy.ride.stages import load_stages
 
     slow = loop._depth_channels
 

@@ -1,4 +1,4 @@
-"""Property tests of the ride's display rules (negobs.ride.decide.Hysteresis, docs/ride.md
+"""Property tests of the ride's display rules (negobs.deploy.ride.decide.Hysteresis, docs/ride.md
 "Hysteresis: what is shown"): random raw sequences through ``raw_decision`` (and the blind
 zone's refusal, as the loop applies it) and the hysteresis, with random parameters."""
 
@@ -7,8 +7,17 @@ from __future__ import annotations
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from negobs.ride.blind import apply_blind_zone
-from negobs.ride.decide import ALARMS, CANNOT, GO, STOP, WARN, Hysteresis, RideParams, raw_decision
+from negobs.deploy.ride.blind import apply_blind_zone
+from negobs.deploy.ride.decide import (
+    ALARMS,
+    CANNOT,
+    GO,
+    STOP,
+    WARN,
+    Hysteresis,
+    RideParams,
+    raw_decision,
+)
 
 CHANNELS = ("detector", "hazards", "incline", "edge")
 DIST = st.floats(0.0, 6.0, allow_nan=False)

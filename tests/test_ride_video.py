@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from negobs.errors import InputError
-from negobs.ride.annotate import banner_lines, go_limit
-from negobs.runtime.media import open_video_writer
+from negobs.core.errors import InputError
+from negobs.deploy.ride.annotate import banner_lines, go_limit
+from negobs.deploy.runtime.media import open_video_writer
 
 av = pytest.importorskip("av")
 

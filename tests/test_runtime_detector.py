@@ -12,10 +12,10 @@ import onnx
 import pytest
 import torch
 
-from negobs.errors import InputError, ModelError
-from negobs.runtime.detector import OnnxDetector
-from negobs.runtime.letterbox import letterbox
-from negobs.runtime.postprocess import select_detections
+from negobs.core.errors import InputError, ModelError
+from negobs.deploy.runtime.detector import OnnxDetector
+from negobs.deploy.runtime.letterbox import letterbox
+from negobs.deploy.runtime.postprocess import select_detections
 from test_export_toy import export_toy, random_images
 
 REPO = Path(__file__).resolve().parents[1]
@@ -118,9 +118,10 @@ def test_runtime_imports_no_torch_in_a_fresh_interpreter(toy, tmp_path: Path) ->
     code = f"""
 import sys
 import numpy as np
-from negobs.runtime.detector import OnnxDetector
-from negobs.runtime.media import read_image_rgb
-from negobs.runtime import bench, detect, cli, letterbox, postprocess, metadata  # noqa: F401
+from negobs.deploy.runtime.detector import OnnxDetector
+from negobs.deploy.runtime.media import read_image_rgb
+from negobs.deploy.runtime import bench, detect, letterbox, postprocess, metadata  # noqa: F401
+import negobs.cli.runtime  # noqa: F401
 det = OnnxDetector({str(path)!r})
 found = det.detect(read_image_rgb({str(img_path)!r}), 0.5)
 assert found.ndim == 2 and found.shape[1] == 6 and len(found) > 0, found.shape

@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 from PIL import Image
 
 from negobs.cli import main
-from negobs.data.manifest import write_manifest
-from negobs.data.split import (
+from negobs.pipeline.data.manifest import write_manifest
+from negobs.pipeline.data.split import (
     apply_split,
     assign_splits,
     load_dataset,
@@ -124,7 +124,7 @@ def test_manifest_duplicates_groups_and_errors(tmp_path: Path) -> None:
         ("a", "g1", True), ("b", "g1", True), ("c", "c", True), ("d", "g1", False)]
     bad = tmp_path / "bad.csv"
     bad.write_text("name,group\nx,y\n")
-    from negobs.errors import InputError
+    from negobs.core.errors import InputError
     with pytest.raises(InputError, match="no 'id' column"):
         read_manifest(bad)
     bad.write_text("id,duplicate_group\nx,g\nx,g\n")
@@ -316,8 +316,8 @@ def test_hash_groups_are_verified_pairwise(tmp_path: Path,
     summary = json.loads((tmp_path / "data/splits/summary.json").read_text())
     assert summary["groups"] == 2
     ds = load_dataset(manifest, tmp_path / "labels/yolo", tmp_path / "data/images")
-    from negobs.data.dedupe import SceneCheck
-    from negobs.data.split import verify_groups
+    from negobs.pipeline.data.dedupe import SceneCheck
+    from negobs.pipeline.data.split import verify_groups
 
     verify_groups(ds, SceneCheck())
     group = {i.id: i.group for i in ds.items}

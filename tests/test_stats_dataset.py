@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 from negobs.cli import main
-from negobs.data.stats import THESIS_BOX_AREA_RATIO_PCT, box_area_ratio, read_truth
 from negobs.labels.types import Annotation, Box
+from negobs.pipeline.data.stats import THESIS_BOX_AREA_RATIO_PCT, box_area_ratio, read_truth
 from test_split_dataset import make_dataset, run_split
 
 
@@ -99,7 +99,7 @@ def test_stats_without_truth_or_splits(tmp_path: Path, capsys: pytest.CaptureFix
 
 
 def test_read_truth_rejects_bad_json(tmp_path: Path) -> None:
-    from negobs.errors import InputError
+    from negobs.core.errors import InputError
 
     bad = tmp_path / "scenes.json"
     bad.write_text("{not json")

@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 from PIL import Image, ImageOps
 
-from negobs import imageio
 from negobs.cli import main
-from negobs.errors import InputError
-from negobs.io import sha256_file
-from negobs.synth import photos as synth
-from negobs.synth import render
+from negobs.core import imageio
+from negobs.core.errors import InputError
+from negobs.core.io import sha256_file
+from negobs.pipeline.synth import photos as synth
+from negobs.pipeline.synth import render
 
 SMALL = {
     "count": 10, "size": [640, 480], "work_size": [320, 240], "background_fraction": 0.15,

@@ -10,10 +10,10 @@ import numpy as np
 import yaml
 
 from negobs.cli import main
-from negobs.ride.decide import RideParams
-from negobs.ride.evaluate import evaluate_ride
-from negobs.synth.ride import RideConfig
-from negobs.synth.road import layout, obstacle_truth, speed_profile
+from negobs.deploy.ride.decide import RideParams
+from negobs.lab.ride.evaluate import evaluate_ride
+from negobs.pipeline.synth.ride import RideConfig
+from negobs.pipeline.synth.road import layout, obstacle_truth, speed_profile
 
 TINY = {"layout": "continuous", "road_m": 6.0, "clear_start_m": 1.5, "clear_end_m": 1.0,
         "potholes_in_path": 1, "potholes_beside": 1, "ramps": 0, "curbs": 1,
@@ -100,10 +100,10 @@ def test_the_continuous_road_is_the_default_and_segments_stay_selectable() -> No
 
 
 def _flat_frame() -> tuple:
-    from negobs.camera.intrinsics import d435i_depth_intrinsics
-    from negobs.geometry.cloud import cached_rays
-    from negobs.geometry.imu import ImuReading, camera_to_level
-    from negobs.synth.depth_scenes import _quad, raycast_depth
+    from negobs.deploy.camera.intrinsics import d435i_depth_intrinsics
+    from negobs.deploy.geometry.cloud import cached_rays
+    from negobs.deploy.geometry.imu import ImuReading, camera_to_level
+    from negobs.pipeline.synth.depth_scenes import _quad, raycast_depth
 
     intr = d435i_depth_intrinsics(424, 240)
     imu = ImuReading(30.0, 0.0)
@@ -121,7 +121,7 @@ def _punch(exact: np.ndarray, pts: np.ndarray, x: tuple, y: tuple) -> np.ndarray
 
 
 def test_the_truth_knows_the_sensors_unread_ground() -> None:
-    from negobs.synth.road import frame_sensor_gaps
+    from negobs.pipeline.synth.road import frame_sensor_gaps
 
     intr, exact, pts = _flat_frame()
     gaps = lambda noisy: frame_sensor_gaps(exact, noisy, intr, (30.0, 0.0), 0.53, 0.5)  # noqa: E731
@@ -140,7 +140,7 @@ def test_the_truth_knows_the_sensors_unread_ground() -> None:
 
 
 def test_every_frame_of_a_continuous_ride_carries_its_sensor_gaps() -> None:
-    from negobs.synth.ride import road_frames
+    from negobs.pipeline.synth.ride import road_frames
 
     cfg, obs, poses = _road({**TINY, "road_m": 2.0, "potholes_in_path": 0, "curbs": 0,
                              "potholes_beside": 0})

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from negobs.errors import InputError
-from negobs.training.augment import Augment
-from negobs.training.dataset import load_samples
-from negobs.training.toydata import make_toy_dataset
+from negobs.core.errors import InputError
+from negobs.pipeline.training.augment import Augment
+from negobs.pipeline.training.dataset import load_samples
+from negobs.pipeline.training.toydata import make_toy_dataset
 
 
 def test_samples_are_letterboxed_with_boxes_in_input_pixels(tmp_path) -> None:
@@ -83,7 +83,7 @@ def test_zoom_in_enlarges_a_box_and_keeps_it_inside(tmp_path) -> None:
 def test_multi_scale_resizes_the_batch_and_its_boxes() -> None:
     import torch
 
-    from negobs.training.train import multi_scale
+    from negobs.pipeline.training.train import multi_scale
 
     images = torch.rand(2, 3, 64, 64)
     targets = torch.tensor([[0, 0, 8.0, 8.0, 32.0, 40.0], [1, 0, 0.0, 0.0, 64.0, 64.0]])
@@ -101,7 +101,7 @@ def test_multi_scale_resizes_the_batch_and_its_boxes() -> None:
 
 
 def test_anchors_from_data_or_yolov4_tiny(tmp_path) -> None:
-    from negobs.training.anchors import YOLOV4_TINY_ANCHORS, compute_anchors
+    from negobs.pipeline.training.anchors import YOLOV4_TINY_ANCHORS, compute_anchors
 
     root = make_toy_dataset(tmp_path, 6, 1, width=160, height=120)
     anns = [s.annotation for s in load_samples(root / "data/splits/train.txt", root, 96, 1)]
@@ -115,7 +115,7 @@ def test_anchors_from_data_or_yolov4_tiny(tmp_path) -> None:
 
 
 def test_bad_scale_ranges_name_the_params_field() -> None:
-    from negobs.training.train import model_config
+    from negobs.pipeline.training.train import model_config
 
     fam = {"input_size": 64, "models": {"tinyyolo": {}}}
     assert model_config({"families": {"f": {**fam, "multi_scale": [0.5, 1.5]}}},

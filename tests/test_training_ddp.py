@@ -9,8 +9,8 @@ import sys
 
 import yaml
 
-from negobs.training.checkpoint import read_checkpoint
-from negobs.training.toydata import make_toy_dataset
+from negobs.pipeline.training.checkpoint import read_checkpoint
+from negobs.pipeline.training.toydata import make_toy_dataset
 
 
 def test_two_cpu_processes_stay_in_sync(tmp_path) -> None:

@@ -8,13 +8,13 @@ from pathlib import Path
 import pytest
 import torch
 
-from negobs.errors import ModelError
-from negobs.training.checkpoint import load_checkpoint, read_checkpoint
-from negobs.training.dataset import DetectionDataset, collate, load_samples
-from negobs.training.detector import Detector
-from negobs.training.loss import YoloLoss
-from negobs.training.toydata import make_toy_dataset
-from negobs.training.train import train
+from negobs.core.errors import ModelError
+from negobs.pipeline.training.checkpoint import load_checkpoint, read_checkpoint
+from negobs.pipeline.training.dataset import DetectionDataset, collate, load_samples
+from negobs.pipeline.training.detector import Detector
+from negobs.pipeline.training.loss import YoloLoss
+from negobs.pipeline.training.toydata import make_toy_dataset
+from negobs.pipeline.training.train import train
 
 NO_AUG = {"flip": 0, "hsv": 0, "brightness_contrast": 0, "affine": 0, "blur": 0, "noise": 0}
 ARCH = {

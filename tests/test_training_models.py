@@ -7,9 +7,9 @@ import pytest
 import torch
 
 from negobs.labels.types import Annotation, Box
-from negobs.training.anchors import compute_anchors, kmeans_iou, wh_iou
-from negobs.training.backbones import build_backbone
-from negobs.training.detector import Detector, count_gflops, count_parameters
+from negobs.pipeline.training.anchors import compute_anchors, kmeans_iou, wh_iou
+from negobs.pipeline.training.backbones import build_backbone
+from negobs.pipeline.training.detector import Detector, count_gflops, count_parameters
 
 ANCHORS = [[[10, 14], [23, 27], [37, 58]], [[81, 82], [135, 169], [344, 319]]]
 SMALL = {

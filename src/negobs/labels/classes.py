@@ -5,8 +5,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from negobs.errors import InputError
-from negobs.io import atomic_write_text
+from negobs.core.errors import InputError
+from negobs.core.io import atomic_write_text
 
 MAX_CLASSES_BYTES = 1 << 20
 

@@ -12,7 +12,7 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-from negobs.errors import InputError
+from negobs.core.errors import InputError
 from negobs.labels.types import Annotation, Box
 
 SUPERCATEGORY = "negative_obstacle"

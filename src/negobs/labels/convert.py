@@ -13,8 +13,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from negobs.errors import InputError, RefusedError, UsageError
-from negobs.io import OUTPUT_MARKER, atomic_dir, atomic_write_json, is_negobs_output, mark_output
+from negobs.core.errors import InputError, RefusedError, UsageError
+from negobs.core.io import (
+    OUTPUT_MARKER,
+    atomic_dir,
+    atomic_write_json,
+    is_negobs_output,
+    mark_output,
+)
 from negobs.labels.classes import write_classes
 from negobs.labels.coco import from_coco, to_coco
 from negobs.labels.problems import Problem

@@ -70,7 +70,7 @@ def region_boxes(mask: np.ndarray, cls: int = 0, min_area_px: int = 16,
 
 def _load(path: Path, size: tuple[int, int], mode: str) -> tuple[np.ndarray | None,
                                                                     Problem | None]:
-    from negobs.imageio import ImageError, open_untrusted
+    from negobs.core.imageio import ImageError, open_untrusted
 
     try:
         with open_untrusted(path) as img:
@@ -176,7 +176,7 @@ def read_mask_dataset(root: str | Path, class_names: Sequence[str] = ("pothole",
                       ) -> tuple[list[tuple[Path, Annotation]], list[Problem]]:
     """Every ``<id>_RAW`` photo under ``root`` with its boxes, and every problem found (all
     files, not the first): the library entry point of mask sources (``negobs add`` etc.)."""
-    from negobs.imageio import ImageError, displayed_size
+    from negobs.core.imageio import ImageError, displayed_size
 
     params = params or MaskParams()
     root = Path(root)

@@ -22,7 +22,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from negobs.errors import InputError, UsageError
+from negobs.core.errors import InputError, UsageError
 from negobs.labels.classes import read_classes
 from negobs.labels.problems import Problem
 from negobs.labels.types import DEFAULT_CLASSES, Annotation, Box
@@ -85,7 +85,7 @@ def image_size(path: str | Path) -> tuple[int, int]:
     """Displayed ``(w, h)`` of an image, cached per (path, mtime, size) in this process.
 
     One open: the cache key comes from ``fstat`` of the file whose header is read."""
-    from negobs.imageio import displayed_size, header_size_fd
+    from negobs.core.imageio import displayed_size, header_size_fd
 
     path = str(path)
     try:
@@ -207,8 +207,8 @@ def resolve_classes(labels_dir: Path, class_names: Sequence[str] | None,
 
 
 def list_images(images_dir: Path) -> dict[str, list[str]]:
-    """Image file paths of a folder by stem (suffixes from ``negobs.imageio``)."""
-    from negobs.imageio import IMAGE_SUFFIXES
+    """Image file paths of a folder by stem (suffixes from ``negobs.core.imageio``)."""
+    from negobs.core.imageio import IMAGE_SUFFIXES
 
     images: dict[str, list[str]] = {}
     with os.scandir(images_dir) as it:
@@ -222,7 +222,7 @@ def list_images(images_dir: Path) -> dict[str, list[str]]:
 
 def _list_labels(labels_dir: Path, formats: Iterable[str],
                  problems: list[Problem]) -> dict[str, dict[str, str]]:
-    from negobs.imageio import IMAGE_SUFFIXES
+    from negobs.core.imageio import IMAGE_SUFFIXES
 
     wanted = {SUFFIX_OF[f]: f for f in formats}
     # the other label format, and images (labels may live beside their images)
@@ -394,7 +394,7 @@ def _check_chunk(chunk: list[_Item]) -> tuple[list[tuple], list]:
 
 def worker_count(workers: int) -> int:
     """``workers``, or with 0 one per CPU core this process may use."""
-    from negobs.io import usable_cores
+    from negobs.core.io import usable_cores
 
     return workers if workers > 0 else usable_cores()
 

@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from negobs.io import atomic_write_text
+from negobs.core.io import atomic_write_text
 from negobs.labels.problems import Problem
 from negobs.labels.types import Annotation, Box
 

@@ -13,7 +13,7 @@ import os
 import re
 from pathlib import Path
 
-from negobs.io import atomic_write_text
+from negobs.core.io import atomic_write_text
 from negobs.labels.problems import Problem
 from negobs.labels.types import Annotation, Box
 

@@ -1,0 +1,1 @@
+"""What the wheelchair runs (the base install): runtime, camera, geometry, localize, ride."""

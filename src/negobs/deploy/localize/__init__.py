@@ -1,0 +1,1 @@
+"""negobs.deploy.localize."""

@@ -1,0 +1,1 @@
+"""What only researchers run: evaluations and reproductions of geometry, localisation and rides."""

@@ -1,0 +1,1 @@
+"""Localisation evaluation and the thesis reproduction of chapter 4."""

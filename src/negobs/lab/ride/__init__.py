@@ -1,0 +1,1 @@
+"""Ride evaluation: late STOPs, unsafe GO frames, false warnings."""

@@ -1,0 +1,1 @@
+"""negobs.pipeline.data."""

@@ -1,5 +1,0 @@
-"""`negobs ride`: the whole perception loop on a recording or a live camera, frame by frame.
-
-Deployable: imports onnxruntime, numpy, OpenCV (and Open3D through negobs.geometry), never
-torch, negobs.training or negobs.synth.
-"""
