@@ -33,7 +33,7 @@ DEPLOY_ORDER = ["camera", "runtime", "geometry", "localize", "ride"]
 #: What may import a negobs module inside a function: the CLI (its commands import their
 #: library when run, so `negobs --help` and the deployed commands stay light). Elsewhere an
 #: import inside a function must say why on its line (``# lazy: <reason>``).
-LAZY_ALLOWED = ("negobs",)  # the move's first commit: checked from the next
+LAZY_ALLOWED = ("negobs.cli",)
 HEAVY = {name for name, extra in OPTIONAL_MODULES.items() if extra in ("train", "data")}
 DEPLOYABLE = ("negobs", "negobs.core", "negobs.labels", "negobs.deploy")
 
@@ -53,14 +53,13 @@ def imports_of(name: str, path: Path, known: set[str]) -> list[tuple[str, int, b
     """(imported module, line, at module level) for every import statement of a module."""
     tree = ast.parse(path.read_text(encoding="utf-8"), str(path))
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
-    top = {id(n) for n in tree.body}
     found = []
 
     def visit(node: ast.AST, module_level: bool) -> None:
+        """``module_level``: run when the module is imported (not inside a function)."""
         for child in ast.iter_child_nodes(node):
-            level = module_level and (id(child) in top or isinstance(child, (ast.If, ast.Try)))
-            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)):
-                level = False
+            level = module_level and not isinstance(
+                child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda))
             if isinstance(child, ast.Import):
                 found.extend((a.name, child.lineno, level) for a in child.names)
             elif isinstance(child, ast.ImportFrom):

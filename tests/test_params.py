@@ -209,7 +209,7 @@ def _typed_sections():
     from negobs.pipeline.data.split import SplitParams
     from negobs.pipeline.evaluation.evaluate import EvaluateParams
     from negobs.pipeline.export.stage import ExportParams
-    from negobs.pipeline.release.add import AddParams
+    from negobs.pipeline.release.config import AddParams
     from negobs.pipeline.synth.depth_scenes import SceneGrid
     from negobs.pipeline.synth.photos import SynthConfig
     from negobs.pipeline.synth.rgbd import SceneConfig

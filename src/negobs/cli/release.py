@@ -164,7 +164,8 @@ def _labels_back(labels: Path, batch: str | None, root: Path, repro: bool,
     """``negobs add --labels DIR --batch ID``."""
     from negobs.core.errors import UsageError
     from negobs.core.io import atomic_write_json
-    from negobs.pipeline.release.add import add_labels, load_params
+    from negobs.pipeline.release.add import add_labels
+    from negobs.pipeline.release.config import release_params
 
     if not batch:
         raise UsageError("--labels needs --batch (the batch the labels belong to)")
@@ -180,7 +181,7 @@ def _labels_back(labels: Path, batch: str | None, root: Path, repro: bool,
     typer.echo(f"batch {batch}: labels of {len(result.merged)} photos merged into "
                f"data/raw/{batch}")
     if repro:
-        target = load_params(root)[0].repro_target
+        target = release_params(root)[0].repro_target
         _track_and_repro(root, root / "data" / "raw" / batch, target)
 
 
@@ -213,7 +214,8 @@ def add_cmd(
     """
     from negobs.core.errors import UsageError
     from negobs.core.io import atomic_write_json
-    from negobs.pipeline.release.add import AddParams, BatchRefused, add_batch, load_params
+    from negobs.pipeline.release.add import BatchRefused, add_batch
+    from negobs.pipeline.release.config import AddParams, release_params
 
     if labels is not None:
         if photos:
@@ -244,7 +246,7 @@ def add_cmd(
                f"duplicates refused, {len(result.queued)} queued for labelling"
                + (f" in {result.queue_dir}" if result.queue_dir else ""))
     if repro:
-        params: AddParams = load_params(root)[0]
+        params: AddParams = release_params(root)[0]
         _track_and_repro(root, result.raw_dir, params.repro_target)
     _print_near(result.near_duplicates)
     if result.queue_dir:

@@ -460,7 +460,7 @@ def _icc_to_srgb(img: Image.Image, icc: bytes | None) -> Image.Image:
     if not icc or img.mode not in ("RGB", "CMYK"):
         return img
     try:
-        from PIL import ImageCms
+        from PIL import ImageCms  # lazy: guarded: the module may be absent
 
         src = ImageCms.ImageCmsProfile(io.BytesIO(icc))
         if img.mode == "RGB" and "srgb" in ImageCms.getProfileDescription(src).lower():

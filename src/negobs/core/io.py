@@ -12,6 +12,7 @@ files an interrupted run may have left, and never has to guess them from a patte
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import hashlib
 import json
 import os
@@ -20,6 +21,8 @@ import shutil
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
+
+from negobs.core.errors import RefusedError
 
 #: The token of :func:`temp_token` (None: random temp names).
 _TOKEN: str | None = None
@@ -191,10 +194,6 @@ def exclusive_lock(directory: str | Path, what: str) -> Iterator[None]:
     The lock file is never removed: unlinking it would let a second process lock a new
     file of the same name while the first still holds the old one.
     """
-    import fcntl
-
-    from negobs.core.errors import RefusedError
-
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     fd = os.open(directory / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)

@@ -9,12 +9,19 @@ docs/outputs.md). A result not there is ``null`` and named under ``missing``.
 
 from __future__ import annotations
 
+import datetime
 import json
+import os
+import platform
+import subprocess
 from pathlib import Path
 from typing import Any
 
 from rich.console import Console
 from rich.table import Table
+
+from negobs.core.errors import InputError
+from negobs.core.io import atomic_write_json, atomic_write_text
 
 #: (title, path) of every result `make demo` produces, in pipeline order.
 RESULTS: tuple[tuple[str, str], ...] = (
@@ -52,8 +59,6 @@ def _load(path: Path) -> dict:
 def _read_json(path: Path, missing: list[str], root: Path) -> dict[str, Any]:
     """``path`` as a JSON object; absent: ``{}`` and its name in ``missing``; unreadable or
     not an object: :class:`InputError` naming it."""
-    from negobs.core.errors import InputError
-
     if not path.is_file():
         missing.append(path.relative_to(root).as_posix())
         return {}
@@ -103,9 +108,6 @@ def headline(root: Path = Path(".")) -> dict[str, Any]:
 def write_headline(path: Path, root: Path = Path(".")) -> dict[str, Any]:
     """:func:`headline` into ``path`` (atomically); :class:`InputError` when no result is
     there at all (nothing to head)."""
-    from negobs.core.errors import InputError
-    from negobs.core.io import atomic_write_json
-
     head = headline(root)
     if len(head["missing"]) == len(HEADLINE_FILES):
         raise InputError("no pipeline result to summarise (run the pipeline first: dvc repro)",
@@ -190,11 +192,6 @@ def _pct(x: Any) -> str:
 
 def _run_line(root: Path) -> str:
     """Commit, date and machine of the results under ``root`` (one line)."""
-    import datetime
-    import os
-    import platform
-    import subprocess
-
     def git(*args: str) -> str:
         try:
             return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True,
@@ -328,8 +325,6 @@ def results_markdown(root: Path = Path(".")) -> str:
 def write_results_markdown(path: Path, root: Path = Path(".")) -> str:
     """:func:`results_markdown` into ``path`` (atomically): the summary stage's record of the
     run (its commit and date are the run's, not the README's)."""
-    from negobs.core.io import atomic_write_text
-
     text = results_markdown(root)
     atomic_write_text(path, text)
     return text
@@ -338,9 +333,6 @@ def write_results_markdown(path: Path, root: Path = Path(".")) -> str:
 def write_readme_block(readme: Path, block: Path) -> None:
     """Put ``block`` (a run's :func:`write_results_markdown` file) between
     :data:`README_MARKERS` in ``readme`` (atomically)."""
-    from negobs.core.errors import InputError
-    from negobs.core.io import atomic_write_text
-
     if not block.is_file():
         raise InputError("no results of a run to put in the README (run `make demo` first)",
                          path=block)

@@ -20,8 +20,10 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import cv2
 import numpy as np
 
+from negobs.core.imageio import ImageError, displayed_size, open_untrusted
 from negobs.labels.problems import Problem
 from negobs.labels.types import Annotation, Box
 
@@ -50,8 +52,6 @@ def region_boxes(mask: np.ndarray, cls: int = 0, min_area_px: int = 16,
                  merge_px: int = 0) -> list[Box]:
     """Boxes of the 8-connected regions of a boolean mask (holes ignored), largest region
     area first cut at ``min_area_px``; ``merge_px`` joins regions closer than that."""
-    import cv2
-
     binary = mask.astype(np.uint8)
     grouping = binary
     if merge_px > 0:
@@ -70,8 +70,6 @@ def region_boxes(mask: np.ndarray, cls: int = 0, min_area_px: int = 16,
 
 def _load(path: Path, size: tuple[int, int], mode: str) -> tuple[np.ndarray | None,
                                                                     Problem | None]:
-    from negobs.core.imageio import ImageError, open_untrusted
-
     try:
         with open_untrusted(path) as img:
             if img.size != size:
@@ -176,8 +174,6 @@ def read_mask_dataset(root: str | Path, class_names: Sequence[str] = ("pothole",
                       ) -> tuple[list[tuple[Path, Annotation]], list[Problem]]:
     """Every ``<id>_RAW`` photo under ``root`` with its boxes, and every problem found (all
     files, not the first): the library entry point of mask sources (``negobs add`` etc.)."""
-    from negobs.core.imageio import ImageError, displayed_size
-
     params = params or MaskParams()
     root = Path(root)
     out: list[tuple[Path, Annotation]] = []

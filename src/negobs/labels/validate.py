@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from negobs.core.errors import InputError, UsageError
+from negobs.core.imageio import IMAGE_SUFFIXES, displayed_size, header_size_fd
+from negobs.core.io import usable_cores
 from negobs.labels.classes import read_classes
 from negobs.labels.problems import Problem
 from negobs.labels.types import DEFAULT_CLASSES, Annotation, Box
@@ -85,8 +87,6 @@ def image_size(path: str | Path) -> tuple[int, int]:
     """Displayed ``(w, h)`` of an image, cached per (path, mtime, size) in this process.
 
     One open: the cache key comes from ``fstat`` of the file whose header is read."""
-    from negobs.core.imageio import displayed_size, header_size_fd
-
     path = str(path)
     try:
         fd = os.open(path, os.O_RDONLY)
@@ -208,8 +208,6 @@ def resolve_classes(labels_dir: Path, class_names: Sequence[str] | None,
 
 def list_images(images_dir: Path) -> dict[str, list[str]]:
     """Image file paths of a folder by stem (suffixes from ``negobs.core.imageio``)."""
-    from negobs.core.imageio import IMAGE_SUFFIXES
-
     images: dict[str, list[str]] = {}
     with os.scandir(images_dir) as it:
         for entry in it:
@@ -222,8 +220,6 @@ def list_images(images_dir: Path) -> dict[str, list[str]]:
 
 def _list_labels(labels_dir: Path, formats: Iterable[str],
                  problems: list[Problem]) -> dict[str, dict[str, str]]:
-    from negobs.core.imageio import IMAGE_SUFFIXES
-
     wanted = {SUFFIX_OF[f]: f for f in formats}
     # the other label format, and images (labels may live beside their images)
     other = {s for s in SUFFIX_OF.values() if s not in wanted} | set(IMAGE_SUFFIXES)
@@ -394,8 +390,6 @@ def _check_chunk(chunk: list[_Item]) -> tuple[list[tuple], list]:
 
 def worker_count(workers: int) -> int:
     """``workers``, or with 0 one per CPU core this process may use."""
-    from negobs.core.io import usable_cores
-
     return workers if workers > 0 else usable_cores()
 
 

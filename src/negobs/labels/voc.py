@@ -19,6 +19,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from defusedxml import DefusedXmlException, EntitiesForbidden, ExternalReferenceForbidden
+from defusedxml.ElementTree import DefusedXMLParser
+
 from negobs.core.io import atomic_write_text
 from negobs.labels.problems import Problem
 from negobs.labels.types import Annotation, Box
@@ -52,9 +55,6 @@ class _LineTreeBuilder(ET.TreeBuilder):
 
 def parse_xml(data: bytes, file: str) -> tuple[ET.Element | None, dict, list[Problem]]:
     """Parse untrusted XML: ``(root, element -> line, problems)``; root is None on failure."""
-    from defusedxml import DefusedXmlException, EntitiesForbidden, ExternalReferenceForbidden
-    from defusedxml.ElementTree import DefusedXMLParser
-
     builder = _LineTreeBuilder()
     parser = DefusedXMLParser(target=builder, forbid_dtd=False, forbid_entities=True,
                               forbid_external=True)

@@ -29,6 +29,7 @@ import numpy as np
 
 from negobs.core.io import atomic_path
 from negobs.deploy.runtime.postprocess import box_iou
+from negobs.labels.coco import to_coco
 from negobs.labels.types import Annotation
 
 Predictions = Sequence[np.ndarray] | Mapping[str, np.ndarray]
@@ -283,10 +284,10 @@ def pr_curve_rows(curve: PRCurve) -> list[dict[str, float]]:
 
 def plot_pr_curve(curves: Mapping[str, PRCurve], path: str | Path, *, title: str = "") -> Path:
     """Plot labelled PR curves into a PNG (written atomically)."""
-    import matplotlib
+    import matplotlib  # lazy: optional extra [plots]
 
     matplotlib.use("Agg")
-    from matplotlib import pyplot as plt
+    from matplotlib import pyplot as plt  # lazy: optional extra [plots]
 
     fig, ax = plt.subplots(figsize=(5, 4.5), dpi=110)
     for label, curve in curves.items():
@@ -340,10 +341,9 @@ def coco_ap(
     ``ap_small/medium/large`` and ``ar100``. None where undefined (no ground truth);
     0.0 when there are no predictions at all. pycocotools' prints are captured.
     """
-    from pycocotools.coco import COCO
-    from pycocotools.cocoeval import COCOeval
+    from pycocotools.coco import COCO  # lazy: optional extra [train]
+    from pycocotools.cocoeval import COCOeval  # lazy: optional extra [train]
 
-    from negobs.labels.coco import to_coco
 
     aligned = aligned_predictions(gt, preds)
     has_gt = any(a.boxes for a in gt)

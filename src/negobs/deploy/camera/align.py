@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 
+import cv2
 import numpy as np
 
 from negobs.deploy.camera.intrinsics import Intrinsics, pixel_rays, project_points
@@ -20,8 +21,6 @@ def align_to_color(depth: np.ndarray, depth_intr: Intrinsics, color_intr: Intrin
                    ) -> np.ndarray:
     """Depth resampled onto the colour pixels, for a depth and a colour camera that share
     their optical centre and axes (nearest depth pixel; outside the depth view = 0)."""
-    import cv2
-
     mu, mv = _align_map(depth_intr, color_intr)
     return cv2.remap(depth.astype(np.float32), mu, mv, cv2.INTER_NEAREST,
                      borderMode=cv2.BORDER_CONSTANT, borderValue=0.0).astype(np.float64)

@@ -9,16 +9,18 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from PIL import ImageOps
 
 from negobs.core.errors import InputError
 from negobs.core.imageio import open_untrusted
 from negobs.deploy.camera.intrinsics import Intrinsics
+from negobs.labels.types import DEFAULT_CLASSES
+from negobs.labels.voc import read_voc
+from negobs.labels.yolo import read_yolo
 
 
 def load_color(path: str | Path) -> np.ndarray:
     """An RGB uint8 ``[H, W, 3]`` image (through the untrusted-image reader)."""
-    from PIL import ImageOps
-
     with open_untrusted(path) as img:
         try:
             img = ImageOps.exif_transpose(img)
@@ -103,17 +105,11 @@ def read_boxes(
 
     Any problem of severity ``error`` in the label file is an InputError naming the line.
     """
-    from negobs.labels.types import DEFAULT_CLASSES
-
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix == ".txt":
-        from negobs.labels.yolo import read_yolo
-
         ann, problems = read_yolo(path, width, height)
     elif suffix == ".xml":
-        from negobs.labels.voc import read_voc
-
         ann, problems = read_voc(
             path, class_names=tuple(class_names or DEFAULT_CLASSES), image_size=(width, height)
         )

@@ -11,6 +11,7 @@ depth frame with the colour frame nearest in time and the latest motion frames.
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import queue
 import threading
@@ -21,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from negobs.core.errors import InputError
-from negobs.deploy.camera.intrinsics import Intrinsics
+from negobs.deploy.camera.intrinsics import Intrinsics, load_intrinsics
 
 #: The most a colour frame may be apart from its depth frame to be paired with it (ms).
 PAIR_TOLERANCE_MS = 50.0
@@ -186,10 +187,6 @@ def recording_depth_scale(device: Any) -> float | None:
 def intrinsics_depth_scale(path: Path) -> float | None:
     """The ``depth_scale`` an intrinsics JSON states (None where it leaves it out); the file
     is checked as a whole (:func:`negobs.deploy.camera.intrinsics.load_intrinsics`)."""
-    import json
-
-    from negobs.deploy.camera.intrinsics import load_intrinsics
-
     intr = load_intrinsics(path)
     data = json.loads(Path(path).read_text(encoding="utf-8"))
     return intr.depth_scale if isinstance(data, dict) and "depth_scale" in data else None
@@ -225,7 +222,7 @@ def read_bag_frames(path: str | Path, max_frames: int | None = None):
     colour, every frame in order. Needs the optional ``pyrealsense2``.
     """
     try:
-        import pyrealsense2 as rs  # type: ignore[import-not-found]
+        import pyrealsense2 as rs  # type: ignore[import-not-found]  # lazy: optional extra [realsense]
     except ImportError:
         raise InputError(
             "reading .bag recordings needs pyrealsense2 (pip install pyrealsense2)", path=path

@@ -12,7 +12,9 @@ import functools
 import math
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
+import open3d as o3d
 
 from negobs.core.errors import InputError
 from negobs.deploy.camera.intrinsics import Intrinsics, pixel_rays
@@ -86,8 +88,6 @@ def depth_to_level_cloud(
 
 def to_o3d(points: np.ndarray):
     """An Open3D point cloud of ``(N, 3)`` points."""
-    import open3d as o3d
-
     return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.ascontiguousarray(points)))
 
 
@@ -99,8 +99,6 @@ def filtered_cloud(points: np.ndarray, params: CloudParams):
     if params.sor_neighbors > 0 and len(pcd.points) > params.sor_neighbors:
         pcd, _ = pcd.remove_statistical_outlier(params.sor_neighbors, params.sor_std_ratio)
     if len(pcd.points) >= 3:
-        import open3d as o3d
-
         pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(params.normal_neighbors))
         pcd.orient_normals_to_align_with_direction(np.array([0.0, 0.0, 1.0]))
     return pcd
@@ -312,8 +310,6 @@ def assign_to_planes(points: np.ndarray, planes: list[Plane], params: PlaneParam
 
 def _dilate_cross(mask: np.ndarray, iterations: int) -> np.ndarray:
     """Binary dilation by the 3x3 cross, ``iterations`` times, zero outside the grid."""
-    import cv2
-
     kernel = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
     return cv2.dilate(mask.astype(np.uint8), kernel, iterations=iterations,
                       borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
@@ -323,8 +319,6 @@ def _label8(mask: np.ndarray) -> tuple[np.ndarray, int]:
     """8-connected components of a boolean grid, numbered 1.. in raster order of first pixel
     (the numbering of ``scipy.ndimage.label``, so ties between components break the same way).
     """
-    import cv2
-
     n, comp = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8, ltype=cv2.CV_32S)
     labels, first = np.unique(comp.ravel(), return_index=True)
     ordered = [int(x) for x in labels[np.argsort(first)] if x != 0]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import cv2
 import numpy as np
 
 GREEN = (40, 200, 60)
@@ -13,8 +14,6 @@ GREY = (160, 160, 160)
 
 def annotate(image_rgb: np.ndarray, result: dict[str, Any]) -> np.ndarray:
     """A copy of ``image_rgb`` with every detection of ``result`` (one frame) drawn."""
-    import cv2
-
     img = np.ascontiguousarray(image_rgb.copy())
     font = cv2.FONT_HERSHEY_SIMPLEX
     for det in result.get("detections", []):

@@ -21,7 +21,7 @@ import numpy as np
 
 from negobs.deploy.camera.intrinsics import Intrinsics
 from negobs.deploy.geometry.hazards import NEGATIVE_KINDS, HazardParams, build_hazard_map
-from negobs.deploy.localize.points import LocalizeConfig
+from negobs.deploy.localize.config import LocalizeConfig
 
 
 def depth_channel(depth_m: np.ndarray, intr: Intrinsics, imu: Any, params: HazardParams,

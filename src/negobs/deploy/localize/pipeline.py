@@ -10,7 +10,9 @@ import numpy as np
 from negobs.core.errors import UsageError
 from negobs.deploy.camera.frames import check_frame, load_color, load_depth, read_boxes
 from negobs.deploy.camera.intrinsics import load_intrinsics
+from negobs.deploy.camera.playback import read_bag_frames
 from negobs.deploy.localize.points import LocalizeConfig, localize_frame
+from negobs.deploy.runtime.detector import OnnxDetector
 
 
 def localize_files(
@@ -37,8 +39,6 @@ def localize_files(
     depth_m = load_depth(depth, intr.depth_scale)
     check_frame(image.shape, depth_m, intr, color=color, depth_path=depth)
     if model is not None:
-        from negobs.deploy.runtime.detector import OnnxDetector
-
         dets = OnnxDetector(model).detect(image, conf_threshold=cfg.conf_threshold)
     else:
         dets = read_boxes(labels, intr.width, intr.height)
@@ -52,9 +52,6 @@ def localize_bag(
     max_frames: int | None = None,
 ) -> dict[str, Any]:
     """Localise every frame of a RealSense ``.bag`` (needs pyrealsense2), in order."""
-    from negobs.deploy.camera.playback import read_bag_frames
-    from negobs.deploy.runtime.detector import OnnxDetector
-
     detector = OnnxDetector(model)
     frames = []
     for i, (image, depth_m, intr) in enumerate(read_bag_frames(bag, max_frames)):

@@ -14,51 +14,16 @@ The safety decision (thesis ch. 4): warn when the nearest of B, C, D is within
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from negobs.core.errors import InputError
-from negobs.core.params import between, build
 from negobs.deploy.camera.intrinsics import Intrinsics, deproject_pixels
+from negobs.deploy.localize.config import LocalizeConfig
+from negobs.deploy.localize.fusion import depth_channel, fuse
 
 POINT_NAMES = ("A", "B", "C", "D", "E")
 DECISION_POINTS = ("B", "C", "D")
-
-
-@dataclass(frozen=True)
-class LocalizeConfig:
-    """Tunables of the localisation (``localize:`` in params.yaml)."""
-
-    window_px: int = between(5, lo=1)
-    min_valid_px: int = between(3, lo=1)
-    depth_min_m: float = between(0.1, lo=0.0)
-    depth_max_m: float = between(10.0, lo=0.0)
-    warn_distance_m: float = between(1.0, lo=0.0)
-    margin_m: float = between(0.05, lo=0.0)
-    warn_on_invalid: bool = True
-    conf_threshold: float = between(0.60, lo=0.0, hi=1.0)
-    # `negobs localize evaluate`: the depth channel's IMU reading of a synthetic scene is the
-    # truth's attitude plus gaussian noise of this sigma (deg, pitch and roll each), drawn
-    # from imu_noise_seed and the scene id (repeatable); scoring keeps the exact truth
-    imu_noise_deg: float = between(0.5, lo=0.0, hi=10.0)
-    imu_noise_seed: int = 0
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any] | None, *, path: Any = None) -> LocalizeConfig:
-        """The ``localize:`` section, every key checked (``synth`` belongs to `synth rgbd`)."""
-        data = {k: v for k, v in (data or {}).items() if k != "synth"}
-        cfg = build(cls, data, "localize", path=path)
-        if cfg.min_valid_px > cfg.window_px ** 2:
-            raise InputError("need min_valid_px <= window_px**2", path=path,
-                             field="localize.min_valid_px")
-        return cfg
-
-    @property
-    def threshold_m(self) -> float:
-        """Distance at or below which a B, C or D reading triggers the warning."""
-        return self.warn_distance_m + self.margin_m
 
 
 def point_pixels(box: tuple[float, float, float, float]) -> dict[str, tuple[int, int]]:
@@ -257,8 +222,6 @@ def localize_frame(
     records = [localize_detection(depth_m, intr, tuple(d[:4]), float(d[4]), cfg) for d in dets]
     out: dict[str, Any] = {"warning": any(r["warning"] for r in records), "detections": records}
     if hazards is not None:
-        from negobs.deploy.localize.fusion import depth_channel, fuse
-
         depth = depth_channel(depth_m, intr, imu, hazards, cfg)
         fused = fuse(out["warning"], depth)
         out = {"warning": fused["warning"], "channels": fused["channels"],

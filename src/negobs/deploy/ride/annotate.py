@@ -13,6 +13,7 @@ from __future__ import annotations
 import re
 from typing import Any
 
+import cv2
 import numpy as np
 
 from negobs.deploy.camera.intrinsics import deproject_pixels, project_points
@@ -55,7 +56,6 @@ def _paint(img: np.ndarray, frame: Frame, uv: np.ndarray | None, colour: tuple, 
     px = px[ok]
     mask = np.zeros((h, w), np.uint8)
     mask[px[:, 1], px[:, 0]] = 1
-    import cv2
 
     mask = cv2.dilate(mask, np.ones((3, 3), np.uint8)).astype(bool)
     img[mask] = (img[mask] * (1 - alpha) + np.array(colour) * alpha).astype(np.uint8)
@@ -124,8 +124,6 @@ def _ground_line(frame: Frame, h: float, a: tuple[float, float], b: tuple[float,
 def draw_corridor(img: np.ndarray, frame: Frame, params: Any, row: dict[str, Any]) -> bool:
     """The corridor's two edges on the ground up to the map's range (``params``: the frame's
     HazardParams), and a bar across it where a GO ends or the shown obstacle lies."""
-    import cv2
-
     if frame.imu is None or frame.color_intr is None:
         return False
     c, half, h = -params.lateral_offset_m, params.corridor_half_width_m, params.camera_height_m
@@ -146,8 +144,6 @@ def draw_corridor(img: np.ndarray, frame: Frame, params: Any, row: dict[str, Any
 def _text_fit(img: np.ndarray, text: str, org: tuple[int, int], scale: float, thick: int,
               colour: tuple = (255, 255, 255)) -> None:
     """``text`` at ``org``, cut with ``...`` to fit the image's width."""
-    import cv2
-
     font, room = cv2.FONT_HERSHEY_SIMPLEX, img.shape[1] - org[0] - 4
     text = text.encode("ascii", "replace").decode()
     while len(text) > 4 and cv2.getTextSize(text, font, scale, thick)[0][0] > room:
@@ -157,8 +153,6 @@ def _text_fit(img: np.ndarray, text: str, org: tuple[int, int], scale: float, th
 
 def draw_legend(img: np.ndarray, top: int) -> None:
     """The overlay colours, top right below the banner."""
-    import cv2
-
     w = img.shape[1]
     x0, row_h = w - 112, 15
     y1 = top + 6 + row_h * len(LEGEND)
@@ -185,8 +179,6 @@ def _draw_overlays(img: np.ndarray, frame: Frame, heavy: dict[str, Any]) -> None
 
 def _draw_boxes(img: np.ndarray, row: dict[str, Any]) -> None:
     """The detector's boxes (distance, confidence) and the depth channels' boxes."""
-    import cv2
-
     for ob in row["channels"].get("detector", {}).get("obstacles", []):
         x0, y0, x1, y1 = (int(round(c)) for c in ob["box"])
         cv2.rectangle(img, (x0, y0), (x1, y1), DETECTOR_BOX, 2)
@@ -204,8 +196,6 @@ def annotate_frame(frame: Frame, row: dict[str, Any], heavy: dict[str, Any],
                    size: tuple[int, int] = (640, 480)) -> np.ndarray:
     """A BGR image of the frame with the ride's findings, the corridor, a legend and the
     banner (:func:`banner_lines`) drawn."""
-    import cv2
-
     if frame.color is None:
         img = np.full((size[1], size[0], 3), 40, np.uint8)
     else:

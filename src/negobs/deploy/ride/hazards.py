@@ -14,19 +14,19 @@ from typing import Any
 
 import numpy as np
 
+from negobs.deploy.geometry.hazards import (
+    build_hazard_map,
+    corridor_hazards,
+    decide_path,
+    hazard_params,
+)
+
 
 def hazard_stage(params_file: Path, pixel_stride: int | None = None,
                  mount: dict[str, Any] | None = None) -> tuple[Any, str | None]:
     """``(stage, None)``: the hazard-map stage (the second item: why it is unavailable);
     ``pixel_stride`` overrides ``hazards.pixel_stride`` (``ride.geometry``), ``mount`` the
     params file's ``mount:`` (the CLI's flags, None = keep)."""
-    from negobs.deploy.geometry.hazards import (
-        build_hazard_map,
-        corridor_hazards,
-        decide_path,
-        hazard_params,
-    )
-
     params = hazard_params(params_file, mount_overrides=mount, pixel_stride=pixel_stride)
 
     def stage(frame, geo=None) -> tuple[dict[str, Any], dict[str, Any]]:

@@ -30,14 +30,24 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
+from negobs.core.errors import InputError
+from negobs.core.io import atomic_path, atomic_write_json, atomic_write_text
 from negobs.deploy.geometry.config import EdgeParams, InclineParams
+from negobs.deploy.geometry.edge import assess_edge
+from negobs.deploy.geometry.frame import FrameGeometry
+from negobs.deploy.geometry.incline import assess_incline
 from negobs.deploy.localize.points import LocalizeConfig, localize_frame
 from negobs.deploy.ride import channels as ch
+from negobs.deploy.ride.annotate import annotate_frame
 from negobs.deploy.ride.blind import BlindZoneMemory, apply_blind_zone
 from negobs.deploy.ride.decide import CANNOT, Hysteresis, RideParams, raw_decision
 from negobs.deploy.ride.sources import Frame
+from negobs.deploy.runtime.media import open_video_writer
 
 STAGES = ("read", "detect", "localize", "hazards", "incline", "edge", "decide")
 # frame number (modulo ride.geometry_every) on which each runs when over budget: the same
@@ -108,10 +118,6 @@ def _depth_channels(frame: Frame, stages: Stages, st: LoopState, budget_on: bool
                     heavy: dict[str, Any], skipped: list[str]) -> None:
     """The hazard map, incline and edge of one frame (one level cloud, one set of planes and
     one hazard map per frame, for every channel), into ``chans``/``lat``/``heavy``."""
-    from negobs.deploy.geometry.edge import assess_edge
-    from negobs.deploy.geometry.frame import FrameGeometry
-    from negobs.deploy.geometry.incline import assess_incline
-
     p = stages.ride
     geo = FrameGeometry(frame.depth, frame.depth_intr, frame.imu)
     if stages.hazards is not None and "hazards" in p.stages:
@@ -312,11 +318,6 @@ def run_ride(source: Any, stages: Stages, out: Path, *, video: bool = True,
              max_frames: int | None = None, progress: bool = True,
              budget: str | None = None) -> dict[str, Any]:
     """Run the loop over ``source``; write ``out``/timeline.jsonl, ride.mp4, summary.json/md."""
-    import cv2
-
-    from negobs.core.io import atomic_path, atomic_write_json, atomic_write_text
-    from negobs.deploy.ride.annotate import annotate_frame
-
     p = stages.ride
     mode = budget or p.budget
     budget_on = mode == "always" or (mode == "live" and source.live)
@@ -358,8 +359,6 @@ def run_ride(source: Any, stages: Stages, out: Path, *, video: bool = True,
             show.update(row)
         wall = time.perf_counter() - start
         if not rows:
-            from negobs.core.errors import InputError
-
             raise InputError("the source gave no frame", path=source.name)
     summary = summarize(rows, wall, source.name, list(source.problems), stages, st.skipped)
     atomic_write_json(out / "summary.json", summary)
@@ -414,8 +413,6 @@ def prefetched(items: Iterable[Any], depth: int) -> Iterator[Iterator[Any]]:
 
 
 def _open_writer(path: Path, fps: float, img: np.ndarray):
-    from negobs.deploy.runtime.media import open_video_writer
-
     h, w = img.shape[:2]
     return open_video_writer(path, fps, (w, h))
 
@@ -433,9 +430,6 @@ class _Progress:
     def __enter__(self) -> _Progress:
         if not self.enabled:
             return self
-        from rich.console import Console
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
-
         console = Console(stderr=True)
         if self.source.live:
             self.status = console.status("waiting for the camera...")

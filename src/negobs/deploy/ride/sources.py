@@ -11,6 +11,7 @@ The folder layout is documented in ``docs/ride.md``.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import math
 import threading
@@ -24,7 +25,17 @@ import numpy as np
 
 from negobs.core.errors import InputError, UsageError
 from negobs.deploy.camera.align import align_to_color
+from negobs.deploy.camera.frames import load_color, load_depth
 from negobs.deploy.camera.intrinsics import Intrinsics, load_intrinsics
+from negobs.deploy.camera.playback import (
+    check_depth_scale,
+    frameset_accel,
+    intrinsics_depth_scale,
+    load_recording,
+    open_recording,
+    recording_depth_scale,
+    recording_intrinsics,
+)
 from negobs.deploy.geometry.imu import ImuReading, imu_from_accel
 
 COLOR_SUFFIXES = (".png", ".jpg", ".jpeg")
@@ -180,8 +191,6 @@ class FolderSource:
             return has_imu
 
     def frames(self) -> Iterator[Frame]:
-        from negobs.deploy.camera.frames import load_color, load_depth
-
         prev: int | None = None
         for (_line, n, t, imu, problems), odo in zip(self.rows, self.odometry, strict=True):
             if prev is not None and n > prev + 1:
@@ -344,7 +353,7 @@ class RealtimeSource:
 
 def _import_rs(path: str) -> Any:
     try:
-        import pyrealsense2 as rs  # type: ignore[import-not-found]
+        import pyrealsense2 as rs  # type: ignore[import-not-found]  # lazy: optional extra [realsense]
     except ImportError:
         raise UsageError(f"{path}: RealSense recordings and cameras need pyrealsense2: "
                          "pip install 'negobs[realsense]'") from None
@@ -356,8 +365,6 @@ class RealSenseSource:
 
     def __init__(self, path: Path | None, *, pitch: float | None = None, roll: float = 0.0,
                  max_frames: int | None = None, intrinsics: Path | None = None) -> None:
-        from negobs.deploy.camera.playback import intrinsics_depth_scale
-
         self.path = path
         self.live = path is None
         self.name = "realsense camera" if path is None else str(path)
@@ -374,8 +381,6 @@ class RealSenseSource:
             self._check_streams(path)
 
     def _check_streams(self, path: Path) -> None:
-        from negobs.deploy.camera.playback import load_recording
-
         device = load_recording(self.rs, path)  # the streams only: nothing is played
         self.depth_scale = self._scale(device)
         kinds = {str(s.stream_type()).rsplit(".", 1)[-1]
@@ -393,18 +398,13 @@ class RealSenseSource:
     def _scale(self, device: Any) -> float:
         """The depth scale of ``device``'s depth sensor (the recording's metadata), checked
         against ``--intrinsics``' (InputError naming both where they differ)."""
-        from negobs.deploy.camera.playback import check_depth_scale, recording_depth_scale
-
         return check_depth_scale(recording_depth_scale(device), self.given_scale,
                                  recording=self.name, intrinsics=self.intrinsics)
 
     def _pipeline(self):
         rs = self.rs
         if self.path is not None:
-            from negobs.deploy.camera.playback import open_recording
-
             return open_recording(rs, self.path)
-        import contextlib
 
         @contextlib.contextmanager
         def live():
@@ -444,8 +444,6 @@ class RealSenseSource:
 
     def _recorded(self, pipeline: Any) -> Iterator[tuple[Any, int]]:
         """A recording's framesets, every one, in order (``(item, 0)``)."""
-        from negobs.deploy.camera.playback import frameset_accel
-
         order, accel = _Order(), None
         while True:
             ok, frames = pipeline.try_wait_for_frames(1000)
@@ -477,8 +475,6 @@ class RealSenseSource:
     def _convert(self, packed: tuple[Any, int, float, list[str], Any], align: Any,
                  scale: float) -> Frame:
         """One frameset, aligned and in metres (``problems``: its order problems)."""
-        from negobs.deploy.camera.playback import recording_intrinsics
-
         frames, n, t, problems, accel = packed
         frame = Frame(n, t, problems=list(problems))
         depth_f = frames.get_depth_frame()
@@ -543,8 +539,6 @@ def _camera_feed(rs: Any, pipeline: Any, holder: Newest, stop: threading.Event) 
     """Drain a live pipeline into ``holder`` until ``stop``: every frameset is seen (its
     accelerometer sample kept, lost frame numbers reported, undroppable), only the newest
     waits for the loop (an older one still waiting is skipped on purpose and counted)."""
-    from negobs.deploy.camera.playback import frameset_accel
-
     order, accel = _Order(), None
     try:
         while not stop.is_set():

@@ -25,8 +25,10 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
+import onnxruntime as ort
 
 from negobs.core.params import between
+from negobs.deploy.runtime.detector import OnnxDetector
 
 MPH_TO_MS = 0.44704  # exactly: 1 mile = 1609.344 m, 1 h = 3600 s
 
@@ -100,8 +102,6 @@ def bench_model(
     model_path: str | Path, *, threads: int = 0, image: np.ndarray | None = None, **timing: Any
 ) -> dict[str, Any]:
     """Latency and throughput of one negobs ONNX model at batch 1 on CPU."""
-    from negobs.deploy.runtime.detector import OnnxDetector
-
     det = OnnxDetector(model_path, threads=threads)
     image = sample_image() if image is None else image
     batch, _ = det.preprocess([image])
@@ -123,8 +123,6 @@ def bench_model(
 
 def environment() -> dict[str, Any]:
     """Where the numbers were measured."""
-    import onnxruntime as ort
-
     return {
         "onnxruntime": ort.__version__,
         "cpu_count": os.cpu_count(),

@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+import onnxruntime as ort
 
 from negobs.core.errors import InputError, ModelError
 from negobs.deploy.runtime.letterbox import PAD_VALUE, Letterbox, letterbox
@@ -31,8 +32,6 @@ DEFAULT_IOU_THRESHOLD = 0.45
 
 def session_options(threads: int = 0):  # -> onnxruntime.SessionOptions
     """onnxruntime options: ``threads`` intra-op threads (0 = onnxruntime's default)."""
-    import onnxruntime as ort
-
     opts = ort.SessionOptions()
     opts.intra_op_num_threads = int(threads)
     opts.inter_op_num_threads = 1
@@ -44,8 +43,6 @@ def session_options(threads: int = 0):  # -> onnxruntime.SessionOptions
 
 def open_session(path: str | Path, threads: int = 0):  # -> onnxruntime.InferenceSession
     """An onnxruntime CPU session for ``path``; :class:`ModelError` when it cannot be loaded."""
-    import onnxruntime as ort
-
     path = Path(path)
     if not path.is_file():
         raise ModelError("model file not found", path=path)

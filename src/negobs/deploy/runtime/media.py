@@ -13,8 +13,10 @@ from collections.abc import Iterator, Sequence
 from fractions import Fraction
 from pathlib import Path
 
+import av
 import cv2
 import numpy as np
+from PIL import ImageOps
 
 from negobs.core.errors import InputError
 from negobs.core.imageio import IMAGE_SUFFIXES, open_untrusted
@@ -27,8 +29,6 @@ _COLOURS = [(0, 0, 255), (0, 200, 255), (255, 128, 0), (0, 255, 0), (255, 0, 255
 
 def read_image_rgb(path: str | Path) -> np.ndarray:
     """An untrusted image file as upright H x W x 3 uint8 RGB; :class:`InputError` if bad."""
-    from PIL import ImageOps
-
     path = Path(path)
     img = open_untrusted(path)
     try:
@@ -145,8 +145,6 @@ class VideoWriter:
     column or row. Write to a temp path (:func:`negobs.core.io.atomic_path`) and rename it."""
 
     def __init__(self, path: Path, fps: float, size: tuple[int, int]) -> None:
-        import av
-
         path = Path(path)
         if path.suffix.lower() not in VIDEO_CODECS:
             raise InputError(f"no video codec for {path.suffix!r} (one of "
@@ -171,8 +169,6 @@ class VideoWriter:
 
     def write(self, bgr: np.ndarray) -> None:
         """Encode one frame (``size`` pixels, BGR uint8)."""
-        import av
-
         if bgr.shape[:2] != (self.size[1], self.size[0]):
             raise ValueError(f"frame is {bgr.shape[1]}x{bgr.shape[0]}, the video "
                              f"{self.size[0]}x{self.size[1]}")

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from negobs.core.errors import InputError
+from negobs.core.io import atomic_path
 from negobs.deploy.camera.frames import load_depth
 from negobs.deploy.camera.intrinsics import load_intrinsics
 from negobs.deploy.geometry.config import EdgeParams, InclineParams
@@ -287,12 +288,11 @@ def rows_csv(rows: list[dict[str, Any]]) -> str:
 
 def plot_errors(rows: list[dict[str, Any]], out: Path) -> list[Path]:
     """Angle, width and edge-distance errors against the truth (PNG)."""
-    import matplotlib
+    import matplotlib  # lazy: optional extra [plots]
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: optional extra [plots]
 
-    from negobs.core.io import atomic_path
 
     written = []
     ramps = [r for r in rows if r["kind"].startswith("ramp") and r["angle_err"] is not None]

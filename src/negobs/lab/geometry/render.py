@@ -34,10 +34,10 @@ def _overlay(depth: np.ndarray, pixels: np.ndarray | None, ok: bool, stride: int
 def render_assessment(path: str | Path, depth: np.ndarray, result: InclineResult | EdgeResult,
                       stride: int = 1) -> Path:
     """Write a two-panel PNG of ``result`` on ``depth`` to ``path`` (atomically)."""
-    import matplotlib
+    import matplotlib  # lazy: optional extra [plots]
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: optional extra [plots]
 
     ok = result.verdict == TRAVERSABLE
     colour = "tab:green" if ok else "tab:red"

@@ -34,20 +34,24 @@ from __future__ import annotations
 import csv
 import json
 import zlib
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from negobs.core.errors import InputError
+from negobs.core.io import atomic_path
 from negobs.deploy.camera.frames import check_frame, load_color, load_depth, read_boxes
 from negobs.deploy.camera.intrinsics import Intrinsics, load_intrinsics
+from negobs.deploy.localize.fusion import depth_channel, fuse
 from negobs.deploy.localize.points import (
     DECISION_POINTS,
     POINT_NAMES,
     LocalizeConfig,
     localize_frame,
 )
+from negobs.deploy.runtime.postprocess import box_iou
 
 #: Thesis column prefixes of Table 4.3 -> our point names.
 THESIS_COLUMNS = {"tl": "A", "bl": "B", "tr": "C", "br": "D", "c": "E"}
@@ -185,7 +189,6 @@ def _match(dets: list[dict[str, Any]], box: list[float] | None) -> dict[str, Any
         return None
     if box is None:
         return dets[0] if len(dets) == 1 else max(dets, key=lambda d: d["confidence"])
-    from negobs.deploy.runtime.postprocess import box_iou
 
     ious = box_iou(np.array([d["box"] for d in dets]), np.array([box]))[:, 0]
     best = int(np.argmax(ious))
@@ -247,10 +250,6 @@ def _depth_row(scene: dict[str, Any], depth: np.ndarray, intr: Intrinsics, cfg: 
                truth_warn: bool) -> dict[str, Any]:
     """The depth channel (cached per scene), the fusion and their decisions: scored by the
     corridor (a pothole beside it is never to be warned)."""
-    from dataclasses import replace
-
-    from negobs.deploy.localize.fusion import depth_channel, fuse
-
     own = {k: scene[k] for k in ("camera_height_m", "lateral_offset_m")
            if scene.get(k) is not None}  # the scene's own mount wins
     hp = replace(hazards, **own) if own else hazards
@@ -361,12 +360,11 @@ def decision_table_text(decision: dict[str, Any], warn_distance_m: float) -> str
 
 def plot_errors(series: dict[str, list[float]], path: str | Path, title: str) -> Path:
     """Histogram of localisation errors per point (the thesis's Fig. 4.17), written atomically."""
-    import matplotlib
+    import matplotlib  # lazy: optional extra [plots]
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: optional extra [plots]
 
-    from negobs.core.io import atomic_path
 
     fig, ax = plt.subplots(figsize=(7, 4))
     allv = [v for vs in series.values() for v in vs]

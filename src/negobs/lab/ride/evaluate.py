@@ -24,12 +24,26 @@ false warning.
 from __future__ import annotations
 
 import json
+import shutil
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
 from negobs.core.errors import InputError, RefusedError
+from negobs.core.io import (
+    OUTPUT_MARKER,
+    atomic_path,
+    atomic_write_json,
+    atomic_write_text,
+    is_negobs_output,
+    mark_output,
+    usable_cores,
+)
 from negobs.deploy.ride.decide import ALARMS, GO, STOP, WARN, RideParams
-from negobs.deploy.ride.loop import TIMELINE_SCHEMA
+from negobs.deploy.ride.loop import TIMELINE_SCHEMA, run_ride
+from negobs.deploy.ride.sources import open_source
+from negobs.deploy.ride.stages import load_stages
 
 MATCH_MARGIN_M = 1.0  # a warning this far beyond warn_m still belongs to the obstacle
 GO_TOLERANCE_M = 0.05
@@ -339,12 +353,6 @@ def held_out_rides(folder: Path, out: Path, params_file: Path,
     """Ride (the loop, budget off, no video) and score each ride folder in ``folder`` (`negobs
     synth ride --held-out`), one per usable core at once; ``out``/held_out/<name>/ keeps its
     timeline, summary, metrics and plot. Returns held_out.json."""
-    import shutil
-    from concurrent.futures import ProcessPoolExecutor
-    from multiprocessing import get_context
-
-    from negobs.core.io import OUTPUT_MARKER, is_negobs_output, mark_output, usable_cores
-
     rides = sorted(p for p in Path(folder).iterdir() if (p / "truth.json").is_file()) \
         if Path(folder).is_dir() else []
     if not rides:
@@ -378,11 +386,6 @@ def held_out_rides(folder: Path, out: Path, params_file: Path,
 def _held_out_one(ride_folder: Path, keep: Path, params_file: Path,
                   model: Path | None) -> dict[str, Any]:
     """One held-out ride: ride it into ``keep``, score it, plot it."""
-    from negobs.core.io import atomic_write_json, atomic_write_text
-    from negobs.deploy.ride.loop import run_ride
-    from negobs.deploy.ride.sources import open_source
-    from negobs.deploy.ride.stages import load_stages
-
     stages = load_stages(params_file, model, "default")
     try:
         run_ride(open_source(str(ride_folder)), stages, keep, video=False, progress=False,
@@ -429,12 +432,11 @@ def held_out_markdown(held: dict[str, Any]) -> str:
 
 def plot_timeline(truth_dir: Path, ride: Path, metrics: dict[str, Any], out: Path) -> Path:
     """Decision timeline (shown and raw) against each obstacle's true distance."""
-    import matplotlib
+    import matplotlib  # lazy: optional extra [plots]
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: optional extra [plots]
 
-    from negobs.core.io import atomic_path
 
     truth, rows = read_truth(truth_dir), read_timeline(ride)
     colours = {"GO": "#2ca02c", "WARN": "#ff7f0e", "STOP": "#d62728", "cannot_assess": "#7f7f7f"}

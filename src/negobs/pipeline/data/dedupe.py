@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
+import cv2
 import numpy as np
 
 from negobs.core.params import between
@@ -28,7 +29,7 @@ from negobs.core.params import between
 
 def image_hashes(img) -> tuple[str, str]:  # noqa: ANN001 - a PIL image
     """``(phash, dhash)`` of a PIL image as 16-digit hex strings."""
-    import imagehash
+    import imagehash  # lazy: optional extra [data]
 
     return str(imagehash.phash(img)), str(imagehash.dhash(img))
 
@@ -138,15 +139,11 @@ THUMBNAIL_PX = 64
 
 
 def _grey(path: str | Path) -> np.ndarray | None:
-    import cv2
-
     return cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
 
 
 def orb_features(path: str | Path, features: int, grey: np.ndarray | None = None) -> Features:
     """ORB keypoints and descriptors of an image file (grey); none when it has no texture."""
-    import cv2
-
     grey = _grey(path) if grey is None else grey
     if grey is None:
         return np.zeros((0, 2), np.float32), None
@@ -156,8 +153,6 @@ def orb_features(path: str | Path, features: int, grey: np.ndarray | None = None
 
 def thumbnail(grey: np.ndarray | None) -> np.ndarray:
     """A zero-mean, unit-norm 64x64 thumbnail: its dot product with another is their NCC."""
-    import cv2
-
     if grey is None:
         return np.zeros((THUMBNAIL_PX, THUMBNAIL_PX), np.float32)
     t = cv2.resize(grey.astype(np.float32), (THUMBNAIL_PX, THUMBNAIL_PX),
@@ -169,8 +164,6 @@ def thumbnail(grey: np.ndarray | None) -> np.ndarray:
 
 def homography_inliers(a: Features, b: Features, ratio: float, ransac_px: float) -> int:
     """Matches of ``a`` and ``b`` consistent with one homography (0 when too few matches)."""
-    import cv2
-
     (pa, da), (pb, db) = a, b
     if da is None or db is None or len(pa) < 8 or len(pb) < 8:
         return 0

@@ -14,15 +14,22 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import multiprocessing
 import os
+import sys
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, replace
 from pathlib import Path, PurePosixPath
 from typing import Any, Literal
 
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
 from negobs.core.errors import InputError, UsageError
-from negobs.core.imageio import MAX_PIXELS, RESAMPLING, ImageError
+from negobs.core.imageio import MAX_PIXELS, RESAMPLING, ImageError, encode_jpeg, load_rgb
 from negobs.core.io import (
     atomic_write_bytes,
     atomic_write_json,
@@ -33,9 +40,14 @@ from negobs.core.io import (
     temp_token,
 )
 from negobs.core.params import between
+from negobs.labels.classes import write_classes
+from negobs.labels.masks import MaskParams, read_masks
 from negobs.labels.problems import Problem
 from negobs.labels.types import Annotation
+from negobs.labels.voc import read_voc, write_voc
+from negobs.labels.yolo import read_yolo, write_yolo
 from negobs.pipeline.data import ingest_outputs as outputs
+from negobs.pipeline.data.dedupe import image_hashes
 from negobs.pipeline.data.ingest_rows import (
     Plan,
     carry_unreadable,
@@ -56,6 +68,7 @@ from negobs.pipeline.data.ingest_scan import (
     merge_classes,
     scan,
 )
+from negobs.pipeline.data.manifest import read_manifest, write_manifest
 
 __all__ = ["BATCH_FILE", "LABEL_SUFFIXES", "IngestParams", "IngestResult", "Scan", "Source",
            "assign_ids", "batch_provenance", "ingest", "merge_classes", "process_one", "scan"]
@@ -139,17 +152,12 @@ def process_one(item: dict[str, Any]) -> dict[str, Any]:
 def _read_labels(item: dict[str, Any], disp: tuple[int, int], scale: tuple[float, float],
                  out_name: str, problems: list[Problem]) -> tuple[dict[str, Annotation], bool]:
     """The photo's YOLO / VOC labels, scaled to the output; and whether any had an error."""
-    from negobs.labels.voc import read_voc
-    from negobs.labels.yolo import read_yolo
-
     names: list[str] = item["class_names"]
     anns: dict[str, Annotation] = {}
     label_errors = False
     for fmt, label_path in sorted(item["labels"].items()):
         label_shown = item["label_display"][fmt]
         if fmt == "mask":
-            from negobs.labels.masks import MaskParams, read_masks
-
             ann, found = read_masks(item["path"], disp, names, MaskParams())
             fmt = "yolo"  # written as the canonical YOLO labels
         elif fmt == "yolo":
@@ -178,9 +186,6 @@ def _read_labels(item: dict[str, Any], disp: tuple[int, int], scale: tuple[float
 
 def _write_labels(anns: dict[str, Annotation], labels_dir: Path, ident: str,
                   names: list[str]) -> None:
-    from negobs.labels.voc import write_voc
-    from negobs.labels.yolo import write_yolo
-
     for fmt, ext in (("yolo", ".txt"), ("voc", ".xml")):
         target = labels_dir / f"{ident}{ext}"
         if fmt == "yolo" and fmt in anns:
@@ -193,9 +198,6 @@ def _write_labels(anns: dict[str, Annotation], labels_dir: Path, ident: str,
 
 
 def _process_one(item: dict[str, Any], problems: list[Problem]) -> dict[str, Any]:
-    from negobs.core.imageio import encode_jpeg, load_rgb
-    from negobs.pipeline.data.dedupe import image_hashes
-
     p: IngestParams = item["params"]
     shown: str = item["display"]
     ident: str = item["id"]
@@ -254,8 +256,6 @@ class IngestResult:
 
 
 def _previous_rows(out: Path, problems: list[Problem]) -> dict[tuple[str, str], dict]:
-    from negobs.pipeline.data.manifest import read_manifest
-
     for name in (MANIFEST, PREVIOUS_MANIFEST):
         rows, why = read_manifest(out / name)
         if rows is not None:
@@ -269,8 +269,6 @@ def _previous_rows(out: Path, problems: list[Problem]) -> dict[tuple[str, str], 
 
 def _hash_new_sources(todo: list[Source], workers: int, problems: list[Problem]) -> None:
     """sha256 of new or changed sources, in threads (hashlib releases the GIL)."""
-    from concurrent.futures import ThreadPoolExecutor
-
     def one(src: Source) -> tuple[Source, str | OSError]:
         try:
             return src, sha256_file(src.path)
@@ -310,22 +308,17 @@ def _run_pool(items: list[dict], workers: int,
                 results.append(process_one(item))
                 advance(1)
         return results
-    import multiprocessing
-    import threading
-    from concurrent.futures import ProcessPoolExecutor
-
     # fork is fastest (workers inherit the imports) and safe while this is the only thread
     # (the pool forks all workers before its manager thread starts and before the progress
     # bar); otherwise forkserver.
     method = "fork" if threading.active_count() == 1 and os.name == "posix" else "forkserver"
     ctx = multiprocessing.get_context(method)
     if method == "fork":  # import once here rather than in every worker
-        import imagehash  # noqa: F401
-        import scipy.fftpack  # noqa: F401
+        import imagehash  # noqa: F401  # lazy: optional extra [data]
+        import scipy.fftpack  # noqa: F401  # lazy: optional extra [data]
 
-        import negobs.labels.voc  # noqa: F401
-        import negobs.labels.yolo  # noqa: F401
-    from concurrent.futures import as_completed
+        import negobs.labels.voc  # noqa: F401  # lazy: loaded once before the workers fork
+        import negobs.labels.yolo  # noqa: F401  # lazy: loaded once before the workers fork
 
     results: list[dict | None] = [None] * len(items)
     with ProcessPoolExecutor(max_workers=min(workers, len(items)), mp_context=ctx) as pool:
@@ -342,19 +335,9 @@ def _run_pool(items: list[dict], workers: int,
 
 
 def _progress_bar(total: int, quiet: bool):  # noqa: ANN202
-    import sys
 
     if quiet or total == 0 or not sys.stderr.isatty():
         return contextlib.nullcontext(lambda n: None)
-    from rich.console import Console
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeRemainingColumn,
-    )
-
     @contextlib.contextmanager
     def bar() -> Iterator[Callable[[int], None]]:
         with Progress(TextColumn("ingest"), BarColumn(), MofNCompleteColumn(),
@@ -519,9 +502,6 @@ class _Run:
                    mine: set[str], foreign: list[str], carried: int, near: int,
                    names: list[str]) -> IngestResult:
         """Remove stale outputs of ours, write classes, report and (last) the manifest."""
-        from negobs.labels.classes import write_classes
-        from negobs.pipeline.data.manifest import write_manifest
-
         t = time.perf_counter()
         expected = outputs.row_outputs(rows) | {f"labels/{CLASSES_FILE}"}
         removed = outputs.remove_stale(self.out, mine, expected, top=(MANIFEST, REPORT))

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from negobs.labels.problems import Problem
+from negobs.pipeline.data.dedupe import duplicate_groups, near_duplicate_pairs
 from negobs.pipeline.data.ingest_scan import Source, _problem
 
 
@@ -113,8 +114,6 @@ def group_duplicates(rows: list[dict], max_phash: int, max_dhash: int,
                      problems: list[Problem]) -> int:
     """Set ``duplicate_group`` (exact duplicates join their primary; near-duplicates by
     perceptual hashes); each group of distinct photos is listed. Returns their number."""
-    from negobs.pipeline.data.dedupe import duplicate_groups, near_duplicate_pairs
-
     with_hash = [k for k, r in enumerate(rows) if r["phash"] and r["dhash"]]
     pairs = near_duplicate_pairs([rows[k]["phash"] for k in with_hash],
                                  [rows[k]["dhash"] for k in with_hash], max_phash, max_dhash)

@@ -19,6 +19,8 @@ from typing import Any
 from negobs.core.errors import InputError, UsageError
 from negobs.core.imageio import IMAGE_SUFFIXES, inside_root
 from negobs.core.io import sha256_file
+from negobs.labels.classes import read_classes
+from negobs.labels.masks import split_mask_files
 from negobs.labels.problems import Problem
 from negobs.labels.types import DEFAULT_CLASSES
 
@@ -192,8 +194,6 @@ def _pair(index: int, given: str, real_root: Path, images: list, labels: dict, c
     """One :class:`Source` per photo, with its labels (beside it or in the Ultralytics
     ``labels/`` twin folder, or its masks in a mask dataset) and the nearest classes.txt;
     unpaired labels are listed."""
-    from negobs.labels.masks import split_mask_files
-
     images, mask_labels = split_mask_files(images)
     sources: list[Source] = []
     used: set[PurePosixPath] = set()
@@ -322,8 +322,6 @@ def merge_classes(sources: Sequence[Source]) -> tuple[list[str], dict[Path, list
     Without any classes.txt, :data:`DEFAULT_CLASSES`. Returns the names, each file's own
     list (for remapping YOLO ids) and problems (an unreadable classes file is an error).
     """
-    from negobs.labels.classes import read_classes
-
     names: list[str] = []
     local: dict[Path, list[str]] = {}
     problems: list[Problem] = []

@@ -27,10 +27,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from negobs.core.errors import InputError, UsageError
+from negobs.core.imageio import displayed_size
 from negobs.core.io import atomic_dir, atomic_write_text
 from negobs.core.params import between
+from negobs.labels.classes import read_classes
+from negobs.labels.coco import to_coco
 from negobs.labels.types import Annotation
-from negobs.pipeline.data.dedupe import SceneCheck
+from negobs.labels.yolo import read_yolo
+from negobs.pipeline.data.dedupe import SceneCheck, hamming, scene_groups
 
 SPLITS = ("train", "val", "test")
 #: Splits whose list must exist (``test.txt`` is absent in splits written before it existed).
@@ -222,8 +226,6 @@ def read_manifest(path: str | Path) -> list[ManifestRow]:
 
 
 def _image_size(path: Path) -> tuple[int, int]:
-    from negobs.core.imageio import displayed_size
-
     return displayed_size(path)
 
 
@@ -257,9 +259,6 @@ def load_dataset(
     are missing or invalid) and reported in ``warnings``; an empty label file is an image
     without potholes; a label error is an :class:`InputError` naming the file and line.
     """
-    from negobs.labels.classes import read_classes
-    from negobs.labels.yolo import read_yolo
-
     labels_dir, images_dir = Path(labels_dir), Path(images_dir)
     if not labels_dir.is_dir():
         raise InputError("labels folder not found", path=labels_dir)
@@ -317,8 +316,6 @@ def verify_groups(dataset: Dataset, check: SceneCheck, phash_max: int = 10,
     (:func:`negobs.pipeline.data.dedupe.scene_groups`). A group never grows: links the ingest stage
     did not make are not made here. Groups without hashes (another tool's groups) are kept.
     Returns counts: groups re-checked, groups they became, pair checks run."""
-    from negobs.pipeline.data.dedupe import hamming, scene_groups
-
     row_of = {r.id: r for r in dataset.rows if r.listed}
     by_group: dict[str, list[Item]] = {}
     for item in dataset.items:
@@ -399,8 +396,6 @@ def write_split(
 ) -> dict:
     """Write ``{train,val,test}.txt``, ``{train,val,test}.coco.json`` and ``summary.json`` to
     ``out_dir`` (replaced whole, atomically) and ``dataset.yaml``. Returns the summary."""
-    from negobs.labels.coco import to_coco
-
     out_dir = Path(out_dir)
     summary = split_summary(dataset)
     # one integer id per image across all files (1-based, in id order)

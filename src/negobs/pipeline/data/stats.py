@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from negobs.core.errors import InputError
+from negobs.core.io import atomic_dir
 from negobs.labels.types import Annotation
 from negobs.pipeline.data.split import SPLITS, Dataset, Item
 
@@ -241,10 +242,10 @@ def to_csv(rows: Sequence[Mapping[str, Any]], columns: Sequence[str]) -> str:
 
 def write_plots(items: Sequence[Item], stats: Mapping[str, Any], out: Path) -> list[Path]:
     """PNG plots: boxes per image, box sizes (relative), Eq. 3.1 histogram, aspect ratio."""
-    import matplotlib
+    import matplotlib  # lazy: optional extra [plots]
 
     matplotlib.use("Agg")
-    from matplotlib import pyplot as plt
+    from matplotlib import pyplot as plt  # lazy: optional extra [plots]
 
     written = []
     boxes = box_table(items)
@@ -302,8 +303,6 @@ def write_stats(dataset: Dataset, out_dir: str | Path,
                 truth: Mapping[str, Mapping[str, str]] | None = None,
                 *, truth_source: str | None = None) -> dict[str, Any]:
     """Write ``stats.json``, CSVs and PNGs to ``out_dir`` (replaced whole, atomically)."""
-    from negobs.core.io import atomic_dir
-
     stats = dataset_stats(dataset, truth, truth_source=truth_source)
     with atomic_dir(out_dir) as tmp:
         (tmp / "stats.json").write_text(json.dumps(stats, indent=2, allow_nan=False) + "\n",

@@ -11,6 +11,8 @@ at IoU 0.70 (the thesis's threshold) and confidence 0.25 (Darknet's ``detector m
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 import time
 from dataclasses import asdict, dataclass, field
@@ -22,6 +24,18 @@ import numpy as np
 from negobs.core.errors import UsageError
 from negobs.core.io import atomic_write_json, atomic_write_text
 from negobs.core.params import between
+from negobs.pipeline.metrics import (
+    evaluate_detections,
+    plot_pr_curve,
+    pr_curve_rows,
+    precision_recall_curve,
+    to_coco_results,
+)
+from negobs.pipeline.training.checkpoint import load_checkpoint
+from negobs.pipeline.training.dataset import load_samples
+from negobs.pipeline.training.detector import count_gflops, count_parameters
+from negobs.pipeline.training.predict import predict_samples
+from negobs.pipeline.training.train import training_threads
 
 
 @dataclass(frozen=True)
@@ -40,7 +54,7 @@ DEFAULTS: dict[str, Any] = asdict(EvaluateParams())
 
 def torch_cpu_latency_ms(model, input_size: int, runs: int = 30) -> float:  # noqa: ANN001
     """Median wall time (ms) of one batch-1 forward with decode on CPU."""
-    import torch
+    import torch  # lazy: optional extra [train]
 
     model = model.to("cpu").eval()
     x = torch.rand(1, 3, input_size, input_size)
@@ -83,13 +97,7 @@ def evaluate(
 
     ``input_size``: letterbox to this size instead of the checkpoint's (a multiple of 32; the
     detectors are fully convolutional): the test-time input size of a recipe."""
-    import torch
-
-    from negobs.pipeline.metrics import evaluate_detections
-    from negobs.pipeline.training.checkpoint import load_checkpoint
-    from negobs.pipeline.training.dataset import load_samples
-    from negobs.pipeline.training.predict import predict_samples
-    from negobs.pipeline.training.train import training_threads
+    import torch  # lazy: optional extra [train]
 
     cfg = {**DEFAULTS, **(params or {})}
     root = Path(data_root)
@@ -115,7 +123,6 @@ def evaluate(
                                   conf_thresholds=tuple(cfg["count_conf_thresholds"]))
     summary_file = Path(checkpoint).with_name("summary.json")
     train_summary = json.loads(summary_file.read_text()) if summary_file.is_file() else {}
-    from negobs.pipeline.training.detector import count_gflops, count_parameters
 
     result = {
         "model": name,
@@ -153,13 +160,6 @@ def evaluate(
 def _write_reports(out: Path, result: dict[str, Any], gt: list, preds: list, samples: list,
                    split: Path) -> None:
     """metrics.json, pr_curve.png (AP50 and AP70 curves) and COCO predictions.json in ``out``."""
-    from negobs.pipeline.metrics import (
-        plot_pr_curve,
-        pr_curve_rows,
-        precision_recall_curve,
-        to_coco_results,
-    )
-
     name = result["model"]
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(out / "metrics.json", result)
@@ -174,9 +174,6 @@ def _write_reports(out: Path, result: dict[str, Any], gt: list, preds: list, sam
 
 def _write_csv(path: Path, rows: list[dict[str, float]]) -> None:
     """``rows`` (one header: their keys) as CSV, atomically."""
-    import csv
-    import io
-
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
     writer.writeheader()

@@ -10,6 +10,7 @@ own NMS when it has one) are identical: same count, classes and order, boxes wit
 
 from __future__ import annotations
 
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -227,8 +228,6 @@ def _batch_outputs(detector: nn.Module, ort_det: OnnxDetector, raw_session, raw_
 
 
 def _session_from_proto(proto: onnx.ModelProto):
-    import tempfile
-
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "raw.onnx"
         onnx.save(proto, str(path))

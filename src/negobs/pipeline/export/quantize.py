@@ -12,6 +12,8 @@ The negobs metadata is copied to the int8 model, so the runtime runs it like any
 
 from __future__ import annotations
 
+import logging
+import sys
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -19,10 +21,23 @@ from typing import Any
 
 import numpy as np
 import onnx
+from onnxruntime.quantization import (
+    CalibrationMethod,
+    QuantFormat,
+    QuantType,
+    quantize_dynamic,
+    quantize_static,
+)
+from onnxruntime.quantization.shape_inference import quant_pre_process
 
 from negobs.core.errors import UsageError
 from negobs.core.io import atomic_path, atomic_write_json
+from negobs.deploy.runtime.bench import bench_model
+from negobs.deploy.runtime.detector import OnnxDetector
+from negobs.deploy.runtime.media import read_image_rgb
 from negobs.deploy.runtime.metadata import INPUT_NAME
+from negobs.pipeline.dataset import read_annotation, read_split
+from negobs.pipeline.metrics import average_precision
 
 #: AP50 is computed on candidates above this confidence (as the evaluation stage does)
 AP_CONF_THRESHOLD = 0.001
@@ -43,8 +58,6 @@ class _Calibration:
 
 
 def _split_images(split: Path, root: Path, limit: int) -> list[Path]:
-    from negobs.pipeline.dataset import read_split
-
     paths = read_split(split, root)
     if limit > 0 and len(paths) > limit:
         idx = np.linspace(0, len(paths) - 1, limit).round().astype(int)
@@ -74,7 +87,6 @@ def float_tail(model: Path) -> list[str]:
                             for out in node.output for c in consumers.get(out, []))
         return memo[key]
 
-    import sys
 
     sys.setrecursionlimit(max(sys.getrecursionlimit(), 10 * len(graph.node) + 1000))
     tail = {n.name for n in graph.node if n.op_type != "Conv" and not reaches_conv(n)}
@@ -88,10 +100,6 @@ def float_tail(model: Path) -> list[str]:
 
 def _pre_process(model: Path, out: Path) -> Path:
     """onnxruntime's recommended pre-processing (shape inference, graph optimisation)."""
-    import logging
-
-    from onnxruntime.quantization.shape_inference import quant_pre_process
-
     # symbolic shape inference does not get through the decoding's dynamic reshapes; plain
     # ONNX shape inference does (the input size is fixed, only the batch is dynamic)
     try:
@@ -117,16 +125,6 @@ def quantize_model(
     """Write the int8 version of ``model`` to ``out`` (metadata copied). ``calibration``
     (static mode): how activation ranges are taken from the calibration images, ``minmax``,
     ``percentile`` (99.999 %: one outlier does not stretch a range) or ``entropy``."""
-    from onnxruntime.quantization import (
-        CalibrationMethod,
-        QuantFormat,
-        QuantType,
-        quantize_dynamic,
-        quantize_static,
-    )
-
-    from negobs.deploy.runtime.detector import OnnxDetector
-
     model, out = Path(model), Path(out)
     det = OnnxDetector(model)  # refuses non-negobs models with a clear ModelError
     with tempfile.TemporaryDirectory() as tmp:
@@ -164,11 +162,6 @@ def evaluate_ap50(
     model: str | Path, split: str | Path, root: str | Path = ".", *, threads: int = 0
 ) -> dict[str, Any]:
     """AP50 (COCO 101-point) of an exported model on a split, through the runtime."""
-    from negobs.deploy.runtime.detector import OnnxDetector
-    from negobs.deploy.runtime.media import read_image_rgb
-    from negobs.pipeline.dataset import read_annotation, read_split
-    from negobs.pipeline.metrics import average_precision
-
     det = OnnxDetector(model, threads=threads)
     gt, preds = [], []
     for path in read_split(split, root):
@@ -199,9 +192,6 @@ def quantize_and_compare(
 
     ``max_ap50_drop`` (params ``bench.int8_max_ap50_drop``): the int8 model passes when its
     AP50 is at most this much below the float model's on the same images (``passed``)."""
-    from negobs.deploy.runtime.bench import bench_model
-    from negobs.deploy.runtime.media import read_image_rgb
-
     model, out, root = Path(model), Path(out), Path(root)
     calib = []
     if mode == "static":

@@ -9,6 +9,11 @@ from typing import Any
 from negobs.core.errors import InputError, ModelError, UsageError
 from negobs.core.io import atomic_write_json, sha256_file
 from negobs.core.params import between, section_params
+from negobs.deploy.runtime.media import read_image_rgb
+from negobs.pipeline.dataset import read_split
+from negobs.pipeline.export.parity import parity_report
+from negobs.pipeline.export.to_onnx import export_onnx
+from negobs.pipeline.training.checkpoint import load_checkpoint
 
 
 @dataclass(frozen=True)
@@ -34,8 +39,6 @@ def export_params(overrides: dict[str, Any] | None = None) -> dict[str, Any]:
 
 
 def _load(checkpoint: Path):
-    from negobs.pipeline.training.checkpoint import load_checkpoint
-
     detector, ckpt = load_checkpoint(checkpoint, map_location="cpu")
     meta = ckpt.get("meta", ckpt) if isinstance(ckpt, dict) else None
     if not isinstance(meta, dict):
@@ -45,8 +48,6 @@ def _load(checkpoint: Path):
 
 def validation_images(split_file: Path, root: Path, limit: int = 0) -> list[Path]:
     """The image paths of a split list (the first ``limit`` when > 0)."""
-    from negobs.pipeline.dataset import read_split
-
     paths = read_split(split_file, root)
     return paths[:limit] if limit > 0 else paths
 
@@ -64,10 +65,6 @@ def export_checkpoint(
 
     ``input_size`` (params): the graph's input size instead of the trained one (a multiple of
     32: a test-time input size, chosen on val as ``negobs evaluate --input-size`` scores it)."""
-    from negobs.deploy.runtime.media import read_image_rgb
-    from negobs.pipeline.export.parity import parity_report
-    from negobs.pipeline.export.to_onnx import export_onnx
-
     checkpoint, out = Path(checkpoint), Path(out)
     p = export_params(params)
     detector, meta = _load(checkpoint)

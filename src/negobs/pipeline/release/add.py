@@ -15,15 +15,15 @@ from __future__ import annotations
 
 import datetime as dt
 import json
+import shutil
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from negobs.core.errors import InputError, RefusedError, UsageError
+from negobs.core.errors import RefusedError, UsageError
 from negobs.core.imageio import ImageError
 from negobs.core.io import atomic_dir, atomic_write_text, exclusive_lock
-from negobs.core.params import between
 from negobs.pipeline.release.batches import (
     BATCH_FILE,
     earlier_names,
@@ -31,7 +31,8 @@ from negobs.pipeline.release.batches import (
     near_duplicates,
     read_batches,
 )
-from negobs.pipeline.release.incoming import Incoming, Limits, check_names, read_inputs
+from negobs.pipeline.release.config import release_params
+from negobs.pipeline.release.incoming import Incoming, check_names, read_inputs
 from negobs.pipeline.release.labelcheck import check_batch_labels
 from negobs.pipeline.release.masks import mask_labels, split_masks
 from negobs.pipeline.release.merge import LabelsResult, add_labels
@@ -49,47 +50,8 @@ from negobs.pipeline.release.problems import BatchRefused, Problems
 from negobs.pipeline.release.queue import queue_files
 from negobs.pipeline.release.sanitise import Photo, decode_photo
 
-__all__ = ["SPDX_IDS", "AddParams", "AddResult", "BatchRefused", "LabelsResult", "add_batch",
-           "add_labels", "check_batch_id", "check_licence", "contributor_slug",
-           "load_params"]
-
-
-@dataclass(frozen=True)
-class AddParams:
-    """The ``release:`` section of ``params.yaml`` (``negobs add`` and ``negobs release``)."""
-
-    max_file_mb: float = between(50.0, lo=0.0)     # > 0
-    max_batch_files: int = between(5000, lo=1)
-    max_batch_mb: float = between(4096.0, lo=0.0)  # > 0
-    max_compression_ratio: float = between(100.0, lo=0.0)  # > 0
-    keep_icc: bool = True
-    repro_target: str = "stats"  # "" = every stage
-
-    def __post_init__(self) -> None:
-        for name in ("max_file_mb", "max_batch_mb", "max_compression_ratio"):
-            if getattr(self, name) <= 0:
-                raise InputError(f"must be a number > 0, got {getattr(self, name)!r}",
-                                 field=f"release.{name}")
-
-    @property
-    def max_file_bytes(self) -> int:
-        return int(self.max_file_mb * 1024 * 1024)
-
-    def limits(self) -> Limits:
-        return Limits(self.max_file_bytes, self.max_batch_files,
-                      int(self.max_batch_mb * 1024 * 1024), float(self.max_compression_ratio))
-
-
-def load_params(root: Path) -> tuple[AddParams, Any, list[str]]:
-    """``release:`` params, ingest params (for the queue images and hashes), class names."""
-    from negobs.core.params import section, section_params
-    from negobs.pipeline.data.ingest import IngestParams
-
-    path = root / "params.yaml"
-    add_params = section_params(AddParams, "release", path)
-    ingest_params = section_params(IngestParams, "ingest", path)
-    classes = section("labels", path).get("classes") or ["pothole"]
-    return add_params, ingest_params, [str(c) for c in classes]
+__all__ = ["SPDX_IDS", "AddResult", "BatchRefused", "LabelsResult", "add_batch",
+           "add_labels", "check_batch_id", "check_licence", "contributor_slug"]
 
 
 @dataclass
@@ -221,7 +183,6 @@ def _write_batch(root: Path, batch: str, raw_files: dict[str, bytes],
         _write_new_dir(raw_dir, raw_files)
     except BaseException:
         if queue:  # ours: written a moment ago under the lock
-            import shutil
 
             shutil.rmtree(queue_dir, ignore_errors=True)
         raise
@@ -256,7 +217,7 @@ def add_batch(
 def _add_locked(photos: list[Path], contributor: str, licence: str, root: Path,
                 batch: str | None, keep_location: bool, today: dt.date,
                 staging: Path) -> AddResult:
-    add_params, ingest_params, classes = load_params(root)
+    add_params, ingest_params, classes = release_params(root)
     batch = batch or default_batch_id(root, contributor, today)
     if batch_taken(root, batch):  # under the lock: the id is ours until we return
         raise RefusedError(f"batch '{batch}' exists already (never overwritten): choose "

@@ -7,6 +7,8 @@ from pathlib import Path
 from typing import Any
 
 from negobs.core.errors import InputError
+from negobs.pipeline.data.dedupe import duplicate_groups, near_duplicate_pairs
+from negobs.pipeline.data.manifest import read_manifest
 from negobs.pipeline.release.names import RAW_DIR
 
 BATCH_FILE = "batch.json"
@@ -43,8 +45,6 @@ def read_batches(root: Path) -> dict[str, dict]:
 
 def manifest_rows(root: Path) -> list[dict]:
     """Rows of ``data/manifest.csv`` (none before the first ingest)."""
-    from negobs.pipeline.data.manifest import read_manifest
-
     rows, why = read_manifest(root / "data" / "manifest.csv")
     if why:
         raise InputError(f"data manifest unusable: {why}", path=root / "data/manifest.csv")
@@ -76,8 +76,6 @@ def near_duplicates(root: Path, photos: list[Any], ingest_params: Any,
                     batches: dict[str, dict]) -> list[list[str]]:
     """Groups of near-duplicates involving a new photo (same hashes and thresholds as ingest):
     against the ingested dataset, photos of earlier batches still queued, and the batch."""
-    from negobs.pipeline.data.dedupe import duplicate_groups, near_duplicate_pairs
-
     existing = [(f"data/images/{r['id']}.jpg", r["phash"], r["dhash"])
                 for r in manifest_rows(root)
                 if r.get("phash") and r.get("dhash") and not r.get("duplicate_of")]

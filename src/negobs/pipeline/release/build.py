@@ -21,7 +21,10 @@ from negobs.core.io import (
     new_token,
     sha256_file,
 )
+from negobs.core.params import section_params
+from negobs.labels.coco import with_provenance
 from negobs.pipeline.release.archive import build_archive, read_members
+from negobs.pipeline.release.config import AddParams
 from negobs.pipeline.release.contents import (
     CHECKSUMS,
     MANIFEST,
@@ -329,8 +332,6 @@ def sheet_facts(root: Path, version: str, date: dt.datetime, previous: str | Non
 def release_coco(files: dict[str, bytes | Path], rows: list[dict[str, str]],
                  facts: SheetFacts) -> None:
     """Fill ``info`` (this release) and ``licenses`` (per image) of the COCO files, in place."""
-    from negobs.labels.coco import with_provenance
-
     licence_of = {Path(r["image"]).name: r["licence"] for r in rows}
     for split in SPLITS:
         rel = f"coco/{split}.json"
@@ -416,9 +417,6 @@ def _check_can_release(root: Path, version: Version, releases_dir: Path, tag: bo
                            "never replaced; move it away", path=current)
     check_validation_clean(root)
     if check_dvc:
-        from negobs.core.params import section_params
-        from negobs.pipeline.release.add import AddParams
-
         stage = section_params(AddParams, "release", root / "params.yaml").repro_target
         check_dvc_committed(root, stage or None)
     if push:

@@ -10,7 +10,9 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-from negobs.pipeline.data.split import SPLITS
+from negobs.core.params import section_params
+from negobs.pipeline.data.ingest import IngestParams
+from negobs.pipeline.data.split import SPLITS, SplitParams
 from negobs.pipeline.release.names import licence_terms
 
 
@@ -30,9 +32,6 @@ class SheetFacts:
 
 def split_targets(params: Path) -> dict[str, float]:
     """The configured share of each split (``params.yaml`` ``split:``, defaults if absent)."""
-    from negobs.core.params import section_params
-    from negobs.pipeline.data.split import SplitParams
-
     p = section_params(SplitParams, "split", params, defaults=True)
     return {"train": round(1.0 - p.val_fraction - p.test_fraction, 6),
             "val": p.val_fraction, "test": p.test_fraction}
@@ -40,9 +39,6 @@ def split_targets(params: Path) -> dict[str, float]:
 
 def resize_rule(params: Path) -> str:
     """How ingest resized the images, from ``params.yaml`` ``ingest:``."""
-    from negobs.core.params import section_params
-    from negobs.pipeline.data.ingest import IngestParams
-
     p = section_params(IngestParams, "ingest", params, defaults=True)
     rule = f"its {p.side} side resized to {p.size} px (`ingest.size`, `ingest.side`)"
     return rule if p.upscale else rule + "; smaller photos were not enlarged"

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import IO
 
+from negobs.core.imageio import IMAGE_SUFFIXES
 from negobs.pipeline.release.names import is_os_junk
 from negobs.pipeline.release.problems import BatchRefused, Problems
 
@@ -47,8 +48,6 @@ class Incoming:
 
     @property
     def kind(self) -> str:
-        from negobs.core.imageio import IMAGE_SUFFIXES
-
         suffix = Path(self.name).suffix.lower()
         if self.name == "classes.txt":
             return "classes"

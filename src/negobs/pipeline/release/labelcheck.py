@@ -10,7 +10,11 @@ from __future__ import annotations
 import tempfile
 from pathlib import Path
 
+from negobs.core.errors import InputError
 from negobs.labels.classes import format_classes, parse_classes
+from negobs.labels.validate import validate_dir
+from negobs.labels.voc import format_voc
+from negobs.labels.yolo import format_yolo
 from negobs.pipeline.release.incoming import Incoming
 from negobs.pipeline.release.problems import Problems
 from negobs.pipeline.release.sanitise import Photo
@@ -20,7 +24,6 @@ def _project_classes(class_file: Incoming | None, classes: list[str],
                      problems: Problems) -> bool:
     if class_file is None:
         return True
-    from negobs.core.errors import InputError
 
     try:
         names = parse_classes(class_file.read().decode("utf-8-sig", "replace"),
@@ -39,10 +42,6 @@ def _project_classes(class_file: Incoming | None, classes: list[str],
 def check_batch_labels(labelled: list[Photo], class_file: Incoming | None,
                        classes: list[str], problems: Problems) -> dict[str, bytes]:
     """Every label error of the batch into ``problems``; the rebuilt label files by name."""
-    from negobs.labels.validate import validate_dir
-    from negobs.labels.voc import format_voc
-    from negobs.labels.yolo import format_yolo
-
     if not labelled or not _project_classes(class_file, classes, problems):
         return {}
     with tempfile.TemporaryDirectory(prefix="negobs-add-") as tmp:

@@ -11,7 +11,12 @@ from pathlib import Path
 
 from negobs.core.errors import InputError, RefusedError, UsageError
 from negobs.core.io import atomic_dir, atomic_write_text, exclusive_lock, sha256_bytes
+from negobs.labels.classes import format_classes
+from negobs.labels.types import Annotation, Box
+from negobs.labels.validate import validate_dir
+from negobs.labels.yolo import format_yolo
 from negobs.pipeline.release.batches import BATCH_FILE, read_record
+from negobs.pipeline.release.config import release_params
 from negobs.pipeline.release.incoming import LABEL_SUFFIXES
 from negobs.pipeline.release.names import LABELLING_DIR, RAW_DIR, check_batch_id
 from negobs.pipeline.release.queue import TASKS_FILE, read_tasks, tasks_text
@@ -59,10 +64,6 @@ def _label_problems(labels_dir: Path, todo: dict[str, dict], in_batch: set[str],
 def _merged_files(report, todo: dict[str, dict], queue_dir: Path, classes: list[str],
                   raw_dir: Path, record: dict) -> dict[str, bytes]:
     """The batch's new files: originals, labels in the originals' frame, record."""
-    from negobs.labels.classes import format_classes
-    from negobs.labels.types import Annotation, Box
-    from negobs.labels.yolo import format_yolo
-
     new_files: dict[str, bytes] = {}
     for stem, task in sorted(todo.items()):
         ann = report.annotations[stem]
@@ -127,9 +128,6 @@ def add_labels(labels_dir: Path, *, batch: str, root: Path = Path(".")) -> Label
 
 def _add_labels_locked(labels_dir: Path, batch: str, root: Path, raw_dir: Path,
                        queue_dir: Path) -> LabelsResult:
-    from negobs.labels.validate import validate_dir
-    from negobs.pipeline.release.add import load_params
-
     record_path = raw_dir / BATCH_FILE
     if not record_path.is_file():
         raise InputError(f"no batch '{batch}' (no {record_path})", path=record_path)
@@ -140,7 +138,7 @@ def _add_labels_locked(labels_dir: Path, batch: str, root: Path, raw_dir: Path,
     if _inside(labels_dir, raw_dir):
         raise UsageError("the labels folder is inside the batch folder that the merge "
                          "rewrites: bring the labels from another folder", path=labels_dir)
-    _, _, classes = load_params(root)
+    _, _, classes = release_params(root)
     record = read_record(record_path)
     names = {f["name"] for f in record["files"]}
     tasks = read_tasks(queue_dir / TASKS_FILE, names)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import datetime as dt
 import re
 import unicodedata
+from importlib.metadata import PackageNotFoundError, metadata
 from pathlib import Path
 
 from negobs.core.errors import UsageError
@@ -53,8 +54,6 @@ def licence_url(licence: str) -> str:
 def project_licence() -> str:
     """negobs's own licence (the installed package's metadata, from pyproject.toml), which
     the images negobs generates (``negobs synth photos``) carry; ``unknown`` if not found."""
-    from importlib.metadata import PackageNotFoundError, metadata
-
     try:
         meta = metadata("negobs")
     except PackageNotFoundError:

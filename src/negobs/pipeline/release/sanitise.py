@@ -22,10 +22,13 @@ from negobs.core.imageio import (
     _TRANSPOSE,
     ImageError,
     check_memory,
+    encode_jpeg,
     exif_orientation,
+    load_rgb,
     open_untrusted,
 )
 from negobs.core.io import sha256_bytes
+from negobs.pipeline.data.dedupe import image_hashes
 from negobs.pipeline.release.incoming import Incoming
 
 GPS_IFD = 0x8825
@@ -135,9 +138,6 @@ class Photo:
 def decode_photo(inc: Incoming, ingest_params: Any, *, keep_location: bool,
                  keep_icc: bool = True) -> Photo:
     """Rebuild one photo and derive its queue image and hashes from our copy (as ingest will)."""
-    from negobs.core.imageio import encode_jpeg, load_rgb
-    from negobs.pipeline.data.dedupe import image_hashes
-
     p = ingest_params
     budget = p.max_decode_bytes
     location = None

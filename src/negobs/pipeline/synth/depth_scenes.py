@@ -15,9 +15,12 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
+from PIL import Image
 
 from negobs.core.errors import InputError
+from negobs.core.io import atomic_write_json
 from negobs.core.params import between
 from negobs.deploy.camera.intrinsics import Intrinsics, d435i_depth_intrinsics
 from negobs.deploy.geometry.cloud import cached_rays
@@ -545,8 +548,6 @@ def sensor_gaps(scene: Scene, exact: np.ndarray, noisy: np.ndarray, intr: Intrin
     on a 1 cm grid of the ground from the exact geometry, not the assessor's way. A patch
     touching the image's border (the sensor's invalid bands) narrows the field of view:
     the blind zone (docs/hazards.md), not a gap in it."""
-    import cv2
-
     t = scene.truth
     pts = cached_rays(intr) @ camera_to_level(ImuReading(t.pitch_deg, t.roll_deg, 0.0)).T
     true_z = exact / scene.depth_scale
@@ -601,10 +602,6 @@ def write_scenes(out: Path, scenes: list[Scene], intr: Intrinsics, seed: int) ->
     (truth + the IMU reading + the configured camera height, if the scene has one),
     ``intrinsics.json`` and ``scenes.json`` (the index). A scene with a ``noise_seed`` draws
     its noise from it, the others from one generator seeded ``seed + 1``."""
-    from PIL import Image
-
-    from negobs.core.io import atomic_write_json
-
     rng = np.random.default_rng(seed + 1)
     atomic_write_json(out / "intrinsics.json", intr.to_dict())
     index = []

@@ -35,8 +35,10 @@ from typing import Any
 
 import cv2
 import numpy as np
+import pillow_heif  # noqa: F401  (registers the HEIF opener)
 from PIL import Image
 
+from negobs.core import imageio  # noqa: F401  (its HEIF registration and limits)
 from negobs.core.errors import InputError, RefusedError
 from negobs.core.io import atomic_dir
 from negobs.core.params import build
@@ -467,10 +469,6 @@ def encode_photo(displayed: np.ndarray, meta: PhotoMeta) -> tuple[bytes, tuple[i
     if meta.fmt == "jpeg":
         im.save(buf, "JPEG", quality=meta.quality, exif=exif.tobytes())
     elif meta.fmt == "heic":
-        import pillow_heif  # noqa: F401  (registers the HEIF plugin)
-
-        from negobs.core import imageio  # noqa: F401  (registers the HEIF opener)
-
         im.save(buf, "HEIF", quality=meta.quality - 10, exif=exif.tobytes(),
                 enc_params={"preset": "ultrafast"})
     else:

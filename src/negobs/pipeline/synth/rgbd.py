@@ -23,8 +23,10 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 
+from negobs.core.io import atomic_dir, atomic_write_json
 from negobs.core.params import between, build
 from negobs.deploy.camera.intrinsics import (
     Intrinsics,
@@ -33,7 +35,17 @@ from negobs.deploy.camera.intrinsics import (
     pixel_rays,
 )
 from negobs.deploy.localize.points import DECISION_POINTS, POINT_NAMES, point_pixels
+from negobs.labels.classes import write_classes
+from negobs.labels.types import DEFAULT_CLASSES, Annotation, Box
+from negobs.labels.voc import write_voc
+from negobs.labels.yolo import write_yolo
 from negobs.pipeline.synth.depth_noise import apply_d435i_noise
+from negobs.pipeline.synth.render import (
+    apply_lighting,
+    paint_pothole,
+    pothole_outline,
+    road_texture,
+)
 
 THESIS_MOUNT = {"height_m": 0.35, "tilt_deg": 35.0}  # ch. 4
 CH5_MOUNT = {"height_m": 0.53, "tilt_deg": 30.0}  # ch. 5-6
@@ -141,10 +153,6 @@ def make_road(rng: np.random.Generator, cfg: SceneConfig,
     ``pothole_outline`` and ``paint_pothole``; the depression's depth follows the painted
     outline (smooth walls, flat-ish floor), so colour and depth agree.
     """
-    import cv2
-
-    from negobs.pipeline.synth.render import paint_pothole, pothole_outline, road_texture
-
     px_per_m = 1.0 / _TEX_RES
     cols = int(round((_TEX_X1 - _TEX_X0) * px_per_m))
     rows = int(round(_TEX_Z1 * px_per_m))
@@ -241,10 +249,6 @@ def render_color(
     hz: np.ndarray, pothole: Pothole,
 ) -> tuple[np.ndarray, np.ndarray]:
     """RGB image (the top-down texture sampled where each ray hits) + the pothole pixel mask."""
-    import cv2
-
-    from negobs.pipeline.synth.render import apply_lighting
-
     col = ((hx - _TEX_X0) / _TEX_RES).astype(np.float32)
     row = ((_TEX_Z1 - hz) / _TEX_RES).astype(np.float32)
     img = cv2.remap(texture, col, row, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
@@ -373,14 +377,6 @@ def write_scenes(
     ``intrinsics.json`` (colour = aligned depth), ``depth_intrinsics.json``, ``classes.txt``,
     ``scenes.json``.
     """
-    import cv2
-
-    from negobs.core.io import atomic_dir, atomic_write_json
-    from negobs.labels.classes import write_classes
-    from negobs.labels.types import DEFAULT_CLASSES, Annotation, Box
-    from negobs.labels.voc import write_voc
-    from negobs.labels.yolo import write_yolo
-
     index = []
     with atomic_dir(out) as tmp:
         for i in range(cfg.count + cfg.beside):

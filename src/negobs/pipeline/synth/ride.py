@@ -21,14 +21,21 @@ frame, the forward distance from the camera's foot to the segment's obstacle.
 
 from __future__ import annotations
 
+import csv
+import io
 import math
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 
 from negobs.core.errors import InputError
+from negobs.core.io import atomic_dir, atomic_write_json, atomic_write_text, usable_cores
+from negobs.core.params import build
 from negobs.deploy.camera.align import align_to_color
 from negobs.deploy.camera.intrinsics import (
     Intrinsics,
@@ -37,8 +44,16 @@ from negobs.deploy.camera.intrinsics import (
 )
 from negobs.deploy.geometry.cloud import cached_rays
 from negobs.deploy.geometry.imu import ImuReading, camera_to_level
-from negobs.pipeline.synth.depth_noise import apply_d435i_noise
+from negobs.pipeline.synth.depth_noise import SensorModel, apply_d4xx_noise, apply_d435i_noise
 from negobs.pipeline.synth.depth_scenes import _quad, edge_polygons, ramp_polygons, raycast_depth
+from negobs.pipeline.synth.render import road_texture
+from negobs.pipeline.synth.road import (
+    frame_sensor_gaps,
+    layout,
+    obstacle_truth,
+    speed_profile,
+    world,
+)
 
 SEGMENTS = ("flat", "pothole", "ramp", "curb", "pothole")
 
@@ -202,8 +217,6 @@ def render_color(texture: np.ndarray, tex_res: float, odo_m: float, intr: Intrin
                  yaw_deg: float = 0.0) -> np.ndarray:
     """RGB: the top-down texture where each ray hits, darker below the ground, sky above
     (``yaw_deg``: the chair turned in place that much left of the road)."""
-    import cv2
-
     p = _hits(intr, imu, depth)
     c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
     x, y = c * p[..., 0] - s * p[..., 1], s * p[..., 0] + c * p[..., 1]
@@ -218,8 +231,6 @@ def render_color(texture: np.ndarray, tex_res: float, odo_m: float, intr: Intrin
 
 def ride_frames(cfg: RideConfig):
     """Yield ``(frame record, colour RGB, noisy depth m)`` along the whole ride."""
-    from negobs.pipeline.synth.render import road_texture
-
     rng = np.random.default_rng([cfg.seed, 14])
     cintr, dintr = d435i_color_intrinsics(*cfg.color_size), d435i_depth_intrinsics(*cfg.depth_size)
     step = cfg.speed_mps / cfg.fps
@@ -265,11 +276,6 @@ def ride_frames(cfg: RideConfig):
 def road_frames(cfg: RideConfig, obs: list[dict[str, Any]]):
     """Yield ``(frame record, {}, colour RGB, noisy depth m)`` along the continuous road
     (:mod:`negobs.pipeline.synth.road`; depth through the D4xx sensor model)."""
-    from negobs.core.params import build
-    from negobs.pipeline.synth.depth_noise import SensorModel, apply_d4xx_noise
-    from negobs.pipeline.synth.render import road_texture
-    from negobs.pipeline.synth.road import frame_sensor_gaps, speed_profile, world
-
     rng = np.random.default_rng([cfg.seed, 15])
     sensor = build(SensorModel, cfg.sensor, "geometry.scenes.sensor")
     cintr, dintr = d435i_color_intrinsics(*cfg.color_size), d435i_depth_intrinsics(*cfg.depth_size)
@@ -300,8 +306,6 @@ def road_record(n: int, cfg: RideConfig, pose: dict[str, Any], obs: list[dict[st
     """One frame's truth on the continuous road: every obstacle still ahead (``obstacles``)
     and the nearest in-corridor one (``obstacle``, ``obstacle_distance_m``: what `ride
     evaluate` scores the frame against)."""
-    from negobs.pipeline.synth.road import obstacle_truth
-
     seen = [obstacle_truth(o, pose, cfg.corridor_half_width_m) for o in obs
             if o["leg"] == pose["leg"] and o["id"] not in pose["cleared"]]
     ahead = [o for o in seen if o is not None]
@@ -320,13 +324,6 @@ def road_record(n: int, cfg: RideConfig, pose: dict[str, Any], obs: list[dict[st
 
 def write_ride(out: Path, cfg: RideConfig) -> dict[str, Any]:
     """Write the ride folder atomically (replacing ``out``); return its truth."""
-    import csv
-    import io
-
-    import cv2
-
-    from negobs.core.io import atomic_dir, atomic_write_json, atomic_write_text
-
     cintr, dintr = d435i_color_intrinsics(*cfg.color_size), d435i_depth_intrinsics(*cfg.depth_size)
     frames, obstacles = [], {}
     with atomic_dir(out) as tmp:
@@ -340,8 +337,6 @@ def write_ride(out: Path, cfg: RideConfig) -> dict[str, Any]:
                          "segment"])
         road = []
         if cfg.layout == "continuous":
-            from negobs.pipeline.synth.road import layout
-
             road = layout(cfg, np.random.default_rng([cfg.seed, 16]))
         for rec, spec, color, depth in (road_frames(cfg, road) if road or cfg.layout ==
                                         "continuous" else ride_frames(cfg)):
@@ -383,8 +378,6 @@ class HeldOutRides:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None) -> HeldOutRides:
-        from negobs.core.params import build
-
         p = build(cls, data, "ride.evaluate")
         if any(v <= 0 for v in p.speeds) or not p.rides():
             raise InputError("need at least one ride and every speed > 0",
@@ -411,11 +404,6 @@ def write_held_out(out: Path, synth: dict[str, Any] | None, held: HeldOutRides,
     """Write each held-out ride (``ride.synth`` at its seed and speed) to ``out``/<name>/
     (``out`` replaced as a whole), ``workers`` at once (0: one per usable core); returns
     ``[{"name", "seed", "speed_mps", "frames", "distance_m"}]``."""
-    from concurrent.futures import ProcessPoolExecutor
-    from multiprocessing import get_context
-
-    from negobs.core.io import atomic_dir, usable_cores
-
     cfgs = [RideConfig.from_dict({**(synth or {}), "seed": s, "speed_mps": v})
             for s, v in held.rides()]
     workers = min(len(cfgs), workers or usable_cores())

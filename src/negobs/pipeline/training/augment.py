@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+import cv2
 import numpy as np
 
 from negobs.deploy.runtime.letterbox import PAD_VALUE
@@ -39,8 +40,7 @@ class Augment:
     """Callable ``(samples, index) -> (canvas, boxes, classes)`` for one training sample."""
 
     def __init__(self, size: int, config: dict[str, Any] | None = None, seed: int = 0) -> None:
-        import albumentations as A
-        import cv2
+        import albumentations as A  # lazy: optional extra [train]
 
         cfg = {**DEFAULTS, **(config or {})}
         self.cfg, self.size = cfg, size
@@ -97,7 +97,7 @@ class Augment:
 def zoom_in(size: int, zoom_range: Sequence[float], p: float) -> list:
     """With probability ``p``: a square crop ``size / z`` px (``z`` one of four steps over
     ``zoom_range``) that holds at least one box, resized back to ``size`` (no transform at 0)."""
-    import albumentations as A
+    import albumentations as A  # lazy: optional extra [train]
 
     if p <= 0:
         return []

@@ -104,7 +104,11 @@ def resnet_backbone(
     ``width`` scales the planes of every stage (1.0 = torchvision's 64/128/256/512); the
     stem keeps torchvision's 64 channels.
     """
-    from torchvision.models.resnet import BasicBlock, Bottleneck, ResNet
+    from torchvision.models.resnet import (  # lazy: optional extra [train]
+        BasicBlock,
+        Bottleneck,
+        ResNet,
+    )
 
     blocks = {"basic": BasicBlock, "bottleneck": Bottleneck}
     if block not in blocks:
@@ -142,7 +146,7 @@ def densenet_backbone(
     bn_size: int = 4,
 ) -> nn.Module:
     """A torchvision ``DenseNet`` (DenseNet-201 by default)."""
-    from torchvision.models.densenet import DenseNet
+    from torchvision.models.densenet import DenseNet  # lazy: optional extra [train]
 
     net = DenseNet(
         growth_rate=growth_rate,

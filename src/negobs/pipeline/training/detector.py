@@ -21,6 +21,7 @@ import torch
 from torch import nn
 
 from negobs.pipeline.training.backbones import ConvBNLeaky, _ch, build_backbone
+from negobs.pipeline.training.darknet import build_from_meta
 
 MODEL_NAMES = ("tinyyolo", "resnet", "densenet", "darknet")  # darknet: training/darknet.py
 STRIDES = (16, 32)
@@ -124,8 +125,6 @@ def build_detector(meta: dict[str, Any]) -> nn.Module:
     """The (untrained) detector a checkpoint's ``meta`` describes (a Darknet cfg's for
     ``model: darknet``)."""
     if meta["model"] == "darknet":
-        from negobs.pipeline.training.darknet import build_from_meta
-
         return build_from_meta(meta)
     return Detector(
         meta["model"],
@@ -144,7 +143,7 @@ def count_parameters(model: nn.Module) -> int:
 
 def count_gflops(model: nn.Module, input_size: int) -> float:
     """GFLOPs of one forward pass at batch 1 (FLOPs = 2 x multiply-adds, as Darknet's BFLOPS)."""
-    from torch.utils.flop_counter import FlopCounterMode
+    from torch.utils.flop_counter import FlopCounterMode  # lazy: optional extra [train]
 
     was_training = model.training
     model.eval()

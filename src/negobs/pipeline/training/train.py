@@ -23,6 +23,8 @@ import hashlib
 import json
 import math
 import os
+import random
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -31,10 +33,24 @@ from typing import Any
 
 import numpy as np
 import torch
+from rich.progress import Progress
 
 from negobs.core.errors import InputError, ModelError, UsageError
-from negobs.core.io import atomic_write_json
+from negobs.core.io import atomic_write_json, usable_cores
+from negobs.pipeline.dataset import class_names
+from negobs.pipeline.metrics import average_precision
+from negobs.pipeline.training import darknet
 from negobs.pipeline.training import distributed as ddp
+from negobs.pipeline.training.anchors import box_sizes, compute_anchors, wh_iou
+from negobs.pipeline.training.augment import Augment
+from negobs.pipeline.training.checkpoint import read_checkpoint, save_checkpoint
+from negobs.pipeline.training.darknet import DarknetDetector, cfg_anchors, init_label
+from negobs.pipeline.training.dataset import (
+    DetectionDataset,
+    collate,
+    dataset_version,
+    load_samples,
+)
 from negobs.pipeline.training.detector import (
     MODEL_NAMES,
     STRIDES,
@@ -42,6 +58,8 @@ from negobs.pipeline.training.detector import (
     count_gflops,
     count_parameters,
 )
+from negobs.pipeline.training.loss import YoloLoss
+from negobs.pipeline.training.predict import predict_samples
 
 ANCHOR_METHODS = ("data", "yolov4-tiny", "cfg")
 
@@ -120,8 +138,6 @@ def model_config(train_params: dict[str, Any], model: str, family: str) -> dict[
 
 def machine_threads() -> int:
     """CPU cores this process may use."""
-    from negobs.core.io import usable_cores
-
     return usable_cores()
 
 
@@ -158,8 +174,6 @@ def training_threads(local_world_size: int = 1) -> int:
 
 
 def seed_everything(seed: int) -> None:
-    import random
-
     random.seed(seed)
     np.random.seed(seed % (2**32))
     torch.manual_seed(seed)
@@ -231,9 +245,6 @@ def _device(requested: str | None) -> str:
 def validation_metrics(model: torch.nn.Module, samples: list, cfg: dict[str, Any],
                        device: str) -> dict[str, float]:
     """Validation AP50 and AP70 (COCO 101-point) of ``model`` on letterboxed samples."""
-    from negobs.pipeline.metrics import average_precision
-    from negobs.pipeline.training.predict import predict_samples
-
     preds = predict_samples(model, samples, conf_threshold=float(cfg["conf_threshold_val"]),
                             nms_iou=float(cfg["nms_iou"]), device=device)
     gt = [s.annotation for s in samples]
@@ -372,7 +383,6 @@ def _resolve_config(train_params: dict[str, Any], model_name: str, family: str,
             raise UsageError(f"--weights (a Darknet file) needs --model darknet, not "
                              f"{model_name}")
         return cfg
-    from negobs.pipeline.training import darknet
 
     cfg["arch"] = darknet.resolve_arch(cfg["arch"], f"{field}.models.darknet.arch")
     if cfg["weights"]:
@@ -386,8 +396,6 @@ def _resolve_config(train_params: dict[str, Any], model_name: str, family: str,
 def _resume_state(last_path: Path, model_name: str, cfg: dict[str, Any], size: int
                   ) -> dict[str, Any]:
     """The checkpoint to resume from, refused when it is another model or architecture."""
-    from negobs.pipeline.training.checkpoint import read_checkpoint
-
     if not last_path.is_file():
         raise UsageError(f"--resume: no checkpoint to resume from at {last_path}")
     state = read_checkpoint(last_path)
@@ -411,9 +419,6 @@ def setup_run(model_name: str, train_params: dict[str, Any], *, family: str,
               progress_bar: bool, weights: str | Path | None = None) -> TrainRun:
     """Data, anchors, model, loss, optimizer, EMA, sampler and logger of a run (resumed
     from ``last.pt`` with ``resume``)."""
-    from negobs.pipeline.dataset import class_names
-    from negobs.pipeline.training.dataset import load_samples
-
     cfg = _resolve_config(train_params, model_name, family, epochs, time_budget_minutes,
                           weights)
     budget = cfg["time_budget_minutes"]
@@ -459,7 +464,7 @@ def setup_run(model_name: str, train_params: dict[str, Any], *, family: str,
         run.net = torch.nn.parallel.DistributedDataParallel(
             run.model, device_ids=[info.local_rank] if dev.startswith("cuda") else None)
     if info.is_main:
-        from dvclive import Live
+        from dvclive import Live  # lazy: optional extra [train]
 
         run.live = Live(dir=str(out / "dvclive"), resume=resume, save_dvc_exp=False,
                         dvcyaml=None, report=None)
@@ -472,14 +477,8 @@ def _anchors(cfg: dict[str, Any], train_samples: list, size: int, seed: int
              ) -> tuple[list, float]:
     """Anchors of a new run (k-means of the training boxes, yolov4-tiny's, or the Darknet
     cfg's own) and their mean best IoU with the training boxes."""
-    import numpy as np
-
-    from negobs.pipeline.training.anchors import box_sizes, compute_anchors, wh_iou
-
     heads, per_head = 2, int(cfg["anchors_per_stride"])
     if "darknet_cfg" in cfg["arch"]:
-        from negobs.pipeline.training.darknet import cfg_anchors
-
         own = cfg_anchors(cfg["arch"])
         heads, per_head = len(own), len(own[0])
         if cfg["anchors"] == "cfg":
@@ -498,7 +497,6 @@ def _make_model(model_name: str, cfg: dict[str, Any], num_classes: int, anchors:
     if model_name != "darknet":
         return Detector(model_name, cfg["arch"], num_classes, anchors, size, STRIDES), \
             "scratch", None
-    from negobs.pipeline.training.darknet import DarknetDetector, init_label
 
     arch = cfg["arch"]
     model = DarknetDetector(arch["darknet_cfg"], num_classes, size, anchors,
@@ -519,10 +517,6 @@ def _build_run(model_name: str, family: str, cfg: dict[str, Any], out: Path, dev
                names: list[str], anchors: Any, avg_iou: float, train_samples: list,
                val_samples: list, train_split: Path, root: Path) -> TrainRun:
     """Model, loss, optimizer, EMA, augmentation, sampler and checkpoint metadata."""
-    from negobs.pipeline.training.augment import Augment
-    from negobs.pipeline.training.dataset import DetectionDataset, dataset_version
-    from negobs.pipeline.training.loss import YoloLoss
-
     seed_everything(seed)
     model, init, init_report = _make_model(model_name, cfg, len(names), anchors, size, say)
     strides = tuple(getattr(model, "strides", STRIDES))
@@ -583,8 +577,6 @@ def _restore(run: TrainRun, state: dict[str, Any]) -> None:
 def train_epoch(run: TrainRun, epoch: int) -> tuple[dict[str, Any], bool]:
     """One epoch of updates (reseeded with ``seed + epoch``); returns its record and whether
     the time budget or ``max_steps`` ended training."""
-    from negobs.pipeline.training.dataset import collate
-
     cfg, info = run.cfg, run.info
     if not cfg["threads"] and epoch > run.start_epoch:
         torch.set_num_threads(training_threads(info.local_world_size))  # load changes
@@ -671,8 +663,6 @@ def _train_step(run: TrainRun, images: torch.Tensor, targets: Any,
 def validate_and_save(run: TrainRun, epoch: int, record: dict[str, Any]) -> None:
     """Val AP50 of the EMA model: ``best.pt`` when it improved (else one more stale
     validation), ``last.pt`` always (with what resuming needs)."""
-    from negobs.pipeline.training.checkpoint import save_checkpoint
-
     val = validation_metrics(run.ema.module, run.val_samples, run.cfg, run.dev)
     record.update({f"val/{k}": v for k, v in val.items()})
     improved = val["ap50"] > run.best
@@ -734,15 +724,10 @@ class _progress:
 
     def __init__(self, enabled: bool, title: str, total: int) -> None:
         self.p = None
-        if enabled:
-            import sys
-
-            if sys.stderr.isatty():
-                from rich.progress import Progress
-
-                self.p = Progress(transient=True)
-                self.task = self.p.add_task(title, total=total)
-                self.p.start()
+        if enabled and sys.stderr.isatty():
+            self.p = Progress(transient=True)
+            self.task = self.p.add_task(title, total=total)
+            self.p.start()
 
     def advance(self, text: str) -> None:
         if self.p is not None:

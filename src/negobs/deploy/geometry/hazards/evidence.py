@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from negobs.deploy.geometry.hazards.params import HazardParams
@@ -42,8 +43,6 @@ def _edge_run(valid: np.ndarray) -> np.ndarray:
     """Per row of ``valid`` (H, W): how many pixels from the left edge read (mostly)
     nothing: up to the first where a ~3 %-of-the-width running mean reaches one half, so
     that a band's ragged, speckled border belongs to it."""
-    import cv2
-
     k = max(3, int(0.03 * valid.shape[1]) | 1)
     smooth = cv2.blur(valid.astype(np.float32), (k, 1), borderType=cv2.BORDER_REPLICATE)
     half = smooth >= 0.5
@@ -97,8 +96,6 @@ def robust_sigma_by_bin(values: np.ndarray, bins: np.ndarray, n_bins: int,
 
 def _components(mask: np.ndarray, min_pixels: int, connectivity: int = 8) -> list[np.ndarray]:
     """Flat indices of each connected component of ``mask`` with ``min_pixels`` or more."""
-    import cv2
-
     n, comp = cv2.connectedComponents(mask.astype(np.uint8), connectivity=connectivity)
     if n <= 1:
         return []
@@ -173,8 +170,6 @@ def holes(missing: np.ndarray, valid: np.ndarray, cross: tuple[np.ndarray, np.nd
     of ``hole_min_width_m`` fits. ``missing``, ``valid`` (readings of the ground or of what
     stands on it, not below it): per strided pixel; ``cross``: where each ray meets the
     ground; ``meas``: where each reading landed (x, y)."""
-    import cv2
-
     c = params.hole_cell_m
     centre = -params.lateral_offset_m
     lat = params.corridor_half_width_m + params.hole_min_width_m

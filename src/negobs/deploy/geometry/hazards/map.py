@@ -46,6 +46,7 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+import cv2
 import numpy as np
 
 from negobs.core.errors import NegobsError
@@ -152,8 +153,6 @@ class HazardMap:
     def overlay(self, image: np.ndarray, alpha: float = 0.45, boxes: bool = True) -> np.ndarray:
         """An RGB copy of ``image`` (H, W[, 3], same size as the depth) with every hazard's
         pixels tinted by kind and its box and distance drawn."""
-        import cv2
-
         img = np.asarray(image)
         if img.ndim == 2:
             img = np.repeat(img[..., None], 3, axis=2)
@@ -524,8 +523,6 @@ def _hazards(kinds: np.ndarray, mean: np.ndarray, rim: np.ndarray, plane: Plane,
              params: HazardParams) -> tuple[np.ndarray, list[Hazard]]:
     """Connected groups of hazard cells -> (label grid, Hazard records without pixels).
     ``rim`` cells (half as low as a depression) join a group that holds a low cell."""
-    import cv2
-
     ny, nx = kinds.shape
     labels = np.zeros((ny, nx), np.int32)
     out: list[Hazard] = []
@@ -573,8 +570,6 @@ def _cell_hazard(hid: int, kind: str, depth: float | None, iy: np.ndarray, ix: n
                  inside: np.ndarray, plane: Plane, params: HazardParams) -> Hazard:
     """The record of one group of cells; its distances are those of its cells in the
     corridor (``inside``) when it reaches into it."""
-    import cv2
-
     c, lat, h = params.cell_m, params.lateral_m, plane.distance_to_camera
     x0, x1 = ix.min() * c - lat, (ix.max() + 1) * c - lat
     y0 = iy.min() * c
@@ -607,8 +602,6 @@ def _next_to(labels: np.ndarray, valid: np.ndarray, meas_cell: np.ndarray,
              pred_cell: np.ndarray) -> np.ndarray:
     """Per strided pixel: the id of a cell hazard in or next to (8-neighbourhood) the cell the
     pixel shows (valid: where it landed, else where its ray meets the ground), else 0."""
-    import cv2
-
     grown = cv2.dilate(labels.astype(np.float32), np.ones((3, 3), np.uint8))
     flat = np.append(grown.reshape(-1), 0).astype(np.int32)
     return flat[np.where(valid, meas_cell, pred_cell)]

@@ -8,6 +8,7 @@ from typing import Any
 
 from negobs.core.errors import InputError
 from negobs.core.params import DEFAULT_PARAMS, build, section
+from negobs.deploy.camera.mount import mount_params, refuse_moved
 
 
 @dataclass(frozen=True)
@@ -101,8 +102,6 @@ def hazard_params(path: str | Path = DEFAULT_PARAMS, *, defaults: bool = False,
     and lateral offset from ``mount:`` (``mount_overrides``: the CLI's flags on top), then
     ``overrides``; ``defaults``: the built-in values when there is no params file (the
     deployed commands). The mount keys ``hazards:`` used to hold are refused."""
-    from negobs.deploy.camera.mount import mount_params, refuse_moved
-
     data = dict(section("hazards", path, defaults=defaults))
     refuse_moved(data, "hazards", path)
     mount = mount_params(path, defaults=defaults, **(mount_overrides or {}))
