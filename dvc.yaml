@@ -21,11 +21,12 @@ stages:
       - eval/int8.json
       - eval/localize/metrics.json
       - eval/geometry/metrics.json
-      - src/negobs/lab/summary.py
-      - src/negobs/cli/__init__.py
+      # the negobs code it runs, file by file (tests/test_dvc_deps.py)
       - src/negobs/__init__.py
+      - src/negobs/cli/__init__.py
       - src/negobs/core/errors.py
       - src/negobs/core/io.py
+      - src/negobs/lab/summary.py
     metrics:
       - eval/headline.json:
           cache: false
@@ -35,17 +36,19 @@ stages:
   synth:
     cmd: negobs synth photos --out data/synthetic
     deps:
-      - src/negobs/pipeline/synth/photos.py
-      - src/negobs/pipeline/synth/render.py
-      - src/negobs/cli/synth.py
+      # the negobs code it runs, file by file (tests/test_dvc_deps.py)
+      - src/negobs/__init__.py
       - src/negobs/cli/__init__.py
       - src/negobs/cli/options.py
+      - src/negobs/cli/params.py
+      - src/negobs/cli/synth.py
       - src/negobs/core/errors.py
       - src/negobs/core/imageio.py
       - src/negobs/core/io.py
-      - src/negobs/labels/types.py
       - src/negobs/core/params.py
-      - src/negobs/__init__.py
+      - src/negobs/labels/types.py
+      - src/negobs/pipeline/synth/photos.py
+      - src/negobs/pipeline/synth/render.py
     params:
       - seed
       - synth
@@ -58,24 +61,27 @@ stages:
     deps:
       - data/synthetic
       - data/raw
+      # the negobs code it runs, file by file (tests/test_dvc_deps.py)
+      - src/negobs/__init__.py
+      - src/negobs/cli/__init__.py
+      - src/negobs/cli/ingest.py
+      - src/negobs/cli/params.py
+      - src/negobs/core/errors.py
       - src/negobs/core/imageio.py
+      - src/negobs/core/io.py
+      - src/negobs/core/params.py
+      - src/negobs/labels/classes.py
+      - src/negobs/labels/masks.py
+      - src/negobs/labels/problems.py
+      - src/negobs/labels/types.py
+      - src/negobs/labels/voc.py
+      - src/negobs/labels/yolo.py
+      - src/negobs/pipeline/data/dedupe.py
       - src/negobs/pipeline/data/ingest.py
       - src/negobs/pipeline/data/ingest_outputs.py
       - src/negobs/pipeline/data/ingest_rows.py
       - src/negobs/pipeline/data/ingest_scan.py
-      - src/negobs/labels/masks.py
       - src/negobs/pipeline/data/manifest.py
-      - src/negobs/pipeline/data/dedupe.py
-      - src/negobs/cli/ingest.py
-      - src/negobs/labels/yolo.py
-      - src/negobs/labels/voc.py
-      - src/negobs/labels/classes.py
-      - src/negobs/cli/__init__.py
-      - src/negobs/core/errors.py
-      - src/negobs/core/io.py
-      - src/negobs/labels/problems.py
-      - src/negobs/labels/types.py
-      - src/negobs/core/params.py
     params:
       - ingest
     outs:
@@ -95,14 +101,25 @@ stages:
     deps:
       - data/labels
       - data/images
-      - src/negobs/labels
-      - src/negobs/core/params.py
+      # the negobs code it runs, file by file (tests/test_dvc_deps.py)
+      - src/negobs/__init__.py
       - src/negobs/cli/__init__.py
+      - src/negobs/cli/labels.py
       - src/negobs/cli/options.py
+      - src/negobs/cli/params.py
       - src/negobs/core/errors.py
       - src/negobs/core/imageio.py
       - src/negobs/core/io.py
-      - src/negobs/cli/labels.py
+      - src/negobs/core/params.py
+      - src/negobs/labels/classes.py
+      - src/negobs/labels/coco.py
+      - src/negobs/labels/convert.py
+      - src/negobs/labels/params.py
+      - src/negobs/labels/problems.py
+      - src/negobs/labels/types.py
+      - src/negobs/labels/validate.py
+      - src/negobs/labels/voc.py
+      - src/negobs/labels/yolo.py
     params:
       - labels
     outs:
@@ -120,20 +137,30 @@ stages:
       - data/images
       - labels/yolo
       - labels/classes.txt
-      - src/negobs/pipeline/data/split.py
+      # the negobs code it runs, file by file (tests/test_dvc_deps.py)
+      - src/negobs/__init__.py
       - src/negobs/cli/__init__.py
       - src/negobs/cli/options.py
+      - src/negobs/cli/params.py
       - src/negobs/cli/split.py
       - src/negobs/core/errors.py
       - src/negobs/core/imageio.py
       - src/negobs/core/io.py
+      - src/negobs/core/params.py
       - src/negobs/labels/classes.py
       - src/negobs/labels/coco.py
+      - src/negobs/labels/masks.py
       - src/negobs/labels/problems.py
       - src/negobs/labels/types.py
+      - src/negobs/labels/voc.py
       - src/negobs/labels/yolo.py
-      - src/negobs/core/params.py
       - src/negobs/pipeline/data/dedupe.py
+      - src/negobs/pipeline/data/ingest.py
+      - src/negobs/pipeline/data/ingest_outputs.py
+      - src/negobs/pipeline/data/ingest_rows.py
+      - src/negobs/pipeline/data/ingest_scan.py
+      - src/negobs/pipeline/data/manifest.py
+      - src/negobs/pipeline/data/split.py
     params:
       - split
       - ingest.near_duplicate_phash
@@ -151,21 +178,24 @@ stages:
       - labels/classes.txt
       - data/splits
       - data/synthetic/scenes.json
-      - src/negobs/pipeline/data/split.py
-      - src/negobs/pipeline/data/dedupe.py
-      - src/negobs/pipeline/data/stats.py
+      # the negobs code it runs, file by file (tests/test_dvc_deps.py)
+      - src/negobs/__init__.py
       - src/negobs/cli/__init__.py
       - src/negobs/cli/options.py
+      - src/negobs/cli/params.py
       - src/negobs/cli/stats.py
       - src/negobs/core/errors.py
       - src/negobs/core/imageio.py
       - src/negobs/core/io.py
+      - src/negobs/core/params.py
       - src/negobs/labels/classes.py
       - src/negobs/labels/coco.py
       - src/negobs/labels/problems.py
       - src/negobs/labels/types.py
       - src/negobs/labels/yolo.py
-      - src/negobs/core/params.py
+      - src/negobs/pipeline/data/dedupe.py
+      - src/negobs/pipeline/data/split.py
+      - src/negobs/pipeline/data/stats.py
     params:
       - stats
     metrics:
@@ -211,23 +241,39 @@ stages:
         - data/images
         - labels/yolo
         - labels/classes.txt
-        - src/negobs/pipeline/training
+        # the negobs code it runs, file by file (tests/test_dvc_deps.py)
+        - src/negobs/__init__.py
         - src/negobs/cli/__init__.py
         - src/negobs/cli/options.py
-        - src/negobs/pipeline/dataset.py
+        - src/negobs/cli/params.py
+        - src/negobs/cli/train.py
         - src/negobs/core/errors.py
         - src/negobs/core/imageio.py
         - src/negobs/core/io.py
+        - src/negobs/core/params.py
+        - src/negobs/deploy/runtime/detector.py
+        - src/negobs/deploy/runtime/letterbox.py
+        - src/negobs/deploy/runtime/metadata.py
+        - src/negobs/deploy/runtime/postprocess.py
         - src/negobs/labels/classes.py
         - src/negobs/labels/coco.py
         - src/negobs/labels/problems.py
         - src/negobs/labels/types.py
         - src/negobs/labels/yolo.py
+        - src/negobs/pipeline/dataset.py
         - src/negobs/pipeline/metrics.py
-        - src/negobs/core/params.py
-        - src/negobs/deploy/runtime/letterbox.py
-        - src/negobs/deploy/runtime/postprocess.py
-        - src/negobs/cli/train.py
+        - src/negobs/pipeline/training/anchors.py
+        - src/negobs/pipeline/training/augment.py
+        - src/negobs/pipeline/training/backbones.py
+        - src/negobs/pipeline/training/checkpoint.py
+        - src/negobs/pipeline/training/config.py
+        - src/negobs/pipeline/training/darknet.py
+        - src/negobs/pipeline/training/dataset.py
+        - src/negobs/pipeline/training/detector.py
+        - src/negobs/pipeline/training/distributed.py
+        - src/negobs/pipeline/training/loss.py
+        - src/negobs/pipeline/training/predict.py
+        - src/negobs/pipeline/training/train.py
       params:
         - seed
         - train
@@ -255,35 +301,44 @@ stages:
         - data/splits/test.txt
         - data/images
         - labels/yolo
-        - src/negobs/pipeline/evaluation/evaluate.py
-        - src/negobs/pipeline/training/predict.py
-        - src/negobs/pipeline/metrics.py
+        # the negobs code it runs, file by file (tests/test_dvc_deps.py)
+        - src/negobs/__init__.py
         - src/negobs/cli/__init__.py
-        - src/negobs/pipeline/dataset.py
-        - src/negobs/core/errors.py
         - src/negobs/cli/evaluate.py
+        - src/negobs/cli/params.py
+        - src/negobs/core/errors.py
         - src/negobs/core/imageio.py
         - src/negobs/core/io.py
+        - src/negobs/core/params.py
+        - src/negobs/deploy/localize/config.py
+        - src/negobs/deploy/runtime/detector.py
+        - src/negobs/deploy/runtime/letterbox.py
+        - src/negobs/deploy/runtime/metadata.py
+        - src/negobs/deploy/runtime/postprocess.py
         - src/negobs/labels/classes.py
         - src/negobs/labels/coco.py
         - src/negobs/labels/problems.py
         - src/negobs/labels/types.py
         - src/negobs/labels/yolo.py
-        - src/negobs/core/params.py
-        - src/negobs/deploy/runtime/letterbox.py
-        - src/negobs/deploy/runtime/postprocess.py
+        - src/negobs/pipeline/dataset.py
+        - src/negobs/pipeline/evaluation/config.py
+        - src/negobs/pipeline/evaluation/evaluate.py
+        - src/negobs/pipeline/metrics.py
         - src/negobs/pipeline/training/anchors.py
         - src/negobs/pipeline/training/augment.py
         - src/negobs/pipeline/training/backbones.py
         - src/negobs/pipeline/training/checkpoint.py
+        - src/negobs/pipeline/training/config.py
         - src/negobs/pipeline/training/darknet.py
         - src/negobs/pipeline/training/dataset.py
         - src/negobs/pipeline/training/detector.py
         - src/negobs/pipeline/training/distributed.py
         - src/negobs/pipeline/training/loss.py
+        - src/negobs/pipeline/training/predict.py
         - src/negobs/pipeline/training/train.py
       params:
         - evaluate
+        - localize.conf_threshold
       outs:
         - eval/${item}/predictions.json
       metrics:
@@ -310,12 +365,18 @@ stages:
       - eval/resnet/metrics.json
       - eval/densenet/metrics.json
       - eval/bench.json
+      # the negobs code it runs, file by file (tests/test_dvc_deps.py)
+      - src/negobs/__init__.py
+      - src/negobs/cli/__init__.py
+      - src/negobs/cli/evaluate.py
+      - src/negobs/core/errors.py
+      - src/negobs/core/io.py
+      - src/negobs/deploy/runtime/detector.py
+      - src/negobs/deploy/runtime/letterbox.py
+      - src/negobs/deploy/runtime/metadata.py
+      - src/negobs/deploy/runtime/postprocess.py
       - src/negobs/pipeline/evaluation/compare.py
       - src/negobs/reference/table_4_1_detectors.csv
-      - src/negobs/cli/__init__.py
-      - src/negobs/core/errors.py
-      - src/negobs/cli/evaluate.py
-      - src/negobs/core/io.py
     outs:
       - eval/compare.md:
           cache: false
@@ -336,27 +397,40 @@ stages:
         - training/${item}/best.pt
         - data/splits/test.txt
         - data/images
-        - src/negobs/pipeline/export
-        - src/negobs/deploy/runtime
+        # the negobs code it runs, file by file (tests/test_dvc_deps.py)
         - src/negobs/__init__.py
         - src/negobs/cli/__init__.py
+        - src/negobs/cli/export.py
         - src/negobs/cli/options.py
-        - src/negobs/pipeline/training/darknet.py
-        - src/negobs/pipeline/dataset.py
+        - src/negobs/cli/params.py
         - src/negobs/core/errors.py
         - src/negobs/core/imageio.py
         - src/negobs/core/io.py
+        - src/negobs/core/params.py
+        - src/negobs/deploy/localize/config.py
+        - src/negobs/deploy/runtime/detector.py
+        - src/negobs/deploy/runtime/letterbox.py
+        - src/negobs/deploy/runtime/media.py
+        - src/negobs/deploy/runtime/metadata.py
+        - src/negobs/deploy/runtime/postprocess.py
         - src/negobs/labels/classes.py
         - src/negobs/labels/problems.py
         - src/negobs/labels/types.py
         - src/negobs/labels/yolo.py
-        - src/negobs/core/params.py
+        - src/negobs/pipeline/dataset.py
+        - src/negobs/pipeline/export/config.py
+        - src/negobs/pipeline/export/nms_graph.py
+        - src/negobs/pipeline/export/parity.py
+        - src/negobs/pipeline/export/stage.py
+        - src/negobs/pipeline/export/to_onnx.py
         - src/negobs/pipeline/training/backbones.py
         - src/negobs/pipeline/training/checkpoint.py
+        - src/negobs/pipeline/training/config.py
+        - src/negobs/pipeline/training/darknet.py
         - src/negobs/pipeline/training/detector.py
-        - src/negobs/cli/export.py
       params:
         - export
+        - localize.conf_threshold
       outs:
         - export/${item}.onnx
       metrics:
@@ -375,24 +449,31 @@ stages:
       - data/splits/test.txt
       - data/images
       - labels/yolo
-      - src/negobs/deploy/runtime/bench.py
-      - src/negobs/pipeline/export/quantize.py
-      - src/negobs/deploy/runtime
+      # the negobs code it runs, file by file (tests/test_dvc_deps.py)
+      - src/negobs/__init__.py
       - src/negobs/cli/__init__.py
-      - src/negobs/cli/options.py
-      - src/negobs/pipeline/dataset.py
-      - src/negobs/core/errors.py
       - src/negobs/cli/export.py
+      - src/negobs/cli/options.py
+      - src/negobs/cli/params.py
+      - src/negobs/cli/runtime.py
+      - src/negobs/core/errors.py
       - src/negobs/core/imageio.py
       - src/negobs/core/io.py
+      - src/negobs/core/params.py
+      - src/negobs/deploy/runtime/bench.py
+      - src/negobs/deploy/runtime/detector.py
+      - src/negobs/deploy/runtime/letterbox.py
+      - src/negobs/deploy/runtime/media.py
+      - src/negobs/deploy/runtime/metadata.py
+      - src/negobs/deploy/runtime/postprocess.py
       - src/negobs/labels/classes.py
       - src/negobs/labels/coco.py
       - src/negobs/labels/problems.py
       - src/negobs/labels/types.py
       - src/negobs/labels/yolo.py
+      - src/negobs/pipeline/dataset.py
+      - src/negobs/pipeline/export/quantize.py
       - src/negobs/pipeline/metrics.py
-      - src/negobs/core/params.py
-      - src/negobs/cli/runtime.py
     params:
       - bench
     outs:
@@ -412,36 +493,47 @@ stages:
       --plot eval/localize/reproduce_errors.png
     deps:
       - export/tinyyolo.onnx
-      - src/negobs/deploy/localize
-      - src/negobs/deploy/geometry/hazards
-      - src/negobs/deploy/camera
-      - src/negobs/deploy/geometry/cloud.py
-      - src/negobs/deploy/geometry/config.py
-      - src/negobs/deploy/geometry/imu.py
-      - src/negobs/pipeline/synth/render.py
-      - src/negobs/pipeline/synth/rgbd.py
-      - src/negobs/pipeline/synth/depth_noise.py
-      - src/negobs/deploy/runtime
-      - src/negobs/reference/table_4_3_pothole_localisation.csv
-      - src/negobs/deploy/camera/frames.py
-      - src/negobs/deploy/camera/intrinsics.py
+      # the negobs code it runs, file by file (tests/test_dvc_deps.py)
+      - src/negobs/__init__.py
       - src/negobs/cli/__init__.py
+      - src/negobs/cli/localize.py
       - src/negobs/cli/options.py
+      - src/negobs/cli/params.py
+      - src/negobs/cli/synth.py
       - src/negobs/core/errors.py
       - src/negobs/core/imageio.py
       - src/negobs/core/io.py
+      - src/negobs/core/params.py
+      - src/negobs/deploy/camera/frames.py
+      - src/negobs/deploy/camera/intrinsics.py
+      - src/negobs/deploy/camera/mount.py
+      - src/negobs/deploy/camera/stereo.py
+      - src/negobs/deploy/geometry/cloud.py
+      - src/negobs/deploy/geometry/config.py
+      - src/negobs/deploy/geometry/hazards/__init__.py
+      - src/negobs/deploy/geometry/hazards/evidence.py
+      - src/negobs/deploy/geometry/hazards/map.py
+      - src/negobs/deploy/geometry/hazards/params.py
+      - src/negobs/deploy/geometry/hazards/path.py
+      - src/negobs/deploy/geometry/imu.py
+      - src/negobs/deploy/localize/config.py
+      - src/negobs/deploy/localize/fusion.py
+      - src/negobs/deploy/localize/points.py
+      - src/negobs/deploy/runtime/detector.py
+      - src/negobs/deploy/runtime/letterbox.py
+      - src/negobs/deploy/runtime/metadata.py
+      - src/negobs/deploy/runtime/postprocess.py
+      - src/negobs/lab/localize/evaluate.py
+      - src/negobs/lab/localize/reproduce.py
       - src/negobs/labels/classes.py
       - src/negobs/labels/problems.py
       - src/negobs/labels/types.py
       - src/negobs/labels/voc.py
       - src/negobs/labels/yolo.py
-      - src/negobs/core/params.py
-      - src/negobs/cli/synth.py
       - src/negobs/pipeline/synth/depth_noise.py
+      - src/negobs/pipeline/synth/render.py
       - src/negobs/pipeline/synth/rgbd.py
-      - src/negobs/cli/localize.py
-      - src/negobs/lab/localize/evaluate.py
-      - src/negobs/lab/localize/reproduce.py
+      - src/negobs/reference/table_4_3_pothole_localisation.csv
     params:
       - seed
       - localize
@@ -470,29 +562,43 @@ stages:
       && negobs geometry evaluate data/geometry --out eval/geometry
       && negobs geometry reproduce --json eval/geometry/reproduce.json
     deps:
-      - src/negobs/deploy/geometry
-      - src/negobs/deploy/geometry/hazards
-      - src/negobs/deploy/camera
+      # the negobs code it runs, file by file (tests/test_dvc_deps.py)
+      - src/negobs/__init__.py
+      - src/negobs/cli/__init__.py
+      - src/negobs/cli/geometry.py
+      - src/negobs/cli/options.py
+      - src/negobs/cli/params.py
+      - src/negobs/cli/synth.py
+      - src/negobs/core/errors.py
+      - src/negobs/core/imageio.py
+      - src/negobs/core/io.py
+      - src/negobs/core/params.py
+      - src/negobs/deploy/camera/frames.py
+      - src/negobs/deploy/camera/intrinsics.py
+      - src/negobs/deploy/camera/mount.py
+      - src/negobs/deploy/camera/stereo.py
+      - src/negobs/deploy/geometry/cloud.py
+      - src/negobs/deploy/geometry/config.py
+      - src/negobs/deploy/geometry/edge.py
+      - src/negobs/deploy/geometry/frame.py
+      - src/negobs/deploy/geometry/hazards/__init__.py
+      - src/negobs/deploy/geometry/hazards/evidence.py
+      - src/negobs/deploy/geometry/hazards/map.py
+      - src/negobs/deploy/geometry/hazards/params.py
+      - src/negobs/deploy/geometry/hazards/path.py
+      - src/negobs/deploy/geometry/imu.py
+      - src/negobs/deploy/geometry/incline.py
+      - src/negobs/lab/geometry/evaluate.py
+      - src/negobs/lab/geometry/reproduce.py
+      - src/negobs/labels/problems.py
+      - src/negobs/labels/types.py
+      - src/negobs/labels/voc.py
+      - src/negobs/labels/yolo.py
       - src/negobs/pipeline/synth/depth_noise.py
       - src/negobs/pipeline/synth/depth_scenes.py
       - src/negobs/reference/table_5_1_incline_lab.csv
       - src/negobs/reference/table_5_2_incline_outdoor.csv
       - src/negobs/reference/table_6_1_curb_edge.csv
-      - src/negobs/cli/__init__.py
-      - src/negobs/cli/options.py
-      - src/negobs/core/errors.py
-      - src/negobs/core/imageio.py
-      - src/negobs/core/io.py
-      - src/negobs/labels/problems.py
-      - src/negobs/labels/types.py
-      - src/negobs/labels/voc.py
-      - src/negobs/labels/yolo.py
-      - src/negobs/core/params.py
-      - src/negobs/cli/synth.py
-      - src/negobs/pipeline/synth/depth_scenes.py
-      - src/negobs/cli/geometry.py
-      - src/negobs/lab/geometry/evaluate.py
-      - src/negobs/lab/geometry/reproduce.py
     params:
       - seed
       - geometry
@@ -525,30 +631,62 @@ stages:
       --held-out data/ride_held_out --fail-on-unsafe
     deps:
       - export/tinyyolo.onnx
-      - src/negobs/deploy/ride
-      - src/negobs/pipeline/synth/ride.py
-      - src/negobs/pipeline/synth/road.py
+      # the negobs code it runs, file by file (tests/test_dvc_deps.py)
+      - src/negobs/__init__.py
       - src/negobs/cli/__init__.py
       - src/negobs/cli/options.py
+      - src/negobs/cli/params.py
+      - src/negobs/cli/ride.py
+      - src/negobs/cli/synth.py
       - src/negobs/core/errors.py
       - src/negobs/core/imageio.py
       - src/negobs/core/io.py
+      - src/negobs/core/params.py
+      - src/negobs/deploy/camera/align.py
+      - src/negobs/deploy/camera/frames.py
+      - src/negobs/deploy/camera/intrinsics.py
+      - src/negobs/deploy/camera/mount.py
+      - src/negobs/deploy/camera/playback.py
+      - src/negobs/deploy/camera/stereo.py
+      - src/negobs/deploy/geometry/cloud.py
+      - src/negobs/deploy/geometry/config.py
+      - src/negobs/deploy/geometry/edge.py
+      - src/negobs/deploy/geometry/frame.py
+      - src/negobs/deploy/geometry/hazards/__init__.py
+      - src/negobs/deploy/geometry/hazards/evidence.py
+      - src/negobs/deploy/geometry/hazards/map.py
+      - src/negobs/deploy/geometry/hazards/params.py
+      - src/negobs/deploy/geometry/hazards/path.py
+      - src/negobs/deploy/geometry/imu.py
+      - src/negobs/deploy/geometry/incline.py
+      - src/negobs/deploy/localize/config.py
+      - src/negobs/deploy/localize/fusion.py
+      - src/negobs/deploy/localize/points.py
+      - src/negobs/deploy/ride/annotate.py
+      - src/negobs/deploy/ride/blind.py
+      - src/negobs/deploy/ride/channels.py
+      - src/negobs/deploy/ride/decide.py
+      - src/negobs/deploy/ride/hazards.py
+      - src/negobs/deploy/ride/loop.py
+      - src/negobs/deploy/ride/sources.py
+      - src/negobs/deploy/ride/stages.py
+      - src/negobs/deploy/runtime/detector.py
+      - src/negobs/deploy/runtime/letterbox.py
+      - src/negobs/deploy/runtime/media.py
+      - src/negobs/deploy/runtime/metadata.py
+      - src/negobs/deploy/runtime/postprocess.py
+      - src/negobs/lab/ride/evaluate.py
+      - src/negobs/labels/classes.py
       - src/negobs/labels/problems.py
       - src/negobs/labels/types.py
       - src/negobs/labels/voc.py
       - src/negobs/labels/yolo.py
-      - src/negobs/core/params.py
-      - src/negobs/cli/synth.py
-      - src/negobs/pipeline/synth/render.py
-      - src/negobs/pipeline/synth/depth_scenes.py
       - src/negobs/pipeline/synth/depth_noise.py
-      - src/negobs/deploy/geometry/hazards
-      - src/negobs/deploy/geometry
-      - src/negobs/deploy/localize
-      - src/negobs/deploy/camera
-      - src/negobs/deploy/runtime
-      - src/negobs/cli/ride.py
-      - src/negobs/lab/ride/evaluate.py
+      - src/negobs/pipeline/synth/depth_scenes.py
+      - src/negobs/pipeline/synth/render.py
+      - src/negobs/pipeline/synth/rgbd.py
+      - src/negobs/pipeline/synth/ride.py
+      - src/negobs/pipeline/synth/road.py
     params:
       - seed
       - ride

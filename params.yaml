@@ -319,12 +319,11 @@ evaluate:
   conf_threshold: 0.001          # keep low scores: AP integrates the whole PR curve
   nms_iou: 0.45
   iou_threshold: 0.70            # TP/FP/FN matching: the thesis's IoU
-  count_conf_thresholds: [0.25, 0.60]   # Darknet's `detector map` default; thesis candidates
+  count_conf_thresholds: [0.25]  # TP/FP/FN counted here + at localize.conf_threshold (deployed)
   latency_runs: 30               # torch CPU latency: median of this many batch-1 forwards
 
 export:
   nms: false            # NMS inside the ONNX graph (a `detections` output); off: numpy NMS
-  conf_threshold: 0.60  # parity check + graph-NMS default (the thesis's 60 %)
   iou_threshold: 0.45
   max_detections: 300
   parity_images: 0      # validation images compared torch vs onnxruntime (0 = all)
@@ -351,6 +350,8 @@ mount:
   # The camera on the chair (docs/hazards.md "The mount"): one for the hazard map, incline,
   # edge, the depth channel of `negobs localize` and the ride. `--camera-height`, `--tilt`
   # and `--lateral-offset` override it on the command line. Synthetic scenes carry their own.
+  # The only mount on the chair's path, whatever the --preset (the thesis preset's mounts below
+  # are its chapters' reproduction settings: docs/geometry.md "The mount").
   camera_height_m: 0.53     # optical centre above level ground
   tilt_deg: 30.0            # nominal pitch, nose down (the IMU gives the frame's attitude)
   lateral_offset_m: 0.0     # camera X from the chair's centreline, + right (ch. 4: left foot holder)
@@ -365,7 +366,7 @@ localize:
   warn_distance_m: 1.0      # the thesis's safety distance on B, C, D
   margin_m: 0.05            # uncertainty margin: warn at nearest <= warn_distance_m + margin_m
   warn_on_invalid: true     # a point with no valid depth makes the detection invalid and warn
-  conf_threshold: 0.60      # detections below this are not localised (thesis: > 60 %)
+  conf_threshold: 0.60      # the detector's threshold for detect, localize and ride (thesis: > 60 %)
   # `negobs localize evaluate`: a synthetic scene's depth channel reads the truth's attitude as
   # an IMU would: pitch and roll each + gaussian noise of this sigma (deg), drawn from
   # imu_noise_seed and the scene id (the same every run); scoring keeps the exact truth
@@ -392,7 +393,8 @@ localize:
 geometry:
   # Point-cloud incline (ch. 5) and edge/curb (ch. 6) assessment. Keys shared by both
   # assessors sit in `cloud` / `planes`; `incline` / `edge` may override them.
-  # `presets.thesis` holds the thesis's own values (`--preset thesis`).
+  # `presets.thesis` holds the thesis's own values (`--preset thesis`): a preset sets only
+  # what it changes (a key left out or null keeps the value above it).
   cloud:
     depth_min_m: 0.2          # passthrough on camera depth Z
     depth_max_m: 4.0
@@ -474,12 +476,14 @@ geometry:
         angle_margin_deg: 0.0
         width_margin_m: 0.0
         check_pre_inclination: false
-        mount: {camera_height_m: 0.53, tilt_deg: 30.0}   # chapter 5's mount
+        # chapter 5's mount: a reproduction setting (negobs geometry evaluate --preset thesis
+        # only; the chair's commands take `mount:`)
+        mount: {camera_height_m: 0.53, tilt_deg: 30.0}
       edge:                   # chapter 6
         cloud: {depth_min_m: 0.0, depth_max_m: 2.0, crop_x_m: [-5.0, 5.0],
                 crop_z_m: [-2.0, 2.0], sor_neighbors: 50, sor_std_ratio: 8.0}
         planes: {ransac_threshold_m: 0.05}
-        mount: {camera_height_m: 0.5324}  # chapter 6's mount height
+        mount: {camera_height_m: 0.5324}  # chapter 6's mount height (reproduction only, as above)
 
 hazards:
   # Negative obstacles from one depth frame (`negobs.deploy.geometry.hazards`, docs/hazards.md): the hazard

@@ -59,12 +59,15 @@ def main() -> int:
 
     from dataclasses import replace
 
+    from negobs.cli.params import project_params
     from negobs.deploy.geometry import cloud
     from negobs.deploy.geometry.config import edge_params, incline_params
     from negobs.deploy.geometry.edge import assess_edge
     from negobs.deploy.geometry.incline import assess_incline
 
-    inc, edg = incline_params(), edge_params()
+    tree = project_params("params.yaml")  # the project's, as the chair is configured
+    inc = incline_params(tree.geometry, "default", tree.mount)
+    edg = edge_params(tree.geometry, "default", tree.mount)
     intr, ramps, edges = _frames(args.frames)
 
     def naive_filtered(points, params):  # SOR on every point, then the voxel grid

@@ -56,15 +56,15 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
 
-    from dataclasses import replace
-
+    from negobs.cli.params import project_params
     from negobs.deploy.geometry.config import edge_params
     from negobs.deploy.geometry.edge import _assess_edge
     from negobs.deploy.geometry.frame import FrameGeometry
-    from negobs.deploy.geometry.hazards import build_hazard_map, decide_path, hazard_params
+    from negobs.deploy.geometry.hazards import build_hazard_map, decide_path
 
-    edg = edge_params()
-    hp = replace(hazard_params(), camera_height_m=edg.camera_height_m)
+    tree = project_params("params.yaml")  # the project's, as the chair is configured
+    edg = edge_params(tree.geometry, "default", tree.mount)
+    hp = tree.hazards.with_mount(tree.mount)
     intr, frames = _frames(args.frames)
 
     def hazards(d, i, m):

@@ -65,12 +65,13 @@ def recorded_path(path: Path, root: Path) -> str:
 
 
 def _budget_minutes(family: str | None) -> float:
-    from negobs.core.params import section
+    """tinyyolo's training budget in ``family`` (params.yaml's family when None)."""
+    from negobs.cli.params import project_params
+    from negobs.pipeline.training.config import model_config
 
-    train = section("train")
-    family = family or train.get("family", "cpu")
-    models = train.get("families", {}).get(family, {}).get("models", {})
-    return float(models.get("tinyyolo", {}).get("time_budget_minutes", 5.0))
+    train = project_params(REPO / "params.yaml").train
+    budget = model_config(train, "tinyyolo", family or train.family).time_budget_minutes
+    return float(budget if budget is not None else 5.0)
 
 
 def _ultralytics_dataset(work: Path, train: Path, val: Path,

@@ -105,12 +105,14 @@ def _child(folder: Path, cores: int, config: str, model: Path | None) -> dict:
     """One configuration, in this (pinned) process; returns its numbers."""
     from dataclasses import replace
 
+    from negobs.cli.params import project_params
     from negobs.deploy.ride.loop import run_ride
     from negobs.deploy.ride.sources import FolderSource
-    from negobs.deploy.ride.stages import load_stages
+    from negobs.deploy.ride.stages import RideSetup, load_stages
 
     budget, only, parallel = CONFIGS.get(config, ("off", None, True))
-    stages = load_stages(Path("params.yaml"), None, "default")
+    p = project_params(Path("params.yaml"))
+    stages = load_stages(RideSetup(p.ride, p.localize, p.geometry, p.hazards, p.mount))
     stages = replace(stages, ride=replace(stages.ride, parallel=parallel,
                                           stages=only or stages.ride.stages))
     if model is not None:  # as `negobs ride --model` makes it, on this process's cores

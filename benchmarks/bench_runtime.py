@@ -21,15 +21,14 @@ MODELS = ("tinyyolo", "resnet", "densenet")
 FPS_GOAL = 60.0
 
 
-def _untrained(model: str, family: str, out: Path):
-    """(detector, meta, onnx path) of an untrained model of ``family`` from params.yaml."""
-    from negobs.core.params import section
+def _untrained(model: str, train, family: str, out: Path):  # noqa: ANN001 - TrainParams
+    """(detector, onnx path) of an untrained model of ``family`` (params.yaml ``train:``)."""
     from negobs.pipeline.export.to_onnx import export_onnx
+    from negobs.pipeline.training.config import model_config
     from negobs.pipeline.training.detector import build_detector
 
-    fam = section("train").get("families", {}).get(family, {})
-    size = int(fam.get("input_size", 320))
-    arch = fam.get("models", {}).get(model, {}).get("arch", {})
+    cfg = model_config(train, model, family)
+    size, arch = cfg.input_size, cfg.arch
     meta = {
         "model": model, "family": family, "config": arch, "input_size": size,
         "class_names": ["pothole"], "strides": [16, 32],
@@ -52,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
 
     import torch
 
-    from negobs.core.params import section
+    from negobs.cli.params import project_params
     from negobs.deploy.runtime.bench import (
         bench_model,
         environment,
@@ -64,7 +63,8 @@ def main(argv: list[str] | None = None) -> int:
     from negobs.deploy.runtime.detector import OnnxDetector
     from negobs.pipeline.export.quantize import quantize_model
 
-    family = args.family or section("train").get("family", "cpu")
+    train = project_params(Path("params.yaml")).train
+    family = args.family or train.family
     if args.threads:
         torch.set_num_threads(args.threads)
     timing = {"warmup": 10, "min_iterations": 30, "min_seconds": args.seconds}
@@ -79,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
                 det, _ = load_checkpoint(ckpt)
                 path, source = exported, "export/"
             else:
-                det, path = _untrained(name, family, Path(tmp))
+                det, path = _untrained(name, train, family, Path(tmp))
                 source = f"untrained {family}"
                 notes.append(f"{name}: no export/{name}.onnx + checkpoint; timed an untrained "
                              f"`{family}` model (speed only)")

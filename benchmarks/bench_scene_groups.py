@@ -23,6 +23,7 @@ import json
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import asdict, replace
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -120,8 +121,7 @@ def synthetic(work: Path, checks, hash_max, fractions, count: int) -> list[dict]
 
 
 def main(argv: list[str] | None = None) -> int:
-    from negobs.core.params import section
-    from negobs.pipeline.data.dedupe import SceneCheck
+    from negobs.cli.params import project_params
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--work", type=Path, default=Path("/tmp/negobs-scene-groups"))
@@ -130,12 +130,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--params", type=Path, default=REPO / "params.yaml")
     ap.add_argument("--json", type=Path, default=None, help="also write the results here")
     args = ap.parse_args(argv)
-    cfg, ingest = section("split", args.params), section("ingest", args.params)
-    hash_max = (int(ingest.get("near_duplicate_phash", 10)),
-                int(ingest.get("near_duplicate_dhash", 10)))
-    fractions = (float(cfg.get("val_fraction", 0.1)), float(cfg.get("test_fraction", 0.1)))
-    checks = [SceneCheck(method="none"), SceneCheck(**cfg.get("scene_check", {}))]
-    results = {"params": {"scene_check": cfg.get("scene_check"), "hash_max": hash_max,
+    tree = project_params(args.params)
+    cfg, ingest = tree.split, tree.ingest
+    hash_max = (ingest.near_duplicate_phash, ingest.near_duplicate_dhash)
+    fractions = (cfg.val_fraction, cfg.test_fraction)
+    checks = [replace(cfg.scene_check, method="none"), cfg.scene_check]
+    results = {"params": {"scene_check": asdict(cfg.scene_check), "hash_max": hash_max,
                           "fractions": fractions, "near_m": args.near_m}}
     if BRAZIL.is_dir():
         results["brazil"] = brazil(args.work, checks, hash_max, fractions, args.near_m)

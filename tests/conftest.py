@@ -31,11 +31,11 @@ def real_photos() -> Path:
 
 def small_ride_config():
     """A short synthetic ride (flat, then a curb) at test size (negobs.pipeline.synth.ride)."""
-    from negobs.pipeline.synth.ride import RideConfig
+    from negobs.pipeline.synth.ride import SyntheticRide
 
-    return RideConfig(layout="segments", speed_mps=2.0, fps=10.0, flat_m=1.0,
-                      approach_m=(2.6, 0.6),
-                      segments=("flat", "curb"), color_size=(320, 240), depth_size=(424, 240))
+    return SyntheticRide(layout="segments", speed_mps=2.0, fps=10.0, flat_m=1.0,
+                         approach_m=(2.6, 0.6), segments=("flat", "curb"),
+                         color_size=(320, 240), depth_size=(424, 240))
 
 
 @pytest.fixture(scope="module")

@@ -18,6 +18,7 @@ from negobs.cli import main
 from negobs.core.errors import InputError, RefusedError, UsageError
 from negobs.core.io import sha256_file
 from negobs.pipeline.release.add import add_batch, add_labels, check_licence
+from negobs.pipeline.release.config import AddParams, ReleaseInputs
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -253,11 +254,14 @@ def test_bad_input_refused_and_nothing_written(tmp_path: Path, contrib: Path) ->
     big = tmp_path / "big"
     big.mkdir()
     (big / "huge.jpg").write_bytes(smooth_photo(6, size=(2000, 1500), quality=100))
+    limits = ReleaseInputs(release=AddParams(max_file_mb=0.05))  # what the CLI passes
     with pytest.raises(InputError, match="too large"):
-        add_batch([big], contributor="A", licence="CC0-1.0", root=root, batch="big")
+        add_batch([big], contributor="A", licence="CC0-1.0", root=root, batch="big",
+                  params=limits)
     root = project(tmp_path / "proj1", max_batch_mb=0.01)
     with pytest.raises(InputError, match="max_batch_mb"):
-        add_batch([contrib], contributor="A", licence="CC0-1.0", root=root, batch="many")
+        add_batch([contrib], contributor="A", licence="CC0-1.0", root=root, batch="many",
+                  params=ReleaseInputs(release=AddParams(max_batch_mb=0.01)))
     root = project(tmp_path / "proj2")
     linked = tmp_path / "linked"
     linked.mkdir()

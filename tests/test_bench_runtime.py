@@ -44,7 +44,7 @@ def test_time_calls_counts_and_percentiles() -> None:
     assert capped["iterations"] == 7
 
 
-def test_bench_cli_writes_json_and_markdown(tmp_path: Path, monkeypatch) -> None:
+def test_bench_cli_writes_json_and_markdown(tmp_path: Path, monkeypatch, capsys) -> None:
     model = export_toy(tmp_path / "tinyyolo.onnx")[1]
     monkeypatch.chdir(tmp_path)
     (tmp_path / "params.yaml").write_text(
@@ -58,6 +58,15 @@ def test_bench_cli_writes_json_and_markdown(tmp_path: Path, monkeypatch) -> None
     assert r["threads"] == 1 and r["input_size"] == 64 and r["iterations"] >= 10
     assert report["goal"]["model"] == "tinyyolo" and report["goal"]["fps_goal"] == 60
     assert report["frames_per_metre"]["rows"][0]["ours"]["tinyyolo"] > 0
+    # the flags win over the file's bench:; a bad key of it is refused by its dotted path
+    assert main(["bench", str(model), "--out", "eval/bench.json", "--threads", "2",
+                 "--min-seconds", "0.01"]) == 0
+    assert json.loads(Path("eval/bench.json").read_text())["models"]["tinyyolo"]["threads"] == 2
+    capsys.readouterr()
+    for text, where in (("warmup: -1", "bench.warmup"), ("wramup: 1", "bench.wramup")):
+        (tmp_path / "params.yaml").write_text(f"bench:\n  {text}\n")
+        assert main(["bench", str(model), "--out", "eval/bench.json"]) == 3
+        assert f"field '{where}'" in capsys.readouterr().err
     md = Path("eval/bench.md").read_text()
     assert "| tinyyolo |" in md and "Frames per metre" in md and "14.4110" in md
 

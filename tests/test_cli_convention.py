@@ -69,10 +69,6 @@ FLAGS: dict[str, tuple[str, ...]] = {"model": ("--model", "-m"), "out": ("--out"
 
 #: (command, requirement) not met yet -> the change that meets it (files of other owners).
 PENDING: dict[tuple[str, str], str] = {
-    ("export", "params"): "export/stage.py's export_params reads ./params.yaml itself: it "
-                          "needs a path argument (the library-config task)",
-    ("spelling", "release diff"): "release diff --json is a flag (print JSON) where every "
-                                  "other --json takes a PATH; tests/test_release_e2e.py uses it",
 }
 
 #: Other names of one concept: never a visible option (a hidden deprecated alias may be).
@@ -227,3 +223,41 @@ def test_a_broken_params_file_gives_the_real_error(tmp_path: Path, capsys) -> No
     bad.write_text("localize:\n  window_px: wide\n", encoding="utf-8")
     assert main(["localize", "reproduce", "--params", str(bad)]) == EXIT_INPUT
     assert f"{bad}: field 'localize.window_px'" in capsys.readouterr().err
+
+
+#: A pipeline command, the bad params.yaml value it is given, the dotted path its error names
+BAD_FIELDS = [
+    (["export", "best.pt"], "export:\n  conf_threshold: 2\n", "export.conf_threshold"),
+    (["evaluate", "--checkpoint", "best.pt"], "evaluate:\n  nms_iou: wide\n", "evaluate.nms_iou"),
+    (["train", "--model", "tinyyolo"], "train:\n  families:\n    cpu:\n      batch_size: 0\n",
+     "train.families.cpu.batch_size"),
+    (["train", "--model", "tinyyolo"],
+     "train:\n  families:\n    cpu:\n      models:\n        tinyyolo:\n          lr: fast\n",
+     "train.families.cpu.models.tinyyolo.lr"),
+    (["labels", "build"], "labels:\n  classes: []\n", "labels.classes"),
+    (["stats"], "stats:\n  truth: 3\n", "stats.truth"),
+    (["split"], "split:\n  val_fraction: 2\n", "split.val_fraction"),
+    (["split"], "ingest:\n  near_duplicate_phash: many\n", "ingest.near_duplicate_phash"),
+    (["ingest", "photos", "--out", "data"], "ingest:\n  size: big\n", "ingest.size"),
+    (["synth", "photos", "--out", "photos"], "synth:\n  count: 0\n", "synth.count"),
+    (["synth", "ride"], "ride:\n  synth:\n    segments: [wall]\n", "ride.synth.segments"),
+]
+
+
+@pytest.mark.parametrize(("args", "text", "field"), BAD_FIELDS,
+                         ids=[f"{a[0]}-{f}" for a, _, f in BAD_FIELDS])
+def test_a_bad_params_value_names_its_dotted_path(args: list[str], text: str, field: str,
+                                                  tmp_path: Path, monkeypatch, capsys) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "params.yaml").write_text(text, encoding="utf-8")
+    assert main([*args, "--params", "params.yaml"]) == EXIT_INPUT
+    err = capsys.readouterr().err
+    assert f"field '{field}'" in err and "Traceback" not in err
+
+
+def test_add_reads_the_projects_release_section(tmp_path: Path, capsys) -> None:
+    (tmp_path / "params.yaml").write_text("release:\n  max_file_mb: -1\n", encoding="utf-8")
+    (tmp_path / "p.jpg").write_bytes(b"")
+    assert main(["add", str(tmp_path / "p.jpg"), "--contributor", "A", "--licence", "CC0-1.0",
+                 "--root", str(tmp_path), "--no-repro"]) == EXIT_INPUT
+    assert "field 'release.max_file_mb'" in capsys.readouterr().err

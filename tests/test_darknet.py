@@ -7,6 +7,7 @@ Small cfg and weights files are generated here; the Yolo-Fastest 1.1 / 1.1-xl CO
 from __future__ import annotations
 
 import struct
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,7 @@ import torch
 
 from conftest import SHARED
 from negobs.core.errors import EXIT_MODEL, InputError, ModelError
+from negobs.core.params import build
 from negobs.pipeline.training import darknet
 from negobs.pipeline.training.darknet import DarknetDetector, parse_cfg, read_weights, write_weights
 
@@ -292,6 +294,7 @@ def test_train_export_parity_on_a_small_darknet(tmp_path: Path) -> None:
     from negobs.pipeline.export.parity import parity_report
     from negobs.pipeline.export.to_onnx import export_onnx
     from negobs.pipeline.training.checkpoint import load_checkpoint
+    from negobs.pipeline.training.config import TrainParams, model_config
     from negobs.pipeline.training.toydata import make_toy_dataset
     from negobs.pipeline.training.train import train
 
@@ -301,9 +304,9 @@ def test_train_export_parity_on_a_small_darknet(tmp_path: Path) -> None:
     fam = {"input_size": 64, "batch_size": 4, "epochs": 2, "val_interval": 1, "lr": 0.005,
            "freeze_epochs": 1, "ema_tau": 5, "models": {"darknet": {"arch": {
                "cfg": str(tmp_path / "small.cfg")}}}}
-    summary = train("darknet", {"families": {"t": fam}}, family="t", data_root=root,
-                    out_dir=tmp_path / "run", log=lambda _m: None, progress_bar=False,
-                    weights=weights)
+    cfg = model_config(build(TrainParams, {"families": {"t": fam}}, "train"), "darknet", "t")
+    summary = train("darknet", replace(cfg, weights=str(weights)), family="t", data_root=root,
+                    out_dir=tmp_path / "run", log=lambda _m: None, progress_bar=False)
     assert summary["init"] == "coco.weights (all 17 layers, 2 heads re-made)"
     model, ckpt = load_checkpoint(tmp_path / "run" / "best.pt")
     assert ckpt["meta"]["model"] == "darknet" and ckpt["meta"]["strides"] == [16, 32]

@@ -10,6 +10,8 @@ import pytest
 import yaml
 
 from negobs.cli import main
+from negobs.core.params import build
+from negobs.pipeline.training.config import TrainParams, model_config
 from negobs.pipeline.training.toydata import make_toy_dataset
 from negobs.pipeline.training.train import train
 
@@ -27,7 +29,8 @@ def trained(tmp_path_factory) -> tuple[Path, Path]:
     root = make_toy_dataset(tmp / "d", 4, 4, width=128, height=96)
     shutil.copy(root / "data/splits/train.txt", root / "data/splits/val.txt")
     shutil.copy(root / "data/splits/train.txt", root / "data/splits/test.txt")  # overfit check
-    train("tinyyolo", PARAMS, family="t", data_root=root, out_dir=tmp / "training",
+    cfg = model_config(build(TrainParams, PARAMS, "train"), "tinyyolo", "t")
+    train("tinyyolo", cfg, family="t", data_root=root, out_dir=tmp / "training",
           log=lambda _m: None, progress_bar=False)
     return root, tmp / "training" / "best.pt"
 

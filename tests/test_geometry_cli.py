@@ -60,9 +60,10 @@ def test_incline_prints_and_renders(frame, capsys) -> None:
     assert main(["incline", str(frame["npy"]), "--intrinsics", str(frame["intr"]), "--pitch",
                  "30", "--params", str(REPO_PARAMS), "--preset", "thesis"]) == 0
     assert "limit 8.00 deg" in capsys.readouterr().out
-    # a params file without the preset says so
+    # a params file without the preset says so (a --preset it does not define: usage, 2)
     assert main(["incline", str(frame["npy"]), "--intrinsics", str(frame["intr"]), "--pitch",
-                 "30", "--params", str(frame["params"]), "--preset", "thesis"]) == 3
+                 "30", "--params", str(frame["params"]), "--preset", "thesis"]) == 2
+    assert "unknown preset 'thesis'" in capsys.readouterr().err
 
 
 def test_edge_command(frame, capsys) -> None:

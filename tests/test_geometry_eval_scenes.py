@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from negobs.cli import main
+from negobs.cli.params import project_params
 from negobs.core.errors import InputError
-from negobs.core.params import build, load_params
 from negobs.deploy.camera.intrinsics import d435i_depth_intrinsics
 from negobs.lab.geometry.evaluate import kind_report, margin_eaten
 from negobs.pipeline.synth.depth_scenes import (
@@ -112,8 +112,10 @@ def test_the_held_out_set_depends_on_its_own_seed_only() -> None:
     assert [s.imu for s in ha] == [s.imu for s in hb]
     with pytest.raises(InputError, match="eval_seed"):
         evaluation_scenes(7, n_widths=1, intr=INTR, eval_seed=7, held_out_per_kind=1)
-    cfg = build(SceneGrid, load_params()["geometry"]["scenes"], "geometry.scenes")
-    assert cfg.eval_seed != load_params()["seed"] and cfg.held_out_per_kind > 0
+    tree = project_params("params.yaml")
+    cfg = tree.geometry.scenes
+    assert isinstance(cfg, SceneGrid)
+    assert cfg.eval_seed != tree.seed and cfg.held_out_per_kind > 0
 
 
 def test_a_scene_with_its_own_noise_seed_renders_the_same_anywhere(tmp_path: Path,

@@ -8,6 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from negobs.cli.params import project_params
 from negobs.core.errors import InputError
 from negobs.deploy.camera.intrinsics import d435i_depth_intrinsics
 from negobs.deploy.geometry.config import (
@@ -93,8 +94,10 @@ def test_gradient_and_presets() -> None:
     assert gradient_to_deg(1 / 12) == pytest.approx(4.7636, abs=1e-4)
     with pytest.raises(InputError):
         gradient_to_deg("12")
-    assert incline_params("default").angle_limit_deg() == pytest.approx(4.7636, abs=1e-4)
-    assert incline_params("thesis").angle_limit_deg() == 8.0
+    tree = project_params("params.yaml")
+    limit = incline_params(tree.geometry, "default", tree.mount).angle_limit_deg()
+    assert limit == pytest.approx(4.7636, abs=1e-4)
+    assert incline_params(tree.geometry, "thesis", tree.mount).angle_limit_deg() == 8.0
 
 
 def test_decide_incline_never_defaults_to_traversable() -> None:

@@ -7,13 +7,17 @@ import math
 import numpy as np
 import pytest
 
-from negobs.core.errors import InputError
+from negobs.cli import main
+from negobs.cli.params import project_params
+from negobs.core.errors import EXIT_INPUT, InputError
+from negobs.core.params import build
 from negobs.deploy.camera.intrinsics import d435i_depth_intrinsics
+from negobs.deploy.camera.mount import Mount
 from negobs.deploy.geometry.hazards import (
     HazardParams,
+    HazardSection,
     build_hazard_map,
     decide_path,
-    hazard_params,
 )
 from negobs.deploy.geometry.imu import ImuReading
 from negobs.pipeline.synth.depth_scenes import _quad, raycast_depth
@@ -77,15 +81,36 @@ def test_wrong_camera_height_is_not_assessed() -> None:
 
 def test_params_are_checked_by_name(tmp_path) -> None:
     with pytest.raises(InputError, match="hazards.cell_m"):
-        HazardParams.from_dict({"cell_m": -1})
+        build(HazardSection, {"cell_m": -1}, "hazards")
     with pytest.raises(InputError, match="unknown key"):
-        HazardParams.from_dict({"cell_size": 0.1})
+        build(HazardSection, {"cell_size": 0.1}, "hazards")
     with pytest.raises(InputError, match="must be a number"):
-        HazardParams.from_dict({"range_m": "far"})
+        build(HazardSection, {"range_m": "far"}, "hazards")
+    with pytest.raises(InputError, match="hazards.min_hazard_cells"):
+        HazardSection(min_hazard_cells=0)
+    with pytest.raises(InputError, match="hazards.mount_height_tol_m"):  # not below the mount
+        HazardSection(mount_height_tol_m=0.5).with_mount(Mount(camera_height_m=0.4))
     p = tmp_path / "params.yaml"
-    p.write_text("hazards:\n  cell_m: 0.05\n  min_hazard_cells: 3\n", encoding="utf-8")
-    hp = hazard_params(p)
+    p.write_text("hazards:\n  cell_m: 0.05\n  min_hazard_cells: 3\n"
+                 "mount: {camera_height_m: 0.4, lateral_offset_m: 0.1}\n", encoding="utf-8")
+    tree = project_params(p)
+    hp = tree.hazards.with_mount(tree.mount)
     assert hp.cell_m == 0.05 and hp.min_hazard_cells == 3 and hp.range_m == 3.0
+    assert (hp.camera_height_m, hp.lateral_offset_m) == (0.4, 0.1)
+    assert hp.with_mount(Mount()).camera_height_m == Mount().camera_height_m
+
+
+@pytest.mark.parametrize(("text", "field"), [
+    ("hazards:\n  cell_m: 0\n", "hazards.cell_m"),
+    ("hazards:\n  range_m: far\n", "hazards.range_m"),
+    ("hazards:\n  cell_size: 0.1\n", "hazards.cell_size"),
+])
+def test_a_bad_hazards_key_fails_the_command_naming_it(tmp_path, capsys, text, field) -> None:
+    p = tmp_path / "params.yaml"
+    p.write_text(text, encoding="utf-8")
+    rc = main(["edge", str(tmp_path / "frame.npy"), "--pitch", "30", "--params", str(p)])
+    err = capsys.readouterr().err
+    assert rc == EXIT_INPUT and field in err and "Traceback" not in err
 
 
 def test_deployable_imports_no_torch_and_no_synth() -> None:

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from conftest import REPO, SHARED
-from negobs.core.params import section
+from negobs.cli.params import project_params
 from negobs.deploy.camera.frames import load_depth
 from negobs.deploy.camera.intrinsics import load_intrinsics
 from negobs.deploy.geometry.hazards import HazardParams, build_hazard_map, decide_path
@@ -27,8 +27,9 @@ SAMPLES = ("gmrpd_sample1", "gmrpd_sample2")
 
 
 def _params(**kw) -> HazardParams:
-    """params.yaml's ``hazards:`` (what a user runs), the frame's mount on top."""
-    return HazardParams.from_dict({**section("hazards", REPO / "params.yaml"), **kw})
+    """params.yaml's ``hazards:`` on its mount (what a user runs), the frame's on top."""
+    tree = project_params(REPO / "params.yaml")
+    return replace(tree.hazards.with_mount(tree.mount), **kw)
 
 
 @pytest.fixture(scope="module", params=SAMPLES)

@@ -150,7 +150,10 @@ def violations(src: Path, lazy_allowed: tuple[str, ...] = LAZY_ALLOWED) -> list[
         if reached.split(".")[0] in HEAVY or outside:
             problems.append(f"[deployable] the base install's {chain[0]} reaches {reached}: "
                             f"{' -> '.join(chain)}")
-    for reached, chain in _closure(["negobs.cli"], top_graph).items():
+    # `negobs` starts, and loads its params tree (the deployed commands too), on the base
+    # install: neither may need an optional extra at import
+    for reached, chain in _closure([m for m in ("negobs.cli", "negobs.cli.params")
+                                    if m in mods], top_graph).items():
         if reached.split(".")[0] in OPTIONAL_MODULES:
             problems.append(f"[cli-base] `negobs` imports {reached} at start-up: "
                             f"{' -> '.join(chain)}")

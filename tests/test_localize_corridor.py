@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 import negobs.deploy.localize.fusion as fusion
-from negobs.core.params import load_params
+from negobs.cli.params import project_params
 from negobs.deploy.camera.intrinsics import d435i_color_intrinsics
-from negobs.deploy.geometry.hazards import HazardParams, hazard_params
+from negobs.deploy.geometry.hazards import HazardParams
 from negobs.deploy.geometry.hazards.map import Hazard, HazardMap
 from negobs.deploy.localize.fusion import depth_channel
 from negobs.deploy.localize.points import LocalizeConfig
@@ -143,7 +143,6 @@ def test_truth_corridor_follows_the_mount_and_params_agree() -> None:
     assert truth_in_corridor(pothole, hp)  # reaches into |x| < 0.5
     assert not truth_in_corridor(pothole, replace(hp, lateral_offset_m=0.1))
     assert truth_in_corridor(None, hp) and not truth_in_corridor({"in_corridor": False}, None)
-    p = load_params(REPO / "params.yaml")
-    synth = SceneConfig.from_dict(p["localize"]["synth"])
-    assert synth.corridor_half_width_m == pytest.approx(
-        hazard_params(REPO / "params.yaml").corridor_half_width_m)
+    p = project_params(REPO / "params.yaml")
+    assert p.localize.synth.corridor_half_width_m == pytest.approx(
+        p.hazards.with_mount(p.mount).corridor_half_width_m)

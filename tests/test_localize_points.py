@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from negobs.cli import main
+from negobs.cli.params import Params
 from negobs.core.errors import InputError
+from negobs.core.params import build
 from negobs.deploy.camera.intrinsics import Intrinsics, deproject_pixel_to_point
 from negobs.deploy.localize.points import (
     LocalizeConfig,
@@ -13,6 +18,7 @@ from negobs.deploy.localize.points import (
     localize_frame,
     point_pixels,
 )
+from negobs.deploy.runtime.detector import DEFAULT_CONF_THRESHOLD
 from negobs.lab.localize.evaluate import decision_case
 
 INTR = Intrinsics(160, 120, 100.0, 100.0, 79.5, 59.5, "none")
@@ -120,14 +126,45 @@ def test_boxes_outside_the_frame() -> None:
 
 
 def test_config_from_params() -> None:
-    cfg = LocalizeConfig.from_dict({"window_px": 7, "margin_m": 0, "synth": {"count": 1}})
+    cfg = build(LocalizeConfig, {"window_px": 7, "margin_m": 0}, "localize")
     assert cfg.window_px == 7 and cfg.threshold_m == 1.0
     with pytest.raises(InputError, match="unknown key 'other'"):  # issue 13: no silent typo
-        LocalizeConfig.from_dict({"other": 1})
-    with pytest.raises(InputError):
-        LocalizeConfig.from_dict({"warn_on_invalid": "yes"})
-    with pytest.raises(InputError):
-        LocalizeConfig.from_dict({"window_px": 2, "min_valid_px": 5})
+        build(LocalizeConfig, {"other": 1}, "localize")
+    with pytest.raises(InputError, match="localize.warn_on_invalid"):
+        build(LocalizeConfig, {"warn_on_invalid": "yes"}, "localize")
+    with pytest.raises(InputError, match="localize.min_valid_px"):
+        build(LocalizeConfig, {"window_px": 2, "min_valid_px": 5}, "localize")
+    with pytest.raises(InputError, match="localize.min_valid_px"):  # made any way
+        LocalizeConfig(window_px=2, min_valid_px=5)
+    # the tree's section: the localisation's keys and `synth rgbd`'s, one LocalizeConfig
+    tree = build(Params, {"localize": {"window_px": 7, "synth": {"count": 1}}}, "")
+    assert isinstance(tree.localize, LocalizeConfig) and tree.localize.window_px == 7
+    assert tree.localize.synth.count == 1
+
+
+def test_one_detector_threshold() -> None:
+    """detect, localize and ride share one default: the deployed detector's."""
+    assert LocalizeConfig().conf_threshold == DEFAULT_CONF_THRESHOLD == Params().localize.\
+        conf_threshold
+
+
+def test_a_bad_localize_key_in_the_params_file_exits_3_naming_it(tmp_path: Path,
+                                                                 capsys) -> None:
+    """Through the CLI: the file's bad key by its dotted path, exit 3, no traceback."""
+    pfile = tmp_path / "params.yaml"
+    for text, where in (("localize:\n  window_px: 0\n", "localize.window_px"),
+                        ("localize:\n  window_px: 2\n  min_valid_px: 5\n",
+                         "localize.min_valid_px"),
+                        ("localize:\n  conf_threshold: 1.5\n", "localize.conf_threshold"),
+                        ("localize:\n  synth:\n    count: 0\n", "localize.synth.count")):
+        pfile.write_text(text)
+        for args in (["localize", "--json", str(tmp_path / "o.json")],
+                     ["localize", "evaluate", str(tmp_path)], ["localize", "reproduce"],
+                     ["detect", str(tmp_path), "-m", str(tmp_path / "m.onnx")]):
+            rc = main([*args, "--params", str(pfile)])
+            err = capsys.readouterr().err
+            assert rc == 3 and f"{pfile}: field '{where}'" in err, (args, err)
+            assert "Traceback" not in err
 
 
 def test_early_and_late_are_counted_apart() -> None:

@@ -11,17 +11,22 @@ import numpy as np
 import pytest
 
 from negobs.cli import main
+from negobs.cli.params import project_params
 from negobs.core.errors import EXIT_INPUT, EXIT_USAGE, InputError, UsageError
 from negobs.core.io import atomic_write_json
 from negobs.deploy.camera.intrinsics import d435i_depth_intrinsics
-from negobs.deploy.camera.mount import MOVED_KEYS, Mount, mount_params
+from negobs.deploy.camera.mount import Mount, with_flags
 from negobs.deploy.camera.playback import check_depth_scale, intrinsics_depth_scale
-from negobs.deploy.geometry.config import edge_params, incline_params
-from negobs.deploy.geometry.hazards import hazard_params
+from negobs.deploy.geometry.config import edge_params, incline_params, preset_mount
 from negobs.deploy.geometry.imu import ImuReading
+from negobs.lab.geometry.evaluate import assessor_params
 
 INTR = d435i_depth_intrinsics(212, 120)
 REPO_PARAMS = Path(__file__).resolve().parents[1] / "params.yaml"
+#: Keys older params files held, now the mount's (a typed tree refuses them by path).
+OLD_KEYS = ("hazards.camera_height_m", "hazards.lateral_offset_m",
+            "geometry.incline.camera_height_m", "geometry.incline.mount_tilt_deg",
+            "geometry.edge.camera_height_m")
 
 
 def _params(tmp_path: Path, text: str) -> Path:
@@ -32,39 +37,50 @@ def _params(tmp_path: Path, text: str) -> Path:
 
 def test_every_consumer_reads_the_one_mount(tmp_path: Path) -> None:
     p = _params(tmp_path, "mount: {camera_height_m: 0.61, tilt_deg: 25, lateral_offset_m: -0.2}\n")
-    assert mount_params(p) == Mount(0.61, 25.0, -0.2)
-    inc, edg, hp = incline_params("default", p), edge_params("default", p), hazard_params(p)
+    tree = project_params(p)
+    assert tree.mount == Mount(0.61, 25.0, -0.2)
+    inc = incline_params(tree.geometry, "default", tree.mount)
+    edg, hp = edge_params(tree.geometry, "default", tree.mount), tree.hazards.with_mount(tree.mount)
     assert (inc.camera_height_m, inc.mount_tilt_deg) == (0.61, 25.0)
     assert edg.camera_height_m == 0.61
     assert (hp.camera_height_m, hp.lateral_offset_m) == (0.61, -0.2)
     # the command line wins (None keeps the file's)
-    over = {"camera_height_m": 0.7, "tilt_deg": None, "lateral_offset_m": 0.1}
-    assert incline_params("default", p, mount_overrides=over).camera_height_m == 0.7
-    assert incline_params("default", p, mount_overrides=over).mount_tilt_deg == 25.0
-    assert hazard_params(p, mount_overrides=over).lateral_offset_m == 0.1
-    assert mount_params(tmp_path / "none.yaml", defaults=True) == Mount()
+    mount = with_flags(tree.mount, camera_height=0.7, lateral_offset=0.1)
+    assert mount == Mount(0.7, 25.0, 0.1)
+    assert incline_params(tree.geometry, "default", mount).mount_tilt_deg == 25.0
+    assert tree.hazards.with_mount(mount).lateral_offset_m == 0.1
+    assert with_flags(tree.mount) == tree.mount
 
 
-def test_the_thesis_preset_keeps_its_chapters_mounts_below_the_command_line() -> None:
-    assert edge_params("thesis", REPO_PARAMS).camera_height_m == 0.5324
-    inc = incline_params("thesis", REPO_PARAMS)
-    assert (inc.camera_height_m, inc.mount_tilt_deg) == (0.53, 30.0)
-    assert edge_params("default", REPO_PARAMS).camera_height_m == mount_params(
-        REPO_PARAMS).camera_height_m
-    assert edge_params("thesis", REPO_PARAMS,
-                       mount_overrides={"camera_height_m": 0.6}).camera_height_m == 0.6
+def test_the_chair_takes_the_one_mount_the_thesis_preset_its_chapters_in_reproductions() -> None:
+    tree = project_params(REPO_PARAMS)
+    # the chair's path (negobs incline / edge / ride --preset thesis): the one mount
+    assert edge_params(tree.geometry, "thesis", tree.mount).camera_height_m == 0.53
+    assert incline_params(tree.geometry, "thesis", tree.mount).angle_limit_deg() == 8.0
+    # the reproduction settings: chapter 5's and chapter 6's mounts, below the command line
+    assert preset_mount(tree.geometry, "thesis", "edge", tree.mount).camera_height_m == 0.5324
+    chapter5 = preset_mount(tree.geometry, "thesis", "incline", tree.mount)
+    assert (chapter5.camera_height_m, chapter5.tilt_deg) == (0.53, 30.0)
+    assert preset_mount(tree.geometry, "default", "edge", tree.mount) == tree.mount
+    flags = {"camera_height": None, "tilt": None, "lateral_offset": -0.1}
+    inc, edg, hp = assessor_params(tree.geometry, tree.hazards, "thesis", tree.mount, flags)
+    assert edg.camera_height_m == 0.5324 and inc.camera_height_m == 0.53
+    assert hp.camera_height_m == 0.53 and hp.lateral_offset_m == -0.1
+    flags["camera_height"] = 0.6
+    inc, edg, hp = assessor_params(tree.geometry, tree.hazards, "thesis", tree.mount, flags)
+    assert edg.camera_height_m == inc.camera_height_m == hp.camera_height_m == 0.6
+    with pytest.raises(UsageError, match="--preset.*nope"):
+        edge_params(tree.geometry, "nope", tree.mount)
 
 
-@pytest.mark.parametrize("old", sorted(MOVED_KEYS))
-def test_an_old_mount_key_is_refused_naming_where_it_moved(tmp_path: Path, old: str) -> None:
+@pytest.mark.parametrize("old", OLD_KEYS)
+def test_an_old_mount_key_is_refused_naming_its_path(tmp_path: Path, old: str) -> None:
     *sections, key = old.split(".")
     text = "".join("  " * i + f"{s}:\n" for i, s in enumerate(sections))
     p = _params(tmp_path, text + "  " * len(sections) + f"{key}: 0.5\n")
-    load = hazard_params if sections[0] == "hazards" else (
-        incline_params if "incline" in sections else edge_params)
     with pytest.raises(InputError) as info:
-        load(path=p)
-    assert info.value.field == old and MOVED_KEYS[old] in info.value.message
+        project_params(p)
+    assert info.value.field == old and "unknown key" in info.value.message
     assert info.value.exit_code == EXIT_INPUT and str(p) in str(info.value)
 
 
@@ -78,19 +94,25 @@ def test_an_old_mount_key_is_refused_naming_where_it_moved(tmp_path: Path, old: 
      "geometry.presets.thesis.edge.camera_height_m"),
     ("geometry:\n  presets:\n    thesis:\n      edge: {mount: {tilt: 1}}\n",
      "geometry.presets.thesis.edge.mount.tilt"),
+    ("geometry:\n  presets:\n    thesis:\n      edge: {mount: {camera_height_m: 9}}\n",
+     "geometry.presets.thesis.edge.mount.camera_height_m"),
+    ("geometry:\n  presets:\n    thesis:\n      edge: {mount: {camera_height_m: .nan}}\n",
+     "geometry.presets.thesis.edge.mount"),
 ])
 def test_a_bad_mount_names_its_field(tmp_path: Path, text: str, field: str) -> None:
     p = _params(tmp_path, text)
     with pytest.raises(InputError) as info:
-        edge_params("thesis" if "presets" in text else "default", p)
-    assert info.value.field == field
+        project_params(p)
+    assert info.value.field == field and info.value.exit_code == EXIT_INPUT
 
 
 def test_a_bad_flag_is_a_usage_error_naming_it() -> None:
     with pytest.raises(UsageError, match="--tilt"):
-        mount_params(REPO_PARAMS, tilt_deg=120.0)
+        with_flags(Mount(), tilt=120.0)
     with pytest.raises(UsageError, match="--camera-height.*finite"):
-        mount_params(REPO_PARAMS, camera_height_m=float("nan"))
+        with_flags(Mount(), camera_height=float("nan"))
+    with pytest.raises(UsageError, match="--lateral-offset"):
+        with_flags(Mount(), lateral_offset=5.0)
 
 
 @pytest.fixture
@@ -112,7 +134,7 @@ def test_edge_and_incline_take_the_mount_flags(curb, capsys) -> None:
             "--params", str(curb["params"])]
     out = curb["dir"] / "e.json"
     assert main(["edge", *base, "--lateral-offset", "-0.1", "--json", str(out)]) == 0
-    assert json.loads(out.read_text())["mount"] == {"camera_height_m": 0.53,
+    assert json.loads(out.read_text())["mount"] == {"camera_height_m": 0.53, "tilt_deg": 30.0,
                                                     "lateral_offset_m": -0.1}
     assert "GO" in capsys.readouterr().out
     # a camera height the ground is not at: no walkable ground, STOP
@@ -133,8 +155,36 @@ def test_an_old_key_in_a_users_file_fails_the_command(curb, capsys) -> None:
     rc = main(["edge", str(curb["npy"]), "--intrinsics", str(curb["intr"]), "--pitch", "31",
                "--params", str(bad)])
     err = capsys.readouterr().err
-    assert rc == EXIT_INPUT and "hazards.camera_height_m" in err
-    assert "mount.camera_height_m" in err
+    assert rc == EXIT_INPUT and "hazards.camera_height_m" in err and str(bad) in err
+    assert "unknown key" in err
+
+
+@pytest.mark.parametrize(("text", "field"), [
+    ("geometry:\n  presets:\n    thesis:\n      incline: {max_gradient: '12'}\n",
+     "geometry.presets.thesis.incline.max_gradient"),
+    ("geometry:\n  incline: {cloud: {voxel_m: -1}}\n", "geometry.incline.cloud.voxel_m"),
+    ("geometry:\n  edge: {strip: 0.1}\n", "geometry.edge.strip"),
+])
+def test_a_bad_geometry_key_fails_the_command_naming_it(curb, capsys, text, field) -> None:
+    p = _params(curb["dir"], text)
+    for cmd in ("incline", "edge"):  # whatever the preset: the file is checked whole
+        rc = main([cmd, str(curb["npy"]), "--intrinsics", str(curb["intr"]), "--pitch", "31",
+                   "--params", str(p)])
+        err = capsys.readouterr().err
+        assert rc == EXIT_INPUT and field in err and "Traceback" not in err, err
+
+
+def test_the_chairs_commands_take_the_one_mount_under_any_preset(curb, capsys) -> None:
+    p = _params(curb["dir"], "geometry:\n  cloud: {pixel_stride: 1}\n"
+                             "  edge: {min_ground_points: 50}\n  presets:\n    thesis:\n"
+                             "      edge: {mount: {camera_height_m: 0.5324}}\n")
+    out = curb["dir"] / "e.json"
+    base = [str(curb["npy"]), "--intrinsics", str(curb["intr"]), "--pitch", "31.06",
+            "--params", str(p), "--json", str(out)]
+    assert main(["edge", *base, "--preset", "thesis"]) == 0
+    assert json.loads(out.read_text())["mount"]["camera_height_m"] == 0.53
+    assert main(["edge", *base, "--preset", "chapter7"]) == EXIT_USAGE
+    assert "--preset" in capsys.readouterr().err
 
 
 def test_the_same_mount_flags_on_every_command_that_takes_a_mount() -> None:

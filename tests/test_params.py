@@ -2,16 +2,21 @@
 
 from __future__ import annotations
 
+import ast
+import dataclasses
+import typing
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import pytest
 
 from negobs.cli import main
+from negobs.cli.params import Params, project_params
 from negobs.core.errors import EXIT_INPUT, InputError
-from negobs.core.params import between, build, load_params, section_params
-from negobs.deploy.geometry.config import incline_params
-from negobs.deploy.localize.points import LocalizeConfig
-from negobs.deploy.runtime.bench import BenchParams
+from negobs.core.params import between, build, load_params
+from negobs.deploy.localize.config import LocalizeConfig
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 @dataclass(frozen=True)
@@ -52,19 +57,21 @@ def test_build_converts_and_keeps_defaults() -> None:
     assert isinstance(got.fraction, float)
 
 
-def test_missing_params_file_is_an_error_unless_defaults_are_asked(tmp_path) -> None:
+def test_missing_params_file_is_an_error_unless_a_deployed_command(tmp_path,
+                                                                   monkeypatch) -> None:
     with pytest.raises(InputError, match="no params file"):
-        load_params(tmp_path / "params.yaml")
-    assert load_params(tmp_path / "params.yaml", defaults=True) == {}
-    assert section_params(BenchParams, "bench", tmp_path / "none.yaml",
-                          defaults=True) == BenchParams()
+        project_params(tmp_path / "params.yaml")
+    with pytest.raises(InputError, match="no params file"):  # a named file must exist
+        project_params(tmp_path / "params.yaml", deployed=True)
+    monkeypatch.chdir(tmp_path)  # the chair: no project, the implicit params.yaml absent
+    assert project_params(Path("params.yaml"), deployed=True) == Params()
 
 
-def test_the_project_params_file_is_valid() -> None:
-    incline_params("default")
-    incline_params("thesis")
-    section_params(BenchParams, "bench")
-    LocalizeConfig.from_dict(load_params()["localize"])
+def test_the_project_params_file_is_one_valid_tree() -> None:
+    """Every section of params.yaml is a field of the tree and the other way round."""
+    tree = project_params(REPO / "params.yaml")
+    assert set(load_params(REPO / "params.yaml")) == {f.name for f in dataclasses.fields(Params)}
+    assert tree.localize.conf_threshold == 0.60 and tree.hazards.cell_m > 0
 
 
 def test_geometry_string_value_is_exit_3_naming_the_key(tmp_path, capsys) -> None:
@@ -75,7 +82,8 @@ def test_geometry_string_value_is_exit_3_naming_the_key(tmp_path, capsys) -> Non
     rc = main(["incline", str(depth), "--intrinsics", str(tmp_path / "k.json"), "--pitch", "30",
                "--params", str(bad)])
     err = capsys.readouterr().err
-    assert rc == EXIT_INPUT and "geometry.incline.cloud.voxel_m" in err and "number" in err
+    assert rc == EXIT_INPUT and "geometry.cloud.voxel_m" in err and "number" in err
+    assert str(bad) in err
 
 
 def test_named_params_file_must_exist(tmp_path, capsys) -> None:
@@ -83,11 +91,17 @@ def test_named_params_file_must_exist(tmp_path, capsys) -> None:
     assert rc == EXIT_INPUT and "no params file" in capsys.readouterr().err
 
 
-def test_localize_refuses_unknown_keys() -> None:
+def test_localize_refuses_unknown_keys_and_cross_field_values(tmp_path) -> None:
     with pytest.raises(InputError) as info:
-        LocalizeConfig.from_dict({"window_pix": 5})
+        build(LocalizeConfig, {"window_pix": 5}, "localize")
     assert info.value.field == "localize.window_pix"
-    assert LocalizeConfig.from_dict({"synth": {"count": 3}}) == LocalizeConfig()
+    bad = tmp_path / "p.yaml"
+    bad.write_text("localize:\n  window_px: 2\n  min_valid_px: 5\n")
+    with pytest.raises(InputError) as info:  # a __post_init__ check: field and file named
+        project_params(bad)
+    assert info.value.field == "localize.min_valid_px" and info.value.path == str(bad)
+    tree = build(Params, {"localize": {"synth": {"count": 3}}}, "")
+    assert tree.localize.synth.count == 3 and isinstance(tree.localize, LocalizeConfig)
 
 
 def _params_file(folder, text: str, name: str = "p.yaml"):
@@ -197,49 +211,49 @@ def test_build_checks_keys_and_values_of_typed_mappings() -> None:
     assert info.value.field == "h.inners.a.n"
 
 
-def _typed_sections():
-    from negobs.cli.labels import LabelsParams
-    from negobs.cli.stats import StatsParams
-    from negobs.core.params import check
-    from negobs.deploy.camera.mount import mount_params
-    from negobs.deploy.geometry.config import edge_params
-    from negobs.deploy.geometry.hazards import HazardParams
-    from negobs.deploy.ride.decide import RideParams
-    from negobs.pipeline.data.ingest import IngestParams
-    from negobs.pipeline.data.split import SplitParams
-    from negobs.pipeline.evaluation.evaluate import EvaluateParams
-    from negobs.pipeline.export.stage import ExportParams
-    from negobs.pipeline.release.config import AddParams
-    from negobs.pipeline.synth.depth_scenes import SceneGrid
-    from negobs.pipeline.synth.photos import SynthConfig
-    from negobs.pipeline.synth.rgbd import SceneConfig
-    from negobs.pipeline.training.config import TrainParams
-
-    p = load_params()
-    return {
-        "seed": lambda: check(int, p["seed"], "seed"),
-        "synth": lambda: SynthConfig.from_params(p["synth"]),
-        "ingest": lambda: section_params(IngestParams, "ingest"),
-        "labels": lambda: section_params(LabelsParams, "labels"),
-        "stats": lambda: section_params(StatsParams, "stats"),
-        "split": lambda: section_params(SplitParams, "split"),
-        "evaluate": lambda: section_params(EvaluateParams, "evaluate"),
-        "export": lambda: section_params(ExportParams, "export"),
-        "bench": lambda: section_params(BenchParams, "bench"),
-        "localize": lambda: (LocalizeConfig.from_dict(p["localize"]),
-                             SceneConfig.from_dict(p["localize"]["synth"])),
-        "geometry": lambda: (incline_params("thesis"), edge_params("thesis"),
-                             build(SceneGrid, p["geometry"]["scenes"], "geometry.scenes")),
-        "hazards": lambda: HazardParams.from_dict(p["hazards"]),
-        "mount": lambda: mount_params(),
-        "ride": lambda: RideParams.from_dict(p["ride"]),
-        "release": lambda: section_params(AddParams, "release"),
-        "train": lambda: section_params(TrainParams, "train"),
-    }
+def _raw_mappings(cls: type, where: str) -> list[str]:
+    """Fields of the tree typed as a free-form mapping (``dict``, ``dict[str, Any]``, ``Any``):
+    values that would reach code unchecked."""
+    out = []
+    for f in dataclasses.fields(cls):
+        hint = typing.get_type_hints(cls)[f.name]
+        args = [a for a in typing.get_args(hint) if a is not type(None)] or [hint]
+        for a in args:
+            if a is typing.Any or a is dict or (typing.get_origin(a) is dict
+                                                 and typing.Any in typing.get_args(a)):
+                out.append(f"{where}{f.name}")
+            elif dataclasses.is_dataclass(a):
+                out += _raw_mappings(a, f"{where}{f.name}.")
+            elif typing.get_origin(a) is dict and dataclasses.is_dataclass(typing.get_args(a)[1]):
+                out += _raw_mappings(typing.get_args(a)[1], f"{where}{f.name}.*.")
+    return out
 
 
-def test_every_params_section_is_typed() -> None:
-    typed = _typed_sections()
-    assert set(load_params()) == set(typed)
-    for build_section in typed.values():
-        build_section()
+#: The one free-form mapping left: a model entry's ``arch``, the architecture's own keyword
+#: arguments (tinyyolo: width; resnet: block, layers, width; densenet: growth_rate, ...;
+#: darknet: cfg), passed to the model's builder, which checks them when training starts.
+RAW_ALLOWED = {"train.families.models.arch"}
+
+
+def test_every_params_value_is_typed() -> None:
+    """No section or sub-section of the tree is a raw mapping (but ``RAW_ALLOWED``)."""
+    assert set(_raw_mappings(Params, "")) <= RAW_ALLOWED
+
+
+#: What may read a params file: the CLI's tree loader and the loader itself.
+READERS = {"load_params", "project_params", "wants_defaults", "section", "section_params"}
+
+
+def test_no_library_reads_the_params_file() -> None:
+    """Only ``negobs.cli`` reads params.yaml: libraries take their typed section."""
+    found = []
+    for path in sorted((REPO / "src" / "negobs").rglob("*.py")):
+        rel = path.relative_to(REPO / "src")
+        if rel.parts[1] == "cli" or rel.as_posix() == "negobs/core/params.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and node.module in (
+                    "negobs.core.params", "negobs.cli.params"):
+                found += [f"{rel}:{node.lineno}: imports {a.name}" for a in node.names
+                          if a.name in READERS]
+    assert found == [], found

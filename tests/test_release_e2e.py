@@ -236,8 +236,9 @@ def test_add_label_release_verify_diff(tmp_path: Path, monkeypatch, capsys,
                      str(root / "releases")]) == 0
     capsys.readouterr()
     assert main(["release", "diff", "1.0.0", "1.1.0", "--releases-dir",
-                 str(root / "releases"), "--json"]) == 0
-    d = json.loads(capsys.readouterr().out)
+                 str(root / "releases"), "--json", str(tmp_path / "diff.json")]) == 0
+    assert "1.0.0 -> 1.1.0" in capsys.readouterr().out
+    d = json.loads((tmp_path / "diff.json").read_text())
     assert d["added"] == ["raw__bob-1__q1", "raw__bob-1__q2"]
     assert (d["images_removed"], d["images_relabelled"], d["boxes_added"]) == (0, 0, 3)
     assert snapshot(c1) == before  # the contributor's files were never touched

@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from negobs.core.errors import InputError
+from negobs.core.params import build
 from negobs.deploy.ride.blind import BlindZoneMemory, apply_blind_zone
 from negobs.deploy.ride.decide import CANNOT, GO, STOP, WARN, RideParams, raw_decision
 from negobs.deploy.ride.sources import Frame
@@ -135,11 +136,11 @@ def test_a_turn_a_segment_change_and_an_odometry_jump_are_new_starts() -> None:
 
 def test_blind_zone_params() -> None:
     assert P.blind_zone == "require_seen"
-    assert RideParams.from_dict({"blind_zone": "assume_clear"}).blind_zone == "assume_clear"
+    assert build(RideParams, {"blind_zone": "assume_clear"}, "ride").blind_zone == "assume_clear"
     with pytest.raises(InputError, match="ride.blind_zone"):
-        RideParams.from_dict({"blind_zone": "hope"})
+        build(RideParams, {"blind_zone": "hope"}, "ride")
     with pytest.raises(InputError, match="ride.blind_memory_frames"):
-        RideParams.from_dict({"blind_memory_frames": 0})
+        build(RideParams, {"blind_memory_frames": 0}, "ride")
 
 
 # --- the real hazard map and the loop ------------------------------------------------------
@@ -151,11 +152,11 @@ def test_the_hazard_map_measures_the_blind_zone() -> None:
     from negobs.deploy.geometry.hazards.params import HazardParams
     from negobs.deploy.geometry.imu import ImuReading
     from negobs.pipeline.synth.depth_scenes import raycast_depth
-    from negobs.pipeline.synth.ride import RideConfig, _world
+    from negobs.pipeline.synth.ride import SyntheticRide, _world
 
     intr = d435i_depth_intrinsics(424, 240)
     imu = ImuReading(30.0, 0.0)
-    depth = raycast_depth(intr, imu, _world("flat", 0.0, RideConfig(), {}))
+    depth = raycast_depth(intr, imu, _world("flat", 0.0, SyntheticRide(), {}))
     params = HazardParams()
     hmap = build_hazard_map(depth, intr, imu, params)
     assert hasattr(hmap, "seen_from_m") and hmap.ok
@@ -166,9 +167,9 @@ def test_the_hazard_map_measures_the_blind_zone() -> None:
 
 
 def _small_ride(tmp_path: Path) -> Path:
-    from negobs.pipeline.synth.ride import RideConfig, write_ride
+    from negobs.pipeline.synth.ride import SyntheticRide, write_ride
 
-    cfg = RideConfig(layout="segments", speed_mps=1.0, fps=10.0, flat_m=1.5,
+    cfg = SyntheticRide(layout="segments", speed_mps=1.0, fps=10.0, flat_m=1.5,
                      segments=("flat", "flat"), color_size=(320, 240), depth_size=(424, 240))
     out = tmp_path / "ride"
     write_ride(out, cfg)
@@ -178,9 +179,9 @@ def _small_ride(tmp_path: Path) -> Path:
 def _ride(folder: Path, out: Path, **ride) -> tuple[list[dict], dict]:
     from negobs.deploy.ride.loop import run_ride
     from negobs.deploy.ride.sources import FolderSource
-    from negobs.deploy.ride.stages import load_stages
+    from test_ride_cli import stages_from
 
-    stages = load_stages(Path("params.yaml"), None, "default")
+    stages = stages_from()
     stages = replace(stages, ride=replace(stages.ride, stages=("hazards",), **ride))
     summary = run_ride(FolderSource(folder), stages, out, video=False, progress=False)
     rows = [json.loads(x) for x in (out / "timeline.jsonl").read_text().splitlines()]

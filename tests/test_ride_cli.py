@@ -12,8 +12,17 @@ import pytest
 
 from conftest import small_ride_config
 from negobs.cli import main
+from negobs.cli.params import project_params
+from negobs.deploy.ride.loop import Stages
+from negobs.deploy.ride.stages import RideSetup, load_stages
 
-SMALL = small_ride_config()
+
+def stages_from(params_file: Path = Path("params.yaml"), model: Path | None = None,
+                preset: str = "default") -> Stages:
+    """The loop's stages as `negobs ride` builds them from ``params_file`` (no mount flag)."""
+    p = project_params(params_file)
+    return load_stages(RideSetup(p.ride, p.localize, p.geometry, p.hazards, p.mount, preset),
+                       model)
 
 
 def _timeline(out: Path) -> list[dict]:
@@ -40,6 +49,12 @@ def test_ride_a_folder_and_evaluate_it(ride_folder: Path, tmp_path: Path) -> Non
     assert all(r["decision"] == "STOP" for r in rows if r["raw_decision"] == "STOP")
     summary = json.loads((out / "summary.json").read_text())
     assert summary["frames"] == len(rows) and summary["stages"]["edge"]["fps"] > 0
+    from dataclasses import fields
+
+    from negobs.deploy.ride.decide import RideParams
+
+    # the loop's own ride: keys, not the tree's synth/evaluate beside them
+    assert set(summary["params"]) == {f.name for f in fields(RideParams)}
     assert "| edge |" in (out / "summary.md").read_text()
     video = cv2.VideoCapture(str(out / "ride.mp4"))
     n = 0
@@ -144,7 +159,7 @@ def test_ride_a_realsense_recording(tmp_path: Path, capsys) -> None:
     from negobs.pipeline.synth.ride import _world
 
     intr = Intrinsics(424, 240, 212.0, 212.0, 212.0, 120.0)
-    depth = raycast_depth(intr, ImuReading(30.0), _world("flat", 0.0, SMALL, {}))
+    depth = raycast_depth(intr, ImuReading(30.0), _world("flat", 0.0, small_ride_config(), {}))
     depth_mm = np.round(depth * 1000).astype(np.uint16)
     color = np.full((240, 424, 3), 110, np.uint8)
     try:
@@ -247,11 +262,10 @@ def test_frames_read_ahead_stop_at_max_frames(ride_folder: Path, tmp_path: Path)
     bad frame after them is not read, so not reported."""
     from negobs.deploy.ride.loop import run_ride
     from negobs.deploy.ride.sources import FolderSource
-    from negobs.deploy.ride.stages import load_stages
 
     bad = _copy(ride_folder, tmp_path / "bad")
     (bad / "depth" / "000003.png").unlink()
-    stages = load_stages(Path("params.yaml"), None, "default")
+    stages = stages_from()
     summary = run_ride(FolderSource(bad), stages, tmp_path / "run", video=False,
                        progress=False, max_frames=2)
     assert summary["frames"] == 2 and summary["problems"] == []
@@ -268,14 +282,14 @@ def test_detector_beside_the_depth_channels_gives_the_serial_timeline(
 
     from negobs.deploy.ride.loop import run_ride
     from negobs.deploy.ride.sources import FolderSource
-    from negobs.deploy.ride.stages import detector_threads, load_stages
+    from negobs.deploy.ride.stages import detector_threads
     from negobs.deploy.runtime.detector import OnnxDetector
     from test_localize_cli import _constant_onnx
 
     model = _constant_onnx(tmp_path / "m.onnx", [24.0, 36.0, 40.0, 50.0], 0.9)
     rows = {}
     for parallel in (False, True):
-        stages = load_stages(Path("params.yaml"), None, "default")
+        stages = stages_from()
         stages = replace(stages, ride=replace(stages.ride, parallel=parallel))
         stages = replace(stages, detector=OnnxDetector(model,
                                                        threads=detector_threads(stages.ride)))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 from negobs.core.errors import InputError
+from negobs.core.params import build
 from negobs.deploy.ride.decide import CANNOT, GO, STOP, WARN, Hysteresis, RideParams, raw_decision
 
 P = RideParams()
@@ -130,12 +131,37 @@ def test_cannot_assess_never_counts_as_go() -> None:
 
 def test_params_are_validated() -> None:
     with pytest.raises(InputError, match="raise_n"):
-        RideParams.from_dict({"raise_n": 4, "raise_m": 3})
+        build(RideParams, {"raise_n": 4, "raise_m": 3}, "ride")
     with pytest.raises(InputError, match="ride.bogus"):
-        RideParams.from_dict({"bogus": 1})
+        build(RideParams, {"bogus": 1}, "ride")
     with pytest.raises(InputError, match="ride.warn_m"):
-        RideParams.from_dict({"warn_m": "far"})
-    assert RideParams.from_dict({"raise_n": 1, "raise_m": 1}).raise_n == 1
+        build(RideParams, {"warn_m": "far"}, "ride")
+    assert build(RideParams, {"raise_n": 1, "raise_m": 1}, "ride").raise_n == 1
+    # the cross-field checks hold for a RideParams made any way, each naming its key
+    with pytest.raises(InputError, match="ride.geometry_every"):
+        RideParams(geometry_every=4, max_age_frames=2)
+    with pytest.raises(InputError, match="ride.warn_m"):
+        RideParams(stop_m=2.0, warn_m=1.5)
+
+
+def test_a_bad_ride_key_in_the_params_file_exits_3_naming_it(tmp_path, capsys) -> None:
+    """Through the CLI: the file's bad key by its dotted path, exit 3, no traceback."""
+    from negobs.cli import main
+
+    for text, where in (("ride:\n  raise_n: 5\n", "ride.raise_n"),
+                        ("ride:\n  geometry:\n    voxel_m: -1\n", "ride.geometry.voxel_m"),
+                        ("ride:\n  synth:\n    bogus: 1\n", "ride.synth.bogus"),
+                        ("ride:\n  budget: sometimes\n", "ride.budget")):
+        (tmp_path / "params.yaml").write_text(text)
+        rc = main(["ride", str(tmp_path), "--out", str(tmp_path / "run"),
+                   "--params", str(tmp_path / "params.yaml")])
+        err = capsys.readouterr().err
+        assert rc == 3 and f"field '{where}'" in err and "Traceback" not in err, err
+        assert str(tmp_path / "params.yaml") in err  # the file, cross-field checks too
+        rc = main(["ride", "evaluate", str(tmp_path), "--ride", str(tmp_path),
+                   "--params", str(tmp_path / "params.yaml")])
+        err = capsys.readouterr().err
+        assert rc == 3 and f"field '{where}'" in err, err
 
 
 def test_the_ride_loop_is_deployable() -> None:
@@ -147,8 +173,14 @@ def test_the_ride_loop_is_deployable() -> None:
     code = ("import sys; import negobs.cli.ride, negobs.deploy.ride.loop, "
             "negobs.deploy.ride.sources, "
             "negobs.lab.ride.evaluate, negobs.deploy.ride.annotate, negobs.deploy.ride.hazards; "
-            "from negobs.deploy.ride.stages import load_stages; from pathlib import Path; "
-            "load_stages(Path('params.yaml'), None, 'default'); "
+            "from negobs.deploy.ride.stages import RideSetup, load_stages; "
+            "from negobs.deploy.ride.decide import RideParams; "
+            "from negobs.deploy.localize.config import LocalizeConfig; "
+            "from negobs.deploy.geometry.config import GeometryParams; "
+            "from negobs.deploy.geometry.hazards import HazardSection; "
+            "from negobs.deploy.camera.mount import Mount; "
+            "load_stages(RideSetup(RideParams(), LocalizeConfig(), GeometryParams(), "
+            "HazardSection(), Mount())); "
             "bad = [m for m in sys.modules if m == 'torch' or m.startswith(('torch.', "
             "'negobs.pipeline.training', 'negobs.pipeline.synth'))]; "
             "print(bad); sys.exit(1 if bad else 0)")
@@ -157,10 +189,10 @@ def test_the_ride_loop_is_deployable() -> None:
 
 
 def test_ride_stages_param() -> None:
-    assert RideParams.from_dict({"stages": ["detector", "hazards"]}).stages == (
+    assert build(RideParams, {"stages": ["detector", "hazards"]}, "ride").stages == (
         "detector", "hazards")
     with pytest.raises(InputError, match="ride.stages"):
-        RideParams.from_dict({"stages": ["radar"]})
+        build(RideParams, {"stages": ["radar"]}, "ride")
 
 
 def _reused_of(found: dict, age_frames: int, dt_s: float, p: RideParams = P) -> dict:
@@ -214,8 +246,9 @@ def test_ride_geometry_overrides_reach_the_ride_only(tmp_path) -> None:
 
     import yaml
 
+    from negobs.cli.params import project_params
     from negobs.deploy.geometry.config import edge_params, incline_params
-    from negobs.deploy.ride.stages import load_stages
+    from test_ride_cli import stages_from
 
     data = yaml.safe_load(Path("params.yaml").read_text())
     data["ride"]["geometry"] = {"pixel_stride": 5, "voxel_m": 0.11, "ransac_iterations": 77,
@@ -223,23 +256,25 @@ def test_ride_geometry_overrides_reach_the_ride_only(tmp_path) -> None:
     data["geometry"]["cloud"]["pixel_stride"] = 2
     params = tmp_path / "params.yaml"
     params.write_text(yaml.safe_dump(data))
-    stages = load_stages(params, None, "default")
+    stages = stages_from(params)
     for p in (stages.incline, stages.edge):
         assert (p.cloud.pixel_stride, p.cloud.voxel_m, p.planes.ransac_iterations) == (
             5, 0.11, 77)
     assert stages.hazards.params.pixel_stride == 3
-    own = incline_params("default", params), edge_params("default", params)
+    tree = project_params(params)
+    own = (incline_params(tree.geometry, "default", tree.mount),
+           edge_params(tree.geometry, "default", tree.mount))
     assert {p.cloud.pixel_stride for p in own} == {2}
     assert {p.planes.ransac_iterations for p in own} == {
         data["geometry"]["planes"]["ransac_iterations"]}
     # null keeps geometry's own value; a bad value is refused with its dotted key
     data["ride"]["geometry"] = {"pixel_stride": None}
     params.write_text(yaml.safe_dump(data))
-    assert load_stages(params, None, "default").edge.cloud.pixel_stride == 2
+    assert stages_from(params).edge.cloud.pixel_stride == 2
     with pytest.raises(InputError, match="ride.geometry.pixel_stride"):
-        RideParams.from_dict({"geometry": {"pixel_stride": 0}})
+        build(RideParams, {"geometry": {"pixel_stride": 0}}, "ride")
     with pytest.raises(InputError, match="ride.geometry.bogus"):
-        RideParams.from_dict({"geometry": {"bogus": 1}})
+        build(RideParams, {"geometry": {"bogus": 1}}, "ride")
 
 
 def test_prefetched_keeps_order_bounds_and_raises() -> None:

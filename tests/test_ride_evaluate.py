@@ -212,6 +212,11 @@ def test_a_warning_carried_on_from_an_obstacle_onto_clear_road_is_not_raised_the
 
 def test_held_out_folder_negobs_did_not_write_is_refused_untouched(tmp_path: Path) -> None:
     from negobs.core.errors import RefusedError
+    from negobs.deploy.camera.mount import Mount
+    from negobs.deploy.geometry.config import GeometryParams
+    from negobs.deploy.geometry.hazards import HazardSection
+    from negobs.deploy.localize.config import LocalizeConfig
+    from negobs.deploy.ride.stages import RideSetup
     from negobs.lab.ride.evaluate import held_out_rides
 
     rides = tmp_path / "held" / "seed1_1mps"
@@ -221,5 +226,6 @@ def test_held_out_folder_negobs_did_not_write_is_refused_untouched(tmp_path: Pat
     mine.parent.mkdir(parents=True)
     mine.write_text("keep me")
     with pytest.raises(RefusedError, match="not written by negobs"):
-        held_out_rides(tmp_path / "held", tmp_path / "eval", tmp_path / "params.yaml")
+        held_out_rides(tmp_path / "held", tmp_path / "eval",
+                       RideSetup(P, LocalizeConfig(), GeometryParams(), HazardSection(), Mount()))
     assert mine.read_text() == "keep me"

@@ -47,7 +47,7 @@ def test_newest_get_waits_for_the_producer() -> None:
 def _slow_ride(ride_folder: Path, tmp_path: Path, monkeypatch, delay_s: float) -> dict:
     """A real-time ride (the recording's 10 frames/s) whose depth stage sleeps ``delay_s``."""
     import negobs.deploy.ride.loop as loop
-    from negobs.deploy.ride.stages import load_stages
+    from test_ride_cli import stages_from
 
     slow = loop._depth_channels
 
@@ -56,7 +56,7 @@ def _slow_ride(ride_folder: Path, tmp_path: Path, monkeypatch, delay_s: float) -
         return slow(*args, **kwargs)
 
     monkeypatch.setattr(loop, "_depth_channels", sleepy)
-    stages = load_stages(Path("params.yaml"), None, "default")
+    stages = stages_from()
     stages = replace(stages, ride=replace(stages.ride, budget="live", target_fps=10000.0))
     src = RealtimeSource(ride_folder)
     summary = loop.run_ride(src, stages, tmp_path / "run", video=False, progress=False)

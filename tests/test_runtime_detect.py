@@ -52,6 +52,32 @@ def test_detect_one_image(model: Path, tmp_path: Path) -> None:
     assert all(d["confidence"] >= 0.6 for d in report["images"][0]["detections"])
 
 
+def test_detect_takes_the_threshold_of_the_params_file(model: Path, tmp_path: Path,
+                                                      monkeypatch, capsys) -> None:
+    """One threshold for detect, localize and ride: ``localize.conf_threshold`` of the params
+    file; an explicit --conf wins; without the implicit params.yaml: the built-in 0.60."""
+    img = _write_images(tmp_path / "in", 1)[0]
+    out, pfile = tmp_path / "out", tmp_path / "p.yaml"
+    pfile.write_text("localize:\n  conf_threshold: 0.9\n")
+    args = ["detect", str(img), "--model", str(model), "--out", str(out)]
+    assert main([*args, "--params", str(pfile)]) == 0
+    report = json.loads((out / "detections.json").read_text())
+    assert report["conf_threshold"] == 0.9
+    assert all(d["confidence"] >= 0.9 for d in report["images"][0]["detections"])
+    assert main([*args, "--params", str(pfile), "--conf", "0.5"]) == 0
+    assert json.loads((out / "detections.json").read_text())["conf_threshold"] == 0.5
+    monkeypatch.chdir(tmp_path)
+    capsys.readouterr()
+    assert main(args) == 0
+    assert json.loads((out / "detections.json").read_text())["conf_threshold"] == 0.6
+    assert "using the built-in defaults" in capsys.readouterr().err
+    # a named file must exist; a bad threshold in it is refused by its dotted path
+    assert main([*args, "--params", str(tmp_path / "none.yaml")]) == 3
+    pfile.write_text("localize:\n  conf_threshold: 2\n")
+    assert main([*args, "--params", str(pfile)]) == 3
+    assert "field 'localize.conf_threshold'" in capsys.readouterr().err
+
+
 def test_detect_folder_reports_a_corrupt_image_and_goes_on(model: Path, tmp_path: Path,
                                                            capsys) -> None:
     paths = _write_images(tmp_path / "in", 3)

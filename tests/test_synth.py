@@ -15,6 +15,7 @@ from negobs.cli import main
 from negobs.core import imageio
 from negobs.core.errors import InputError
 from negobs.core.io import sha256_file
+from negobs.core.params import build
 from negobs.pipeline.synth import photos as synth
 from negobs.pipeline.synth import render
 
@@ -27,7 +28,7 @@ SMALL = {
 
 
 def small_config(seed: int = 5, **over: object) -> synth.SynthConfig:
-    return synth.SynthConfig.from_params({**SMALL, "seed": seed, **over})
+    return build(synth.SynthConfig, {**SMALL, "seed": seed, **over}, "synth")
 
 
 @pytest.fixture(scope="module")
@@ -246,11 +247,11 @@ def test_ground_homography_projects_a_known_point() -> None:
 
 def test_bad_params_name_the_field(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="synth.colour"):
-        synth.SynthConfig.from_params({"colour": 1})
+        build(synth.SynthConfig, {"colour": 1}, "synth")
     with pytest.raises(InputError, match="synth.png_fraction"):
-        synth.SynthConfig.from_params({"png_fraction": 2})
+        build(synth.SynthConfig, {"png_fraction": 2}, "synth")
     with pytest.raises(InputError, match="synth.size"):
-        synth.SynthConfig.from_params({"size": "big"})
+        build(synth.SynthConfig, {"size": "big"}, "synth")
 
 
 def test_cli_writes_the_set_and_refuses_bad_options(tmp_path: Path,

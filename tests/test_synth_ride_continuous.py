@@ -10,9 +10,10 @@ import numpy as np
 import yaml
 
 from negobs.cli import main
+from negobs.core.params import build
 from negobs.deploy.ride.decide import RideParams
 from negobs.lab.ride.evaluate import evaluate_ride
-from negobs.pipeline.synth.ride import RideConfig
+from negobs.pipeline.synth.ride import SyntheticRide
 from negobs.pipeline.synth.road import layout, obstacle_truth, speed_profile
 
 TINY = {"layout": "continuous", "road_m": 6.0, "clear_start_m": 1.5, "clear_end_m": 1.0,
@@ -20,9 +21,14 @@ TINY = {"layout": "continuous", "road_m": 6.0, "clear_start_m": 1.5, "clear_end_
         "speed_mps": 1.5, "turn_dps": 90.0, "color_size": [320, 240], "depth_size": [424, 240]}
 
 
-def _road(data: dict | None = None) -> tuple[RideConfig, list, list]:
-    cfg = RideConfig.from_dict({"layout": "continuous", **(data or {})})
-    obs = layout(cfg, np.random.default_rng([cfg.seed, 16]))
+def ride_config(data: dict) -> SyntheticRide:
+    """``ride.synth`` as params.yaml gives it (every key checked)."""
+    return build(SyntheticRide, data, "ride.synth")
+
+
+def _road(data: dict | None = None) -> tuple[SyntheticRide, list, list]:
+    cfg = ride_config({"layout": "continuous", **(data or {})})
+    obs = layout(cfg, np.random.default_rng([cfg.seed or 0, 16]))
     return cfg, obs, speed_profile(cfg, obs)
 
 
@@ -94,8 +100,8 @@ def test_a_tiny_continuous_ride_is_written_ridden_and_scored(tmp_path: Path) -> 
 def test_the_continuous_road_is_the_default_and_segments_stay_selectable() -> None:
     params = yaml.safe_load((Path(__file__).parents[1] / "params.yaml").read_text())
     assert params["ride"]["synth"]["layout"] == "continuous"
-    assert RideConfig().layout == "continuous"
-    cfg = RideConfig.from_dict({"layout": "segments", "segments": ["flat", "curb"]})
+    assert SyntheticRide().layout == "continuous"
+    cfg = ride_config({"layout": "segments", "segments": ["flat", "curb"]})
     assert cfg.layout == "segments" and cfg.segments == ("flat", "curb")
 
 
@@ -150,6 +156,6 @@ def test_every_frame_of_a_continuous_ride_carries_its_sensor_gaps() -> None:
         near = [g["along_path_m"] for g in r["sensor_gaps"]]
         assert r["unread_m"] == (min(near) if near else None)
         assert all(0.0 <= d <= 2.0 for d in near)
-    clean = RideConfig.from_dict({**TINY, "road_m": 2.0, "potholes_in_path": 0, "curbs": 0,
+    clean = ride_config({**TINY, "road_m": 2.0, "potholes_in_path": 0, "curbs": 0,
                                   "potholes_beside": 0, "noise": False})
     assert all(rec["sensor_gaps"] == [] for rec, *_ in road_frames(clean, []))

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from negobs.core.errors import InputError
 from negobs.pipeline.training.augment import Augment
+from negobs.pipeline.training.config import AugmentConfig
 from negobs.pipeline.training.dataset import load_samples
 from negobs.pipeline.training.toydata import make_toy_dataset
 
@@ -24,7 +27,7 @@ def test_samples_are_letterboxed_with_boxes_in_input_pixels(tmp_path) -> None:
 def test_augment_keeps_boxes_valid_and_is_reseedable(tmp_path) -> None:
     root = make_toy_dataset(tmp_path, 6, 1, width=160, height=120)
     samples = load_samples(root / "data/splits/train.txt", root, 96, 1)
-    aug = Augment(96, {"flip": 1.0, "mosaic": 1.0}, seed=1)
+    aug = Augment(96, AugmentConfig(flip=1.0, mosaic=1.0), seed=1)
     out = []
     for seed in (5, 5):
         aug.reseed(seed)
@@ -63,9 +66,9 @@ def test_bad_training_data_names_the_file(tmp_path) -> None:
 def test_zoom_in_enlarges_a_box_and_keeps_it_inside(tmp_path) -> None:
     root = make_toy_dataset(tmp_path, 4, 1, width=160, height=120)
     samples = load_samples(root / "data/splits/train.txt", root, 96, 1)
-    plain = Augment(96, {"flip": 0, "hsv": 0, "brightness_contrast": 0, "affine": 0,
-                         "blur": 0, "noise": 0}, seed=0)
-    zoom = Augment(96, {**plain.cfg, "zoom": 1.0, "zoom_range": [2.0, 3.0]}, seed=0)
+    plain = Augment(96, AugmentConfig(flip=0, hsv=0, brightness_contrast=0, affine=0, blur=0,
+                                      noise=0), seed=0)
+    zoom = Augment(96, replace(plain.cfg, zoom=1.0, zoom_range=(2.0, 3.0)), seed=0)
     i = next(k for k, s in enumerate(samples) if len(s.boxes))
     _, before, _ = plain(samples, i)
     gains = []
@@ -77,7 +80,7 @@ def test_zoom_in_enlarges_a_box_and_keeps_it_inside(tmp_path) -> None:
         gains.append((boxes[:, 2] - boxes[:, 0]).max() / (before[:, 2] - before[:, 0]).max())
     assert min(gains) > 1.4  # every zoomed view enlarges the box (>= 2x unless clipped)
     with pytest.raises(ValueError, match="zoom_range"):
-        Augment(96, {"zoom": 0.5, "zoom_range": [0.5, 2.0]})
+        Augment(96, AugmentConfig(zoom=0.5, zoom_range=(0.5, 2.0)))
 
 
 def test_multi_scale_resizes_the_batch_and_its_boxes() -> None:
@@ -115,14 +118,21 @@ def test_anchors_from_data_or_yolov4_tiny(tmp_path) -> None:
 
 
 def test_bad_scale_ranges_name_the_params_field() -> None:
-    from negobs.pipeline.training.train import model_config
+    from negobs.core.params import build
+    from negobs.pipeline.training.config import TrainParams, model_config
+
+    def config(family: dict) -> object:
+        return model_config(build(TrainParams, {"families": {"f": family}}, "train"),
+                            "tinyyolo", "f")
 
     fam = {"input_size": 64, "models": {"tinyyolo": {}}}
-    assert model_config({"families": {"f": {**fam, "multi_scale": [0.5, 1.5]}}},
-                        "tinyyolo", "f")["multi_scale"] == [0.5, 1.5]
+    assert config({**fam, "multi_scale": [0.5, 1.5]}).multi_scale == (0.5, 1.5)
     for bad in ({"multi_scale": [1.5, 0.5]}, {"multi_scale": [0, 1]},
-                {"augment": {"zoom_range": [0.5, 2.0]}}, {"augment": {"zoom_range": [2.0]}}):
+                {"augment": {"zoom_range": [0.5, 2.0]}}):
         with pytest.raises(InputError) as err:
-            model_config({"families": {"f": {**fam, **bad}}}, "tinyyolo", "f")
+            config({**fam, **bad})
         key = "multi_scale" if "multi_scale" in bad else "augment.zoom_range"
         assert err.value.field == f"train.families.f.{key}"
+    with pytest.raises(InputError) as err:  # not a pair: refused by the type itself
+        config({**fam, "augment": {"zoom_range": [2.0]}})
+    assert err.value.field == "train.families.f.augment.zoom_range"

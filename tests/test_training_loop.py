@@ -9,7 +9,9 @@ import pytest
 import torch
 
 from negobs.core.errors import ModelError
+from negobs.core.params import build
 from negobs.pipeline.training.checkpoint import load_checkpoint, read_checkpoint
+from negobs.pipeline.training.config import TrainConfig, TrainParams, model_config
 from negobs.pipeline.training.dataset import DetectionDataset, collate, load_samples
 from negobs.pipeline.training.detector import Detector
 from negobs.pipeline.training.loss import YoloLoss
@@ -32,6 +34,11 @@ def _params(epochs: int, **extra) -> dict:
     return {"families": {"t": fam}}
 
 
+def _cfg(model: str, params: dict) -> TrainConfig:
+    """The run's typed settings, as `negobs train` resolves them (family t)."""
+    return model_config(build(TrainParams, params, "train"), model, "t")
+
+
 @pytest.fixture(scope="module")
 def four_images(tmp_path_factory) -> Path:
     root = make_toy_dataset(tmp_path_factory.mktemp("toy4"), 4, 4, width=128, height=96)
@@ -41,8 +48,9 @@ def four_images(tmp_path_factory) -> Path:
 
 @pytest.mark.parametrize("model", ["tinyyolo", "resnet", "densenet"])
 def test_each_model_overfits_a_batch_of_four(model: str, four_images: Path, tmp_path) -> None:
-    summary = train(model, _params(120, input_size=96), family="t", data_root=four_images,
-                    out_dir=tmp_path, log=lambda _m: None, progress_bar=False)
+    summary = train(model, _cfg(model, _params(120, input_size=96)), family="t",
+                    data_root=four_images, out_dir=tmp_path, log=lambda _m: None,
+                    progress_bar=False)
     hist = summary["last_epoch"]
     assert summary["steps"] == 120
     assert hist["train/loss"] < 0.6 * _first_loss(tmp_path)
@@ -71,8 +79,8 @@ def test_loss_is_finite_on_background_images(tmp_path) -> None:
     assert all(torch.isfinite(p.grad).all() for p in model.parameters() if p.grad is not None)
     # and a whole (short) training run with half the images background
     mixed = make_toy_dataset(tmp_path / "mixed", 6, 2, width=96, height=96, background_every=2)
-    s = train("tinyyolo", _params(3, input_size=96), family="t", data_root=mixed,
-              out_dir=tmp_path / "out", log=lambda _m: None, progress_bar=False)
+    s = train("tinyyolo", _cfg("tinyyolo", _params(3, input_size=96)), family="t",
+              data_root=mixed, out_dir=tmp_path / "out", log=lambda _m: None, progress_bar=False)
     assert s["last_epoch"]["train/loss"] == pytest.approx(s["last_epoch"]["train/loss"])  # finite
 
 
@@ -81,12 +89,13 @@ def test_resume_continues_from_the_same_state(tmp_path) -> None:
     params = _params(4, augment={})  # augmentations on: their RNG must be restored too
     params["families"]["t"].update(val_interval=1, threads=1)
     quiet = {"log": lambda _m: None, "progress_bar": False, "family": "t", "data_root": root}
-    train("tinyyolo", params, out_dir=tmp_path / "full", **quiet)
+    cfg = _cfg("tinyyolo", params)
+    train("tinyyolo", cfg, out_dir=tmp_path / "full", **quiet)
     # interrupted after 2 epochs (8 images, batch 4: 2 steps per epoch)
-    train("tinyyolo", params, out_dir=tmp_path / "part", max_steps=4, **quiet)
+    train("tinyyolo", cfg, out_dir=tmp_path / "part", max_steps=4, **quiet)
     part = read_checkpoint(tmp_path / "part" / "last.pt")
     assert part["epoch"] == 1
-    train("tinyyolo", params, out_dir=tmp_path / "part", resume=True, **quiet)
+    train("tinyyolo", cfg, out_dir=tmp_path / "part", resume=True, **quiet)
     full = read_checkpoint(tmp_path / "full" / "last.pt")
     resumed = read_checkpoint(tmp_path / "part" / "last.pt")
     assert resumed["epoch"] == full["epoch"] == 3 and resumed["step"] == full["step"]

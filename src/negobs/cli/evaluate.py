@@ -24,20 +24,19 @@ def evaluate_cmd(
                                         "the checkpoint's: a test-time input size."),
 ) -> None:
     """Evaluate a detector: metrics.json, pr_curve.png, predictions.json (COCO results)."""
-    from dataclasses import asdict
-
+    from negobs.cli.params import project_params
     from negobs.core.errors import UsageError
-    from negobs.core.params import section_params
-    from negobs.pipeline.evaluation.evaluate import EvaluateParams, evaluate
+    from negobs.pipeline.evaluation.evaluate import evaluate
 
     if checkpoint is None:
         if model is None:
             raise UsageError("give --model or --checkpoint")
         checkpoint = Path("training") / model / "best.pt"
-    section = asdict(section_params(EvaluateParams, "evaluate", params))
+    tree = project_params(params)
     evaluate(checkpoint, data_root=data_root, split=split,
-             out_dir=out or (Path("eval") / model if model else None), params=section,
-             device=device, input_size=input_size, log=typer.echo)
+             out_dir=out or (Path("eval") / model if model else None), params=tree.evaluate,
+             device=device, input_size=input_size,
+             deployed_threshold=tree.localize.conf_threshold, log=typer.echo)
 
 
 def compare_cmd(

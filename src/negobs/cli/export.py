@@ -3,10 +3,25 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any, TypeVar
 
 import typer
 
 from negobs.cli.options import model_argument, out_option, params_option
+
+T = TypeVar("T")
+
+
+def with_options(section: T, where: str, **options: Any) -> T:
+    """``section`` with the command line's options that were given (not None), each checked
+    like its params.yaml key (type, range: exit 3 naming ``where.key``)."""
+    from dataclasses import replace
+
+    from negobs.core.params import build
+
+    given = {k: v for k, v in options.items() if v is not None}
+    build(type(section), given, where)
+    return replace(section, **given)
 
 
 def export_cmd(
@@ -18,20 +33,25 @@ def export_cmd(
     no_parity: bool = typer.Option(False, "--no-parity", help="Skip the parity check."),
     nms: bool = typer.Option(None, "--nms/--no-nms",
                              help="NMS inside the graph [default: params export.nms, off]."),
-    parity_images: int = typer.Option(None, "--parity-images",
+    parity_images: int = typer.Option(None, "--parity-images", min=0,
                                       help="Validation images to compare (0 = all)."),
-    input_size: int = typer.Option(None, "--input-size",
+    input_size: int = typer.Option(None, "--input-size", min=0,
                                    help="Graph input size (multiple of 32) instead of the "
                                         "trained one [default: params export.input_size, "
                                         "0 = trained]."),
+    params_file: Path = params_option("export"),
 ) -> None:
     """Export a checkpoint to ONNX (decoding in the graph) and check torch/onnxruntime parity."""
+    from negobs.cli.params import project_params
     from negobs.pipeline.export.stage import export_checkpoint
 
+    tree = project_params(params_file)
+    params = with_options(tree.export, "export", nms=nms,
+                          parity_images=parity_images, input_size=input_size)
     out = out or Path("export") / f"{checkpoint.parent.name or checkpoint.stem}.onnx"
     report = export_checkpoint(
-        checkpoint, out, val_split=None if no_parity else val, root=root,
-        params={"nms": nms, "parity_images": parity_images, "input_size": input_size},
+        checkpoint, out, val_split=None if no_parity else val, root=root, params=params,
+        conf_threshold=tree.localize.conf_threshold,
     )
     typer.echo(f"wrote {out}")
     if no_parity:
@@ -67,12 +87,11 @@ def quantize_cmd(
     params_file: Path = params_option("bench"),
 ) -> None:
     """Quantise an exported model to int8; report its AP50 change and speed-up."""
-    from negobs.core.params import section_params
-    from negobs.deploy.runtime.bench import BenchParams
+    from negobs.cli.params import project_params
     from negobs.pipeline.export.quantize import quantize_and_compare
 
-    bench = section_params(BenchParams, "bench", params_file,
-                           overrides={"int8_mode": mode, "int8_calib_images": calib_images})
+    bench = with_options(project_params(params_file).bench, "bench", int8_mode=mode,
+                         int8_calib_images=calib_images)
     mode, calib_images = bench.int8_mode, bench.int8_calib_images
     out = out or model.with_name(model.stem + ".int8.onnx")
     result = quantize_and_compare(

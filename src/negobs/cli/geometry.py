@@ -14,7 +14,7 @@ import typer
 
 from negobs.cli.options import deprecated_option, out_option, params_option
 from negobs.core.errors import InputError, UsageError
-from negobs.deploy.camera.mount import FLAG_HELP, flags
+from negobs.deploy.camera.mount import FLAG_HELP, with_flags
 
 geometry_app = typer.Typer(help="Synthetic evaluation and thesis reproduction of the "
                                 "incline (ch. 5) and edge (ch. 6) assessors.",
@@ -130,12 +130,14 @@ def incline_cmd(
     json_out: Path = typer.Option(None, "--json", help="write the result as JSON"),
 ) -> None:
     """Assess the dominant inclined plane (ramp): angle, pre-inclination, width, verdict."""
-    from negobs.core.params import wants_defaults
+    from negobs.cli.params import project_params
     from negobs.deploy.geometry.config import incline_params
     from negobs.deploy.geometry.incline import assess_incline
 
-    params = incline_params(preset, params_file, defaults=wants_defaults(params_file),
-                            mount_overrides=flags(camera_height, tilt, lateral_offset))
+    tree = project_params(params_file, deployed=True)
+    mount = with_flags(tree.mount, camera_height=camera_height, tilt=tilt,
+                       lateral_offset=lateral_offset)
+    params = incline_params(tree.geometry, preset, mount)
     depth_m, intr, imu = _inputs(depth, intrinsics, pitch, roll, yaw, frame)
     result = assess_incline(depth_m, intr, imu, params)
     typer.echo(f"angle:           {_fmt(result.angle_deg, 'deg', 2)} "
@@ -151,9 +153,7 @@ def incline_cmd(
 
         render_assessment(png, depth_m, result, params.cloud.pixel_stride)
         typer.echo(f"wrote {png}")
-    _write_json(json_out, {"input": str(depth), "preset": preset,
-                           "mount": {"camera_height_m": params.camera_height_m,
-                                     "tilt_deg": params.mount_tilt_deg},
+    _write_json(json_out, {"input": str(depth), "preset": preset, "mount": mount.to_dict(),
                            **result.to_dict()})
 
 
@@ -176,15 +176,15 @@ def edge_cmd(
 ) -> None:
     """Find where the walkable ground ends (curb, downward stair) and the hazards inside it
     (potholes, trenches, missing depth): distance to go, or STOP."""
-    from negobs.core.params import wants_defaults
+    from negobs.cli.params import project_params
     from negobs.deploy.geometry.config import edge_params
     from negobs.deploy.geometry.edge import assess_edge
-    from negobs.deploy.geometry.hazards import hazard_params
 
-    defaults = wants_defaults(params_file)
-    mount = flags(camera_height, tilt, lateral_offset)
-    params = edge_params(preset, params_file, defaults=defaults, mount_overrides=mount)
-    hp = hazard_params(params_file, defaults=defaults, mount_overrides=mount)
+    tree = project_params(params_file, deployed=True)
+    mount = with_flags(tree.mount, camera_height=camera_height, tilt=tilt,
+                       lateral_offset=lateral_offset)
+    params = edge_params(tree.geometry, preset, mount)
+    hp = tree.hazards.with_mount(mount)
     depth_m, intr, imu = _inputs(depth, intrinsics, pitch, roll, yaw, frame)
     r = assess_edge(depth_m, intr, imu, params, hp)
     edge = "n/a" if r.edge_distance_m is None else (
@@ -206,9 +206,7 @@ def edge_cmd(
 
         render_assessment(png, depth_m, r, params.cloud.pixel_stride)
         typer.echo(f"wrote {png}")
-    _write_json(json_out, {"input": str(depth), "preset": preset,
-                           "mount": {"camera_height_m": params.camera_height_m,
-                                     "lateral_offset_m": hp.lateral_offset_m},
+    _write_json(json_out, {"input": str(depth), "preset": preset, "mount": mount.to_dict(),
                            **r.to_dict()})
 
 
@@ -228,10 +226,10 @@ def evaluate_cmd(
                                          help=FLAG_HELP["--lateral-offset"]),
 ) -> None:
     """Score the assessors on the synthetic scenes: errors, confusion, unsafe verdicts."""
+    from negobs.cli.params import project_params
     from negobs.core.io import atomic_write_json, atomic_write_text
-    from negobs.deploy.geometry.config import edge_params, incline_params
-    from negobs.deploy.geometry.hazards import hazard_params
     from negobs.lab.geometry.evaluate import (
+        assessor_params,
         check_finite,
         evaluate_scenes,
         kind_lines,
@@ -240,11 +238,11 @@ def evaluate_cmd(
     )
 
     scenes = scenes_old or scenes
-    mount = flags(camera_height, tilt, lateral_offset)
-    inc = incline_params(preset, params_file, mount_overrides=mount)
-    edg = edge_params(preset, params_file, mount_overrides=mount)
-    metrics, rows = evaluate_scenes(scenes, inc, edg, limit,
-                                    hazard_params(params_file, mount_overrides=mount))
+    tree = project_params(params_file)
+    inc, edg, hp = assessor_params(tree.geometry, tree.hazards, preset, tree.mount,
+                                   {"camera_height": camera_height, "tilt": tilt,
+                                    "lateral_offset": lateral_offset})
+    metrics, rows = evaluate_scenes(scenes, inc, edg, limit, hp)
     metrics = check_finite({"preset": preset, **metrics})
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(out / "metrics.json", metrics)

@@ -34,10 +34,10 @@ def ingest_cmd(
     2 usage error, 3 a source folder is missing or unreadable (nothing was written),
     5 another ingest is writing to the same folder.
     """
-    from negobs.core.params import section_params
-    from negobs.pipeline.data.ingest import IngestParams, ingest
+    from negobs.cli.params import project_params
+    from negobs.pipeline.data.ingest import ingest
 
-    params = section_params(IngestParams, "ingest", params_file)
+    params = project_params(params_file).ingest
     result = ingest(sources, out, params, contributor=contributor, licence=licence,
                     workers=workers, quiet=quiet)
     if not quiet:

@@ -6,50 +6,24 @@ file that stops the command (e.g. a malformed ``--classes`` file or COCO JSON).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import typer
 
 from negobs.cli.options import out_option, params_option
-from negobs.core.params import between
+from negobs.labels.params import LabelsParams
 
 labels_app = typer.Typer(
     help="Validate and convert YOLO / Pascal VOC / COCO labels.", no_args_is_help=True
 )
 
-@dataclass(frozen=True)
-class LabelsParams:
-    """``params.yaml`` ``labels:`` (``negobs labels``)."""
-
-    classes: list[str] | None = None  # expected class names (class id = position)
-    agreement_iou: float = between(0.9, lo=0.0, hi=1.0)  # YOLO and VOC box of an image agree
-    agreement_px: float = between(1.0, lo=0.0)  # ... or every edge within this
-    yolo_tolerance: float = between(1e-4, lo=0.0)  # spill over the border (normalised)
-    voc_tolerance_px: float = between(1.0, lo=0.0)  # ... (pixels)
-    require_labels: bool = False  # an image without a label is an error
-    skip_invalid: bool = False  # drop images whose labels have errors instead of failing
-    workers: int = between(0, lo=0)  # processes checking labels (0: one per core) ...
-    parallel_min_files: int = between(4000, lo=1)  # ... from this many label stems on
-
-    def checks(self) -> dict[str, float]:
-        """validate_dir's tolerance (and process pool) keyword arguments."""
-        return {k: getattr(self, k) for k in
-                ("agreement_iou", "agreement_px", "yolo_tolerance", "voc_tolerance_px",
-                 "workers", "parallel_min_files")}
-
 
 def _params(path: Path, *, optional: bool = True) -> LabelsParams:
     """The ``labels:`` section; ``validate`` / ``convert`` use the defaults when the default
     params.yaml is absent (a named file must exist), the pipeline's ``build`` needs it."""
-    from negobs.core.errors import InputError
-    from negobs.core.params import section_params, wants_defaults
+    from negobs.cli.params import project_params
 
-    p = section_params(LabelsParams, "labels", path,
-                       defaults=optional and wants_defaults(path))
-    if p.classes is not None and (not p.classes or not all(n.strip() for n in p.classes)):
-        raise InputError("must be a list of class names", path=path, field="labels.classes")
-    return p
+    return project_params(path, deployed=optional).labels
 
 
 def _classes(path: Path | None) -> list[str] | None:

@@ -7,13 +7,14 @@ the commands; nothing here imports torch.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import typer
 
 from negobs.cli.options import model_option, out_option, params_option
-from negobs.deploy.camera.mount import FLAG_HELP, flags
+from negobs.deploy.camera.mount import FLAG_HELP, with_flags
 
 localize_app = typer.Typer(
     help=(
@@ -25,16 +26,6 @@ localize_app = typer.Typer(
     invoke_without_command=True,
     no_args_is_help=False,
 )
-
-
-def _config(params_file: Path, *, defaults: bool = False, **overrides: Any):
-    """LocalizeConfig from the params file's ``localize:`` section, then CLI overrides."""
-    from negobs.core.params import section
-    from negobs.deploy.localize.points import LocalizeConfig
-
-    data = dict(section("localize", params_file, defaults=defaults))
-    data.update({k: v for k, v in overrides.items() if v is not None})
-    return LocalizeConfig.from_dict(data, path=params_file)
 
 
 def _localize_bag(bag: Path, model: Path | None, cfg: Any, max_frames: int | None,
@@ -89,17 +80,14 @@ def localize_cmd(
         "writes) instead of --color/--depth/--intrinsics (needs pyrealsense2; with --model).",
     ),
     json_out: Path = typer.Option(None, "--json", help="Write the result JSON here."),
-    image_out: Path = typer.Option(
-        None, "--image", help="Annotated image (default: beside --json, <name>.png)."
-    ),
+    image_out: Path = typer.Option(None, "--image", help="Annotated image (default: beside "
+                                   "--json, <name>.png)."),
     window: int = typer.Option(None, "--window", min=1,
                                help="Depth window size in pixels (localize.window_px)."),
-    warn_distance: float = typer.Option(
-        None, "--warn-distance", help="Safety distance in metres (localize.warn_distance_m)."
-    ),
-    margin: float = typer.Option(
-        None, "--margin", help="Margin added to the safety distance (localize.margin_m)."
-    ),
+    warn_distance: float = typer.Option(None, "--warn-distance", min=0.0, help="Safety "
+                                        "distance in metres (localize.warn_distance_m)."),
+    margin: float = typer.Option(None, "--margin", min=0.0, help="Margin added to the safety "
+                                 "distance (localize.margin_m)."),
     conf: float = typer.Option(None, "--conf", min=0.0, max=1.0,
                                help="Detector confidence threshold (localize.conf_threshold)."),
     warn_on_invalid: bool = typer.Option(
@@ -120,19 +108,20 @@ def localize_cmd(
     params_file: Path = params_option("localize", "hazards", "mount", optional=True),
 ) -> None:
     """Localise potholes in one RGB-D frame and decide whether to warn (exit 0 either way)."""
-    if ctx.invoked_subcommand is not None:
-        return
     from negobs.core.errors import UsageError
 
+    if ctx.invoked_subcommand is not None:
+        return
     if all(v is None for v in (color, depth, intrinsics, model, labels, bag, json_out)):
         typer.echo(ctx.get_help())
         raise typer.Exit(0)
-    from negobs.core.params import wants_defaults
+    from negobs.cli.params import project_params
 
-    defaults = wants_defaults(params_file)
-    cfg = _config(params_file, defaults=defaults, window_px=window,
-                  warn_distance_m=warn_distance, margin_m=margin,
-                  conf_threshold=conf, warn_on_invalid=warn_on_invalid)
+    params = project_params(params_file, deployed=True)
+    cfg = _flags_over(params.localize, window_px=window, warn_distance_m=warn_distance,
+                      margin_m=margin, conf_threshold=conf, warn_on_invalid=warn_on_invalid)
+    mount = with_flags(params.mount, camera_height=camera_height, tilt=tilt,
+                       lateral_offset=lateral_offset)  # checked even when unused
     if json_out is None:
         raise UsageError("--json OUT.json is required")
     if bag is not None:
@@ -144,36 +133,33 @@ def localize_cmd(
                               ("--intrinsics", intrinsics)) if v is None]
     if missing:
         raise UsageError(f"missing {', '.join(missing)}")
-    _localize_frame(color, depth, intrinsics, model, labels, cfg, json_out, image_out,
-                    pitch=pitch, roll=roll, mount=flags(camera_height, tilt, lateral_offset),
-                    params=(params_file, defaults))
+    imu = None if pitch is None else {"pitch_deg": pitch, "roll_deg": roll}
+    _localize_frame(color, depth, intrinsics, model, labels, cfg, json_out, image_out, imu=imu,
+                    hazards=None if imu is None else params.hazards.with_mount(mount),
+                    mount=mount)
+
+
+def _flags_over(cfg: Any, **flags: Any) -> Any:
+    """``cfg`` (a LocalizeConfig) with the CLI's flags on top (None: the params file's)."""
+    return replace(cfg, **{k: v for k, v in flags.items() if v is not None})
 
 
 def _localize_frame(color: Path, depth: Path, intrinsics: Path, model: Path | None,
                     labels: Path | None, cfg: Any, json_out: Path, image_out: Path | None, *,
-                    pitch: float | None, roll: float, mount: dict[str, Any],
-                    params: tuple[Path, bool]) -> None:
-    """``negobs localize --color/--depth/--intrinsics``: one frame's JSON and annotated image."""
+                    imu: dict[str, float] | None, hazards: Any, mount: Any) -> None:
+    """``negobs localize --color/--depth/--intrinsics``: one frame's JSON and annotated image
+    (with ``imu``, the depth channel too: the hazard map with ``hazards``, from ``mount``)."""
     import cv2
 
     from negobs.core.errors import UsageError
     from negobs.core.io import atomic_path, atomic_write_json
-    from negobs.deploy.camera.mount import mount_params
     from negobs.deploy.localize.annotate import annotate
     from negobs.deploy.localize.pipeline import localize_files
 
-    hp = imu = None
-    params_file, defaults = params
-    used = mount_params(params_file, defaults=defaults, **mount)  # checked even unused
-    if pitch is not None:
-        from negobs.deploy.geometry.hazards import hazard_params
-
-        hp = hazard_params(params_file, defaults=defaults, mount_overrides=mount)
-        imu = {"pitch_deg": pitch, "roll_deg": roll}
     result, image = localize_files(color, depth, intrinsics, model=model, labels=labels,
-                                   cfg=cfg, imu=imu, hazards=hp)
-    if hp is not None:
-        result["mount"] = used.to_dict()
+                                   cfg=cfg, imu=imu, hazards=hazards)
+    if hazards is not None:
+        result["mount"] = mount.to_dict()
     atomic_write_json(json_out, result)
     image_out = image_out or json_out.with_suffix(".png")
     with atomic_path(image_out) as tmp:
@@ -210,16 +196,15 @@ def evaluate_cmd(
     Always with the boxes of the label files (localisation alone); with --model also end to
     end (detector, then localisation). Writes metrics.json, cases_*.json, errors_*.png.
     """
+    from negobs.cli.params import project_params
     from negobs.core.io import atomic_dir, atomic_write_json
     from negobs.lab.localize.evaluate import error_series, evaluate_scenes, plot_errors
 
-    cfg = _config(params_file)
-    hp = None
-    if depth_channel:
-        from negobs.deploy.geometry.hazards import hazard_params
-
-        hp = hazard_params(params_file,
-                           mount_overrides=flags(camera_height, tilt, lateral_offset))
+    params = project_params(params_file)
+    cfg = params.localize
+    mount = with_flags(params.mount, camera_height=camera_height, tilt=tilt,
+                       lateral_offset=lateral_offset)
+    hp = params.hazards.with_mount(mount) if depth_channel else None
     cache: dict[str, Any] = {}
     runs: dict[str, Any] = {"given_boxes": evaluate_scenes(scenes, cfg, None, hp, cache)}
     skipped = None
@@ -304,11 +289,12 @@ def reproduce_cmd(
     params_file: Path = params_option("localize"),
 ) -> None:
     """Recompute the thesis's localisation figures (Table 4.3) and print them beside its own."""
+    from negobs.cli.params import project_params
     from negobs.core.io import atomic_write_json
     from negobs.lab.localize.evaluate import plot_errors
     from negobs.lab.localize.reproduce import read_table, report_text, reproduce
 
-    cfg = _config(params_file)
+    cfg = project_params(params_file).localize
     r = reproduce(read_table(table), warn_distance_m=cfg.warn_distance_m)
     typer.echo(report_text(r))
     if plot is not None:

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 from typer.core import TyperGroup
 
 from negobs.core.errors import EXIT_PROBLEMS
+
+if TYPE_CHECKING:
+    from negobs.pipeline.release.config import ReleaseInputs
 
 
 class _ReleaseGroup(TyperGroup):
@@ -44,8 +47,11 @@ def release_create(
     an existing version is never overwritten.
     """
     from negobs.pipeline.release.build import build_release
+    from negobs.pipeline.release.version import parse_version
 
-    result = build_release(version, root, remote=remote, tag=not no_tag, push=not no_push)
+    parse_version(version)  # a bad version is a usage error before the params are read
+    result = build_release(version, root, remote=remote, tag=not no_tag, push=not no_push,
+                           params=project_inputs(root))
     typer.echo(f"release {result['version']}: {result['folder']}")
     typer.echo(f"archive: {result['archive']}  sha256 {result['archive_sha256']}")
     if result["diff"]:
@@ -94,10 +100,12 @@ def release_diff(
     old: str = typer.Argument(..., help="Older version or archive."),
     new: str = typer.Argument(..., help="Newer version or archive."),
     releases_dir: Path = typer.Option(Path("releases"), help="Where releases live."),
-    json_out: bool = typer.Option(False, "--json", help="Print JSON instead of text."),
+    json_out: Path = typer.Option(None, "--json",
+                                  help="Also write the diff as JSON to this file."),
 ) -> None:
     """List what changed between two releases (images, labels, boxes)."""
     from negobs.core.errors import InputError
+    from negobs.core.io import atomic_write_json
     from negobs.pipeline.release.build import compute_diff, load_release
 
     loaded = []
@@ -108,13 +116,24 @@ def release_diff(
         loaded.append(load_release(p))
     d = compute_diff(loaded[0], loaded[1])
     if json_out:
-        typer.echo(json.dumps(d.to_dict(), indent=2))
-        return
+        atomic_write_json(json_out, d.to_dict())
     typer.echo(f"{d.old} -> {d.new}")
     typer.echo(d.changelog().rstrip())
     for label, ids in (("added", d.added), ("removed", d.removed), ("relabelled", d.relabelled)):
         for i in ids:
             typer.echo(f"  {label}: {i}")
+
+
+def project_inputs(root: Path) -> ReleaseInputs:
+    """What add and release take of the dataset project's ``<root>/params.yaml`` (read once;
+    a missing or bad file: exit 3)."""
+    from negobs.cli.params import project_params
+    from negobs.labels.types import DEFAULT_CLASSES
+    from negobs.pipeline.release.config import ReleaseInputs
+
+    tree = project_params(root / "params.yaml")
+    return ReleaseInputs(release=tree.release, ingest=tree.ingest, split=tree.split,
+                         classes=tuple(tree.labels.classes or DEFAULT_CLASSES))
 
 
 def _track_and_repro(root: Path, batch_dir: Path, target: str) -> None:
@@ -165,11 +184,11 @@ def _labels_back(labels: Path, batch: str | None, root: Path, repro: bool,
     from negobs.core.errors import UsageError
     from negobs.core.io import atomic_write_json
     from negobs.pipeline.release.add import add_labels
-    from negobs.pipeline.release.config import release_params
 
     if not batch:
         raise UsageError("--labels needs --batch (the batch the labels belong to)")
-    result = add_labels(labels, batch=batch, root=root)
+    params = project_inputs(root)
+    result = add_labels(labels, batch=batch, root=root, classes=params.classes)
     if json_out:
         atomic_write_json(json_out, {"batch": batch, "problems": result.problems,
                                      "merged": result.merged})
@@ -181,8 +200,7 @@ def _labels_back(labels: Path, batch: str | None, root: Path, repro: bool,
     typer.echo(f"batch {batch}: labels of {len(result.merged)} photos merged into "
                f"data/raw/{batch}")
     if repro:
-        target = release_params(root)[0].repro_target
-        _track_and_repro(root, root / "data" / "raw" / batch, target)
+        _track_and_repro(root, root / "data" / "raw" / batch, params.release.repro_target)
 
 
 def add_cmd(
@@ -215,7 +233,6 @@ def add_cmd(
     from negobs.core.errors import UsageError
     from negobs.core.io import atomic_write_json
     from negobs.pipeline.release.add import BatchRefused, add_batch
-    from negobs.pipeline.release.config import AddParams, release_params
 
     if labels is not None:
         if photos:
@@ -226,9 +243,10 @@ def add_cmd(
         raise UsageError("give PHOTOS (or --labels DIR --batch ID)", field="PHOTOS")
     if not contributor or not licence:
         raise UsageError("--contributor and --licence are required")
+    params = project_inputs(root)
     try:
         result = add_batch(photos, contributor=contributor, licence=licence, root=root,
-                           batch=batch, keep_location=keep_location)
+                           batch=batch, keep_location=keep_location, params=params)
     except BatchRefused as err:
         _refuse_batch(err, json_out)
     if json_out:
@@ -246,8 +264,7 @@ def add_cmd(
                f"duplicates refused, {len(result.queued)} queued for labelling"
                + (f" in {result.queue_dir}" if result.queue_dir else ""))
     if repro:
-        params: AddParams = release_params(root)[0]
-        _track_and_repro(root, result.raw_dir, params.repro_target)
+        _track_and_repro(root, result.raw_dir, params.release.repro_target)
     _print_near(result.near_duplicates)
     if result.queue_dir:
         typer.echo(f"label them: see {result.queue_dir}/README.md, then "

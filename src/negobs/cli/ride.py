@@ -11,7 +11,7 @@ from typer.core import TyperGroup
 
 from negobs.cli.options import model_option, out_option, params_option, quiet_option
 from negobs.core.errors import InputError
-from negobs.deploy.camera.mount import FLAG_HELP, flags
+from negobs.deploy.camera.mount import FLAG_HELP, with_flags
 
 
 class _RideGroup(TyperGroup):
@@ -72,15 +72,20 @@ def ride_cmd(
                                   "skips frames (counted; ride.budget: live applies)"),
 ) -> None:
     """Ride SOURCE: one decision per frame; writes timeline.jsonl, ride.mp4, summary.json/md."""
+    from negobs.cli.params import project_params
     from negobs.deploy.ride.loop import run_ride
     from negobs.deploy.ride.sources import open_source
-    from negobs.deploy.ride.stages import load_stages
+    from negobs.deploy.ride.stages import RideSetup, load_stages
 
     if budget is not None and budget not in ("live", "always", "off"):
         from negobs.core.errors import UsageError
 
         raise UsageError(f"--budget must be live, always or off (got {budget!r})")
-    stages = load_stages(params_file, model, preset, flags(camera_height, tilt, lateral_offset))
+    params = project_params(params_file)
+    mount = with_flags(params.mount, camera_height=camera_height, tilt=tilt,
+                       lateral_offset=lateral_offset)
+    stages = load_stages(RideSetup(params.ride, params.localize, params.geometry,
+                                   params.hazards, mount, preset), model)
     src = open_source(source, pitch=pitch, roll=roll, max_frames=max_frames,
                       intrinsics=intrinsics, realtime=realtime)
     summary = run_ride(src, stages, out, video=video, max_frames=max_frames,
@@ -112,7 +117,7 @@ def evaluate_cmd(
     ride: Path = typer.Option(Path("runs/ride"), "--ride", help="the `negobs ride` output "
                                                                 "folder of that ride"),
     out: Path = out_option(Path("eval/ride"), help="metrics.json + timeline plot"),
-    params_file: Path = params_option("ride"),
+    params_file: Path = params_option("ride", "localize", "geometry", "hazards", "mount"),
     held_out: Path = typer.Option(None, "--held-out", help="also ride and score the ride "
                                   "folders in this folder (negobs synth ride --held-out): "
                                   "held_out.json/.md"),
@@ -122,13 +127,13 @@ def evaluate_cmd(
                                         "rides too)"),
 ) -> None:
     """Per obstacle: first WARN/STOP, late STOPs and warnings, unsafe GO; false warnings."""
+    from negobs.cli.params import project_params
     from negobs.core.io import atomic_write_json, atomic_write_text
-    from negobs.core.params import load_params
-    from negobs.deploy.ride.decide import RideParams
+    from negobs.deploy.ride.stages import RideSetup
     from negobs.lab.ride import evaluate as ev
 
-    p = RideParams.from_dict(load_params(params_file).get("ride"))
-    metrics = ev.evaluate_ride(truth, ride, p)
+    params = project_params(params_file)
+    metrics = ev.evaluate_ride(truth, ride, params.ride)
     atomic_write_json(out / "metrics.json", metrics)
     atomic_write_text(out / "summary.md", ev.summary_markdown(metrics))
     ev.plot_timeline(truth, ride, metrics, out / "timeline.png")
@@ -137,7 +142,9 @@ def evaluate_cmd(
     typer.echo(f"-> {out}")
     unsafe = [f"{truth}: {u}" for u in ev.unsafe_findings(metrics)]
     if held_out:
-        held = ev.held_out_rides(held_out, out, params_file, model)
+        setup = RideSetup(params.ride, params.localize, params.geometry, params.hazards,
+                          params.mount)
+        held = ev.held_out_rides(held_out, out, setup, model)
         atomic_write_json(out / "held_out.json", held)
         atomic_write_text(out / "held_out.md", ev.held_out_markdown(held))
         for r in held["rides"]:

@@ -19,17 +19,26 @@ def detect_cmd(
     model: Path = model_option(..., help="Exported model (export/<x>.onnx)."),
     out: Path = out_option(Path("detections"),
                            help="Output folder (replaced as a whole; never the source)."),
-    conf: float = typer.Option(0.60, "--conf", min=0.0, max=1.0,
-                               help="Confidence threshold (the thesis's 60 %)."),
-    iou: float = typer.Option(0.45, "--iou", min=0.0, max=1.0, help="NMS IoU threshold."),
+    conf: float = typer.Option(
+        None, "--conf", min=0.0, max=1.0,
+        help="Confidence threshold (default: params localize.conf_threshold, the one "
+             "threshold of detect, localize and ride; built in: the thesis's 60 %)."),
+    iou: float = typer.Option(None, "--iou", min=0.0, max=1.0,
+                              help="NMS IoU threshold (default: 0.45)."),
     threads: int = typer.Option(0, "--threads", min=0,
                                 help="onnxruntime threads (0 = all cores)."),
     no_annotated: bool = typer.Option(False, "--no-annotated",
                                       help="Write detections.json only."),
+    params_file: Path = params_option("localize", optional=True),
 ) -> None:
     """Detect negative obstacles; write annotated images or video and detections.json."""
+    from negobs.cli.params import project_params
     from negobs.deploy.runtime.detect import REPORT_NAME, detect_source
+    from negobs.deploy.runtime.detector import DEFAULT_IOU_THRESHOLD
 
+    params = project_params(params_file, deployed=True)
+    conf = params.localize.conf_threshold if conf is None else conf
+    iou = DEFAULT_IOU_THRESHOLD if iou is None else iou
     report = detect_source(source, model, out, conf_threshold=conf, iou_threshold=iou,
                            threads=threads, save_annotated=not no_annotated)
     if report["kind"] == "video":
@@ -51,9 +60,11 @@ def bench_cmd(
     models: list[Path] = model_argument("Exported models to time (.onnx files)."),
     out: Path = out_option(Path("eval/bench.json"), help="JSON report (Markdown beside it, .md)."),
     threads: int = typer.Option(None, "--threads", min=0,
-                                help="onnxruntime threads [params bench.threads; 0 = all]."),
-    min_seconds: float = typer.Option(None, "--min-seconds",
-                                      help="Time each model at least this long."),
+                                help="onnxruntime threads (default: params bench.threads; "
+                                     "0 = all)."),
+    min_seconds: float = typer.Option(None, "--min-seconds", min=0.0,
+                                      help="Time each model at least this long "
+                                           "(default: params bench.min_seconds)."),
     int8_report: Path = typer.Option(None, "--int8-report",
                                      help="Include a `negobs quantize` report."),
     peer_report: Path = typer.Option(None, "--peer-report",
@@ -61,16 +72,17 @@ def bench_cmd(
     params_file: Path = params_option("bench", optional=True),
 ) -> None:
     """Latency p50/p95 and FPS at batch 1 on CPU, and the frames-per-metre table (Eq. 4.6)."""
+    from negobs.cli.params import project_params
     from negobs.core.errors import InputError
     from negobs.core.io import atomic_write_json, atomic_write_text
-    from negobs.core.params import section_params, wants_defaults
-    from negobs.deploy.runtime.bench import BenchParams, bench_models, markdown
+    from negobs.deploy.runtime.bench import bench_models, markdown
 
-    p = section_params(BenchParams, "bench", params_file, defaults=wants_defaults(params_file),
-                       overrides={"threads": threads, "min_seconds": min_seconds})
+    p = project_params(params_file, deployed=True).bench
     report = bench_models(
-        models, threads=p.threads, warmup=p.warmup, min_iterations=p.min_iterations,
-        min_seconds=p.min_seconds, max_iterations=p.max_iterations,
+        models, threads=p.threads if threads is None else threads, warmup=p.warmup,
+        min_iterations=p.min_iterations,
+        min_seconds=p.min_seconds if min_seconds is None else min_seconds,
+        max_iterations=p.max_iterations,
     )
     for key, path in (("int8", int8_report), ("peer", peer_report)):
         if path is None:

@@ -67,18 +67,15 @@ def split_cmd(
 def _split_params(params: Path) -> tuple:
     """The split section (its defaults, with a note, when the params file is absent) and
     the ingest stage's near-duplicate hash maxima."""
-    from negobs.core.params import check, section, section_params
-    from negobs.pipeline.data.split import SplitParams
+    from negobs.cli.params import Params, project_params
 
     defaults = not params.exists()  # documented (docs/split.md): the defaults, said out loud
     if defaults:
         typer.secho(f"note: no params file {params}: using the built-in split defaults",
                     fg=typer.colors.YELLOW, err=True)
-    cfg = section_params(SplitParams, "split", params, defaults=defaults)
-    ingest = section("ingest", params, defaults=defaults)
-    hash_max = tuple(check(int, ingest.get(key, 10), f"ingest.{key}", path=params)
-                     for key in ("near_duplicate_phash", "near_duplicate_dhash"))
-    return cfg, hash_max  # type: ignore[return-value]
+    tree = Params() if defaults else project_params(params)
+    hash_max = (tree.ingest.near_duplicate_phash, tree.ingest.near_duplicate_dhash)
+    return tree.split, hash_max
 
 
 def _verify(dataset: object, check: object, hash_max: tuple[int, int]) -> None:

@@ -2,19 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import typer
 
 from negobs.cli.options import out_option, params_option
-
-
-@dataclass(frozen=True)
-class StatsParams:
-    """``params.yaml`` ``stats:``: per-image truth files whose categorical fields are counted."""
-
-    truth: list[str] = field(default_factory=list)
 
 
 def stats_cmd(
@@ -36,11 +28,11 @@ def stats_cmd(
     params: Path = params_option("stats"),
 ) -> None:
     """Dataset statistics: counts, potholes per image, box sizes, Eq. 3.1, per split/attribute."""
-    from negobs.core.params import section_params
+    from negobs.cli.params import project_params
     from negobs.pipeline.data.split import load_dataset, read_split_lists
     from negobs.pipeline.data.stats import THESIS_BOX_AREA_RATIO_PCT, read_truth, write_stats
 
-    cfg = section_params(StatsParams, "stats", params)
+    cfg = project_params(params).stats
     dataset = load_dataset(manifest, labels, images, classes)
     split_of = read_split_lists(splits)
     unsplit = [i.id for i in dataset.items if i.id not in split_of]

@@ -7,7 +7,6 @@ from pathlib import Path
 import typer
 
 from negobs.cli.options import out_option, params_option
-from negobs.core.errors import InputError
 
 
 def photos_cmd(
@@ -20,26 +19,18 @@ def photos_cmd(
 ) -> None:
     """Generate synthetic phone photos of roads with potholes, labelled in YOLO and VOC."""
     import time
+    from dataclasses import replace
 
+    from negobs.cli.params import project_params
     from negobs.core.errors import UsageError
-    from negobs.core.params import load_params
-    from negobs.pipeline.synth.photos import SynthConfig, generate_photos
+    from negobs.pipeline.synth.photos import generate_photos
 
-    all_params = load_params(params)
-    section = all_params.get("synth") or {}
-    if not isinstance(section, dict):
-
-        raise InputError("section 'synth' must be a mapping", path=params, field="synth")
-    section = dict(section)
-    if "seed" not in section and isinstance(all_params.get("seed"), int):
-        section["seed"] = all_params["seed"]
-    if count is not None:
-        if count < 1:
-            raise UsageError(f"--count must be at least 1 (got {count})")
-        section["count"] = count
-    if seed is not None:
-        section["seed"] = seed
-    cfg = SynthConfig.from_params(section, source=str(params))
+    tree = project_params(params)
+    if count is not None and count < 1:
+        raise UsageError(f"--count must be at least 1 (got {count})")
+    seed = seed if seed is not None else tree.synth.seed
+    cfg = replace(tree.synth, seed=tree.seed if seed is None else seed,
+                  count=tree.synth.count if count is None else count)
     start = time.perf_counter()
     summary = generate_photos(out, cfg)
     images = summary["images"]
@@ -59,23 +50,17 @@ def synth_rgbd_cmd(
     params_file: Path = params_option("localize"),
 ) -> None:
     """Synthetic RGB-D pothole scenes with exact truth (colour, aligned depth, labels, truth)."""
-    from negobs.core.params import check, load_params
-    from negobs.deploy.localize.points import LocalizeConfig
-    from negobs.pipeline.synth.rgbd import SceneConfig, write_scenes
+    from dataclasses import replace
 
-    params = load_params(params_file)  # read once
-    localize = params.get("localize") or {}
-    if not isinstance(localize, dict):
-        raise InputError("section 'localize' must be a mapping", path=params_file,
-                         field="localize")
-    synth = dict(localize.get("synth") or {})
-    if count is not None:
-        synth["count"] = count
-    if seed is not None:
-        synth["seed"] = seed
-    cfg = SceneConfig.from_dict(synth, seed=check(int, params.get("seed", 0), "seed",
-                                                  path=params_file), path=params_file)
-    cfg_warn = LocalizeConfig.from_dict(localize, path=params_file).warn_distance_m
+    from negobs.cli.params import project_params
+    from negobs.pipeline.synth.rgbd import write_scenes
+
+    tree = project_params(params_file)
+    synth = tree.localize.synth
+    seed = seed if seed is not None else synth.seed
+    cfg = replace(synth, count=synth.count if count is None else count,
+                  seed=tree.seed if seed is None else seed)
+    cfg_warn = tree.localize.warn_distance_m
     index = write_scenes(out, cfg, warn_distance_m=cfg_warn)
     warn = sum(t["warning"] for t in index)
     typer.echo(f"{len(index)} scenes ({warn} within {cfg_warn} m) -> {out}")
@@ -92,17 +77,14 @@ def synth_geometry_cmd(
 ) -> None:
     """Synthetic depth scenes with exact truth: ramps, curbs, stair tops and hazards inside
     or beside the path (D435i noise), and the held-out hazard families (D4xx sensor model)."""
+    from negobs.cli.params import project_params
     from negobs.core.io import atomic_dir
-    from negobs.core.params import build, check, load_params
     from negobs.deploy.camera.intrinsics import d435i_depth_intrinsics
-    from negobs.pipeline.synth.depth_scenes import SceneGrid, evaluation_scenes, write_scenes
+    from negobs.pipeline.synth.depth_scenes import evaluation_scenes, write_scenes
 
-    all_params = load_params(params_file)
-    geometry = all_params.get("geometry") or {}
-    cfg = build(SceneGrid, geometry.get("scenes") if isinstance(geometry, dict) else geometry,
-                "geometry.scenes", path=params_file)
-    seed = check(int, all_params.get("seed", 0), "seed", path=params_file) if seed is None \
-        else seed
+    tree = project_params(params_file)
+    cfg = tree.geometry.scenes
+    seed = tree.seed if seed is None else seed
     intr = d435i_depth_intrinsics(width, height)
     scenes = evaluation_scenes(seed, n_widths=cfg.widths_per_angle,
                                edge_step_m=cfg.edge_step_m, hazard_step_m=cfg.hazard_step_m,
@@ -123,27 +105,23 @@ def synth_ride_cmd(
     params_file: Path = params_option("ride.synth", "ride.evaluate"),
 ) -> None:
     """A synthetic RGB-D ride past potholes, a ramp and a curb, with exact truth (ride.synth)."""
-    from negobs.core.params import load_params
-    from negobs.pipeline.synth.ride import HeldOutRides, RideConfig, write_held_out, write_ride
+    from dataclasses import replace
 
-    all_params = load_params(params_file)
-    sec = (all_params.get("ride") or {}).get("synth") or {}
-    if not isinstance(sec, dict):
-        raise InputError("must be a mapping", path=params_file, field="ride.synth")
-    sec = dict(sec)
-    if "sensor" not in sec:  # the continuous ride's depth: the D4xx model of the evaluation
-        sec["sensor"] = ((all_params.get("geometry") or {}).get("scenes") or {}).get("sensor")
-    if seed is not None:
-        sec["seed"] = seed
-    if speed is not None:
-        sec["speed_mps"] = speed
+    from negobs.cli.params import project_params
+    from negobs.pipeline.synth.ride import write_held_out, write_ride
+
+    tree = project_params(params_file)
+    synth = tree.ride.synth
+    # the ride's depth: the D4xx model of the evaluation (geometry.scenes.sensor) unless set
+    cfg = replace(synth, sensor=synth.sensor or tree.geometry.scenes.sensor,
+                  seed=seed if seed is not None else
+                  (tree.seed if synth.seed is None else synth.seed),
+                  speed_mps=synth.speed_mps if speed is None else speed)
     if held_out:
-        rides = write_held_out(out, sec, HeldOutRides.from_dict(
-            (all_params.get("ride") or {}).get("evaluate")))
+        rides = write_held_out(out, cfg, tree.ride.evaluate)
         typer.echo(f"wrote {len(rides)} held-out rides to {out}: " + ", ".join(
             f"{r['name']} ({r['frames']} frames)" for r in rides))
         return
-    cfg = RideConfig.from_dict(sec, seed=int(all_params.get("seed", 0) or 0))
     truth = write_ride(out, cfg)
     typer.echo(f"wrote {len(truth['frames'])} frames, {truth['distance_m']:.1f} m past "
                f"{len(truth['obstacles'])} obstacles to {out}")

@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 
 from negobs.cli.options import deprecated_option, quiet_option
+
+if TYPE_CHECKING:
+    from negobs.pipeline.training.config import TrainConfig, TrainParams
 
 
 def train_cmd(
@@ -42,49 +47,49 @@ def train_cmd(
                                       "partial` writes); heads re-made for our classes."),
 ) -> None:
     """Train one detector on the train split; writes best.pt, last.pt, summary.json, dvclive/."""
-    from negobs.core.params import check, load_params, section_params
-    from negobs.pipeline.training.config import TrainParams
+    from negobs.cli.params import project_params
+    from negobs.pipeline.training.config import model_config
+
+    tree = project_params(params)  # a bad value: exit 3 before torch loads
+    family = family or tree.train.family
+    model = model or family_model(tree.train, family)
+    cfg = with_paths(model_config(tree.train, model, family), params.parent)
+    overrides = {"epochs": epochs, "time_budget_minutes": time_budget,
+                 "weights": None if weights is None else str(weights)}
+    cfg = replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
     from negobs.pipeline.training.train import train
 
-    all_params = load_params(params)
-    section_params(TrainParams, "train", params)  # refuses a bad key by its dotted path
-    section = all_params.get("train") or {}
-    if seed is None:
-        seed = check(int, all_params.get("seed", 0), "seed", path=params)
-    family = family or section.get("family", "cpu")
-    model = model or family_model(section, family)
-    resolve_cfg_paths(section, params.parent)
     train(
-        model, section, family=family, data_root=data_root,
-        out_dir=out or Path("training") / model, epochs=epochs,
-        time_budget_minutes=time_budget, resume=resume,
-        seed=seed,
+        model, cfg, family=family, data_root=data_root,
+        out_dir=out or Path("training") / model, resume=resume,
+        seed=tree.seed if seed is None else seed,
         device=device, max_steps=max_steps, train_split=train_split, val_split=val_split,
-        log=typer.echo, progress_bar=not (quiet or no_progress), weights=weights,
+        log=typer.echo, progress_bar=not (quiet or no_progress),
     )
 
 
-def family_model(section: dict, family: str) -> str:
+def family_model(train: TrainParams, family: str) -> str:
     """The model of a family that lists exactly one (``--model`` may then be left out)."""
     from negobs.core.errors import UsageError
 
-    models = list(((section.get("families") or {}).get(family) or {}).get("models") or {})
+    fam = train.families.get(family)
+    models = list(fam.models) if fam is not None else []
     if len(models) != 1:
         raise UsageError(f"--model is required: family {family!r} has "
                          f"{', '.join(models) or 'no'} models")
     return models[0]
 
 
-def resolve_cfg_paths(section: dict, base: Path) -> None:
+def with_paths(cfg: TrainConfig, base: Path) -> TrainConfig:
     """Relative ``arch.cfg`` and ``weights`` paths of params.yaml taken from the params
     file's folder (``--weights`` is the caller's: relative to the current folder)."""
-    for fam in (section.get("families") or {}).values():
-        entries = [fam or {}, *((fam or {}).get("models") or {}).values()]
-        for holder in [*entries, *((e or {}).get("arch") or {} for e in entries)]:
-            for key in ("cfg", "weights"):
-                value = (holder or {}).get(key)
-                if isinstance(value, str) and value and not Path(value).is_absolute():
-                    holder[key] = str((base / value).resolve())
+    def resolved(value: object) -> object:
+        if isinstance(value, str) and value and not Path(value).is_absolute():
+            return str((base / value).resolve())
+        return value
+
+    arch = {k: resolved(v) if k in ("cfg", "weights") else v for k, v in cfg.arch.items()}
+    return replace(cfg, arch=arch, weights=resolved(cfg.weights))
 
 
 def register(app: typer.Typer, synth: typer.Typer) -> None:

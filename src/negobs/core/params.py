@@ -1,11 +1,12 @@
-"""``params.yaml``: every tunable of the pipeline, one section per stage.
+"""``params.yaml``: the reader and the one validating builder of its typed tree.
 
-One config pattern: each section is a frozen dataclass (defaults beside the field, a range in
-the field's metadata: ``voxel_m: float = between(0.06, lo=0.0)``), built from the mapping by
-``build``, which refuses unknown keys, wrong types and out-of-range values with the key's
-dotted path (``geometry.cloud.voxel_m``) and exit 3. Adding a key is one dataclass field;
-adding a section is one dataclass and one ``section_params(MyParams, "name")`` call. A missing
-params file is an error unless the caller asks for the defaults (``defaults=True``).
+Each section is a frozen dataclass (defaults beside the field, a range in the field's
+metadata: ``voxel_m: float = between(0.06, lo=0.0)``) beside the code that uses it;
+``negobs.cli.params.Params`` gathers them and ``build`` makes the tree from the file's
+mapping, refusing unknown keys, wrong types and out-of-range values with the key's dotted
+path (``geometry.cloud.voxel_m``) and exit 3. Only the CLI reads the file
+(``negobs.cli.params.project_params``); a missing file is an error unless the caller asks for
+the defaults (``defaults=True``: the deployed commands, through ``wants_defaults``).
 """
 
 from __future__ import annotations
@@ -66,23 +67,6 @@ def wants_defaults(path: str | Path) -> bool:
     return True
 
 
-def section(name: str, path: str | Path = DEFAULT_PARAMS, *,
-            defaults: bool = False) -> dict[str, Any]:
-    """One stage's section of the params file as a mapping (empty if the section is absent)."""
-    value = load_params(path, defaults=defaults).get(name) or {}
-    if not isinstance(value, dict):
-        raise InputError(f"section '{name}' must be a mapping", path=path, field=name)
-    return value
-
-
-def section_params(cls: type[T], name: str, path: str | Path = DEFAULT_PARAMS, *,
-                   defaults: bool = False, overrides: dict[str, Any] | None = None) -> T:
-    """Section ``name`` as the validated dataclass ``cls`` (``overrides`` on top, None = keep)."""
-    data = dict(section(name, path, defaults=defaults))
-    data.update({k: v for k, v in (overrides or {}).items() if v is not None})
-    return build(cls, data, name, path=path)
-
-
 def build(cls: type[T], data: Any, where: str, *, path: str | Path | None = None) -> T:
     """The dataclass ``cls`` from a mapping (nested dataclasses too), every value checked."""
     if data is None:
@@ -95,12 +79,21 @@ def build(cls: type[T], data: Any, where: str, *, path: str | Path | None = None
     for key, value in data.items():
         if key not in known:
             raise InputError(f"unknown key '{key}' (known: {', '.join(known)})",
-                             path=path, field=f"{where}.{key}")
-        values[key] = _check(hints[key], value, f"{where}.{key}", path, known[key])
+                             path=path, field=_join(where, key))
+        values[key] = _check(hints[key], value, _join(where, key), path, known[key])
     try:
         return cls(**values)
+    except InputError as exc:  # a __post_init__ cross-field check names its field
+        if exc.path is None and path is not None:
+            exc.path = str(path)
+        raise
     except (TypeError, ValueError) as exc:
-        raise InputError(str(exc), path=path, field=where) from None
+        raise InputError(str(exc), path=path, field=where or None) from None
+
+
+def _join(where: str, key: str) -> str:
+    """The dotted path of ``key`` under ``where`` (the tree's root: ``""``)."""
+    return f"{where}.{key}" if where else key
 
 
 def check(hint: Any, value: Any, where: str, *, path: str | Path | None = None) -> Any:

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from negobs.core.io import atomic_path
+from negobs.deploy.runtime.detector import DEFAULT_CONF_THRESHOLD
 from negobs.deploy.runtime.postprocess import box_iou
 from negobs.labels.coco import to_coco
 from negobs.labels.types import Annotation
@@ -394,7 +395,7 @@ def evaluate_detections(
     class_names: Sequence[str],
     *,
     iou_threshold: float = 0.70,
-    conf_thresholds: Sequence[float] = (0.25, 0.60),
+    conf_thresholds: Sequence[float] = (0.25, DEFAULT_CONF_THRESHOLD),
 ) -> dict[str, Any]:
     """Every metric in one JSON-ready dict (dvc metrics friendly, no NaN).
 

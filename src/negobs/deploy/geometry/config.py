@@ -1,28 +1,31 @@
-"""Parameters of the geometry assessors: ``params.yaml`` ``geometry:`` + named presets.
+"""Parameters of the geometry assessors: ``geometry:`` in params.yaml, one typed section.
 
-``geometry.incline`` and ``geometry.edge`` hold the default (standards-based) configuration;
-``geometry.presets.thesis`` holds the thesis's values (chapters 5 and 6), merged on top.
-Every key has a default here; the deployed ``incline`` / ``edge`` commands ask for them
-(``defaults=True``) when there is no params file. Values are checked by
-``negobs.core.params.build``.
-The camera's height and nominal tilt come from ``mount:`` (:mod:`negobs.deploy.camera.mount`); a
-preset may override them for one assessor (``presets.thesis.edge.mount``), and the CLI's
-flags (``mount_overrides``) win over both.
+:class:`GeometryParams` is the section: the shared ``cloud`` and ``planes``, the assessors'
+own keys (``incline``, ``edge``: each may override ``cloud`` / ``planes`` for its assessor)
+and named ``presets`` (``thesis``: chapters 5 and 6), each a typed override whose unset
+fields (None) keep the values below it. :func:`negobs.core.params.build` checks every value
+and every preset resolves at build time, so a built section is valid. :func:`incline_params`
+and :func:`edge_params` resolve one assessor's parameters from the section, a preset name
+and the one :class:`~negobs.deploy.camera.mount.Mount` (params.yaml ``mount:`` with the
+command line's flags): the camera's height and tilt are the mount's, never a geometry key.
+A preset's per-assessor mount (the thesis's chapters measured different heights) is a
+reproduction setting, read only by :func:`preset_mount` (``negobs geometry evaluate``).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
+import typing
+from dataclasses import dataclass, field, fields, is_dataclass, make_dataclass, replace
+from typing import Any, Literal, TypeVar
 
 from negobs.core.errors import InputError, UsageError
-from negobs.core.params import DEFAULT_PARAMS, between, build, section
-from negobs.deploy.camera.mount import mount_params, refuse_moved
+from negobs.core.params import between
+from negobs.deploy.camera.mount import Mount
 
-PRESETS = ("default", "thesis")
-SECTION_KEYS = ("cloud", "planes", "incline", "edge", "scenes", "presets")
+T = TypeVar("T")
+#: The preset-less configuration (``--preset default``): the section's own values.
+DEFAULT_PRESET = "default"
 
 
 @dataclass(frozen=True)
@@ -61,8 +64,8 @@ class InclineParams:
 
     cloud: CloudParams = field(default_factory=CloudParams)
     planes: PlaneParams = field(default_factory=PlaneParams)
-    camera_height_m: float = 0.53  # from mount.camera_height_m (not a geometry key)
-    mount_tilt_deg: float = 30.0  # from mount.tilt_deg (not a geometry key)
+    camera_height_m: float = Mount.camera_height_m  # the mount's (not a geometry key)
+    mount_tilt_deg: float = Mount.tilt_deg  # the mount's tilt_deg (not a geometry key)
     max_gradient: str | float | None = "1:12"  # BS 8300-1 / ADA: 1:12 = 4.76 deg
     max_angle_deg: float | None = None  # if set, overrides max_gradient
     min_width_m: float = between(1.0, lo=0.0)  # 0.6 m wheelchair + 0.4 m margin (thesis)
@@ -84,6 +87,9 @@ class InclineParams:
     min_band_points: int = 30
     min_contiguity: float = between(0.6, lo=0.0, hi=1.0)  # ramp pixels with a ramp 4-neighbour
 
+    def __post_init__(self) -> None:
+        self.angle_limit_deg()  # a limit must be given, as a gradient or in degrees
+
     def angle_limit_deg(self) -> float:
         """The maximum slope in degrees (``max_angle_deg`` or the gradient's angle)."""
         if self.max_angle_deg is not None:
@@ -97,7 +103,7 @@ class EdgeParams:
 
     cloud: CloudParams = field(default_factory=CloudParams)
     planes: PlaneParams = field(default_factory=PlaneParams)
-    camera_height_m: float = 0.53  # from mount.camera_height_m (not a geometry key)
+    camera_height_m: float = Mount.camera_height_m  # the mount's (not a geometry key)
     margin_m: float = between(1.0, lo=0.0)  # keep this far from the edge
     corridor_half_width_m: float = between(0.5, lo=0.0)  # the chair's path ahead: |X| <= this
     strip_m: float = between(0.05, lo=0.001)  # lateral strips of the corridor
@@ -130,107 +136,152 @@ def gradient_to_deg(gradient: str | float | None) -> float:
     return math.degrees(math.atan(float(gradient)))
 
 
-def _merge(base: dict, over: dict) -> dict:
-    out = dict(base)
-    for key, value in over.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _merge(out[key], value)
-        else:
-            out[key] = value
-    return out
+def overrides_of(cls: type, name: str, doc: str, *, skip: tuple[str, ...] = (),
+                 extra: tuple[tuple[str, Any, Any], ...] = ()) -> type:
+    """A frozen dataclass with ``cls``'s fields (less ``skip``) each ``T | None``, default
+    None (= keep the value below), their ranges kept; ``extra``: more fields
+    (``make_dataclass`` triples). A stage or a preset sets a subset with it."""
+    hints = typing.get_type_hints(cls)
+    own = [(f.name, hints[f.name] | None, field(default=None, metadata=f.metadata))
+           for f in fields(cls) if f.init and f.name not in skip]
+    return make_dataclass(name, [*own, *extra], frozen=True,
+                          namespace={"__doc__": doc, "__module__": __name__})
 
 
-def geometry_section(preset: str = "default", path: str | Path = DEFAULT_PARAMS, *,
-                     defaults: bool = False) -> dict:
-    """The ``geometry`` section with ``preset`` merged in (``default``: none); the mount keys
-    it used to hold are refused with where they moved."""
-    if preset not in PRESETS:
-        raise UsageError(f"unknown preset {preset!r} (expected one of {', '.join(PRESETS)})")
-    data = section("geometry", path, defaults=defaults)
-    for key in data:  # `scenes` is `negobs synth geometry`'s (synth.depth_scenes.SceneGrid)
-        if key not in SECTION_KEYS:
-            raise InputError(f"unknown key '{key}' (known: {', '.join(SECTION_KEYS)})",
-                             path=path, field=f"geometry.{key}")
-    presets = data.get("presets") or {}
-    _refuse_mount_keys(data, presets, path)
-    base = {k: v for k, v in data.items() if k != "presets"}
-    if preset != "default":
-        if preset not in presets:
-            raise InputError(f"preset '{preset}' is not defined", path=path, field="presets")
-        base = _merge(base, presets[preset] or {})
-    return base
+def _nested(name: str, cls: type) -> tuple[str, type, Any]:
+    """An ``extra`` field of :func:`overrides_of`: an override dataclass, all unset."""
+    return name, cls, field(default_factory=cls)
 
 
-def _refuse_mount_keys(data: dict, presets: Any, path: str | Path) -> None:
-    """The old per-assessor mount keys anywhere (the stages, the presets), and a ``mount``
-    under a stage outside a preset (the mount is one: params.yaml ``mount:``)."""
-    for stage in ("incline", "edge"):
-        refuse_moved(data.get(stage), f"geometry.{stage}", path)
-        if isinstance(data.get(stage), dict) and "mount" in data[stage]:
-            raise InputError("the mount is params.yaml's `mount:` section (only a preset may "
-                             "override it for one assessor)", path=path,
-                             field=f"geometry.{stage}.mount")
-    if not isinstance(presets, dict):
-        return
-    for name, body in presets.items():
-        for stage in ("incline", "edge"):
-            own = body.get(stage) if isinstance(body, dict) else None
-            if isinstance(own, dict):
-                for key in own:
-                    moved = MOVED_PRESET.get(key)
-                    if moved is not None:
-                        raise InputError(
-                            f"'{key}' moved to geometry.presets.{name}.{stage}.mount.{moved}",
-                            path=path, field=f"geometry.presets.{name}.{stage}.{key}")
+CloudOverride = overrides_of(CloudParams, "CloudOverride",
+                             "Some of :class:`CloudParams` (None = keep).")
+PlaneOverride = overrides_of(PlaneParams, "PlaneOverride",
+                             "Some of :class:`PlaneParams` (None = keep).")
+MountOverride = overrides_of(Mount, "MountOverride",
+                             "A preset's mount for one assessor: some of ``Mount``.")
+_SHARED = (_nested("cloud", CloudOverride), _nested("planes", PlaneOverride))
+_INCLINE_SKIP = ("cloud", "planes", "camera_height_m", "mount_tilt_deg")
+_EDGE_SKIP = ("cloud", "planes", "camera_height_m")
+InclineOverride = overrides_of(
+    InclineParams, "InclineOverride", "``geometry.incline``: the incline's own keys and its "
+    "``cloud`` / ``planes`` overrides (the defaults are InclineParams').",
+    skip=_INCLINE_SKIP, extra=_SHARED)
+EdgeOverride = overrides_of(
+    EdgeParams, "EdgeOverride", "``geometry.edge``: the edge's own keys and its ``cloud`` / "
+    "``planes`` overrides (the defaults are EdgeParams').", skip=_EDGE_SKIP, extra=_SHARED)
+InclinePreset = overrides_of(
+    InclineParams, "InclinePreset", "``geometry.presets.<name>.incline``: InclineOverride's "
+    "keys and the reproduction's ``mount``.", skip=_INCLINE_SKIP,
+    extra=(*_SHARED, _nested("mount", MountOverride)))
+EdgePreset = overrides_of(
+    EdgeParams, "EdgePreset", "``geometry.presets.<name>.edge``: EdgeOverride's keys and the "
+    "reproduction's ``mount``.", skip=_EDGE_SKIP, extra=(*_SHARED, _nested("mount", MountOverride)))
 
 
-#: old per-assessor keys -> the mount field a preset sets instead
-MOVED_PRESET = {"camera_height_m": "camera_height_m", "mount_tilt_deg": "tilt_deg"}
+@dataclass(frozen=True)
+class GeometryPreset:
+    """``geometry.presets.<name>``: overrides on top of the section (``--preset NAME``)."""
+
+    cloud: CloudOverride = field(default_factory=CloudOverride)
+    planes: PlaneOverride = field(default_factory=PlaneOverride)
+    incline: InclinePreset = field(default_factory=InclinePreset)
+    edge: EdgePreset = field(default_factory=EdgePreset)
 
 
-def _with_shared(sec: dict, name: str) -> dict:
-    """A stage's mapping with the section-wide ``cloud``/``planes`` under its own."""
-    own = dict(sec.get(name) or {})
-    for shared in ("cloud", "planes"):
-        if shared in sec:
-            own[shared] = _merge(sec[shared] or {}, own.get(shared) or {})
-    return own
+@dataclass(frozen=True)
+class GeometryParams:
+    """``geometry:`` (less ``scenes``, the synthetic scenes' grid, which the CLI's tree adds):
+    every preset resolves when it is built, so a bad value fails at the load (exit 3)."""
+
+    cloud: CloudParams = field(default_factory=CloudParams)
+    planes: PlaneParams = field(default_factory=PlaneParams)
+    incline: InclineOverride = field(default_factory=InclineOverride)
+    edge: EdgeOverride = field(default_factory=EdgeOverride)
+    presets: dict[str, GeometryPreset] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if DEFAULT_PRESET in self.presets:
+            raise InputError(f"'{DEFAULT_PRESET}' names the section's own values, not a "
+                             "preset", field=f"geometry.presets.{DEFAULT_PRESET}")
+        for name in (DEFAULT_PRESET, *self.presets):
+            for stage, resolve in (("incline", incline_params), ("edge", edge_params)):
+                where = (f"geometry.{stage}" if name == DEFAULT_PRESET
+                         else f"geometry.presets.{name}.{stage}")
+                _checked(where, resolve, self, name, Mount())
+                _checked(f"{where}.mount", preset_mount, self, name, stage, Mount())
+
+    def preset(self, name: str) -> GeometryPreset | None:
+        """The preset ``name`` (None: ``default``, the section's own values); an unknown
+        name is a usage error (``--preset``)."""
+        if name == DEFAULT_PRESET:
+            return None
+        if name not in self.presets:
+            known = ", ".join((DEFAULT_PRESET, *self.presets))
+            raise UsageError(f"--preset: unknown preset {name!r} (geometry.presets has: "
+                             f"{known})")
+        return self.presets[name]
 
 
-def _stage_mount(sec: dict, name: str, preset: str, path: str | Path, defaults: bool,
-                 overrides: dict[str, Any] | None) -> tuple[dict, Any]:
-    """A stage's mapping (``mount`` taken out) and its :class:`Mount`: params.yaml's, the
-    preset's ``mount`` for this stage, then ``overrides`` (the CLI flags)."""
-    own = _with_shared(sec, name)
-    preset_mount = own.pop("mount", None)
-    if preset_mount is not None and not isinstance(preset_mount, dict):
-        raise InputError("must be a mapping", path=path,
-                         field=f"geometry.presets.{preset}.{name}.mount")
-    mount = mount_params(path, defaults=defaults, preset=preset_mount,
-                         preset_where=f"geometry.presets.{preset}.{name}.mount",
-                         **(overrides or {}))
-    return own, mount
+def _checked(where: str, resolve: Any, *args: Any) -> None:
+    """``resolve(*args)``; its InputError or ValueError again, naming the field under
+    ``where``."""
+    try:
+        resolve(*args)
+    except InputError as exc:
+        raise InputError(exc.message, field=f"{where}.{exc.field}" if exc.field else where
+                         ) from None
+    except ValueError as exc:
+        raise InputError(str(exc), field=where) from None
 
 
-def incline_params(preset: str = "default", path: str | Path = DEFAULT_PARAMS, *,
-                   defaults: bool = False,
-                   mount_overrides: dict[str, Any] | None = None) -> InclineParams:
-    """Incline parameters from ``params.yaml`` (defaults where a key is absent), the camera's
-    height and tilt from the mount (``mount_overrides``: the CLI's, None = keep)."""
-    sec = geometry_section(preset, path, defaults=defaults)
-    own, mount = _stage_mount(sec, "incline", preset, path, defaults, mount_overrides)
-    own.update(camera_height_m=mount.camera_height_m, mount_tilt_deg=mount.tilt_deg)
-    params = build(InclineParams, own, "geometry.incline", path=path)
-    params.angle_limit_deg()  # validate the limit now, with the field named
-    return params
+def _set(override: Any) -> dict[str, Any]:
+    """The plain fields an override sets (not None; its nested overrides left out)."""
+    values = {f.name: getattr(override, f.name) for f in fields(override)}
+    return {k: v for k, v in values.items() if v is not None and not is_dataclass(v)}
 
 
-def edge_params(preset: str = "default", path: str | Path = DEFAULT_PARAMS, *,
-                defaults: bool = False,
-                mount_overrides: dict[str, Any] | None = None) -> EdgeParams:
-    """Edge parameters from ``params.yaml`` (defaults where a key is absent), the camera's
-    height from the mount (``mount_overrides``: the CLI's, None = keep)."""
-    sec = geometry_section(preset, path, defaults=defaults)
-    own, mount = _stage_mount(sec, "edge", preset, path, defaults, mount_overrides)
-    own["camera_height_m"] = mount.camera_height_m
-    return build(EdgeParams, own, "geometry.edge", path=path)
+def _apply(base: T, *overrides: Any) -> T:
+    """``base`` with every override's set fields on top, later ones winning."""
+    changes: dict[str, Any] = {}
+    for override in overrides:
+        changes.update(_set(override))
+    return replace(base, **changes)  # type: ignore[type-var]
+
+
+def _layers(geometry: GeometryParams, preset: str, stage: str
+            ) -> tuple[CloudParams, PlaneParams, list[Any]]:
+    """One assessor's cloud and planes and its override layers, lowest first: the section's,
+    the preset's shared ones, the stage's, the preset's stage."""
+    chosen = geometry.preset(preset)
+    stages = [getattr(geometry, stage)] + ([] if chosen is None else [getattr(chosen, stage)])
+    shared = [] if chosen is None else [chosen]
+    cloud = _apply(geometry.cloud, *(s.cloud for s in shared + stages))
+    planes = _apply(geometry.planes, *(s.planes for s in shared + stages))
+    return cloud, planes, stages
+
+
+def incline_params(geometry: GeometryParams, preset: str, mount: Mount) -> InclineParams:
+    """The incline assessor's parameters: ``geometry`` with ``preset`` (``default``: none)
+    on top, the camera's height and tilt from ``mount`` (the one mount)."""
+    cloud, planes, stages = _layers(geometry, preset, "incline")
+    base = InclineParams(cloud=cloud, planes=planes, camera_height_m=mount.camera_height_m,
+                         mount_tilt_deg=mount.tilt_deg)
+    return _apply(base, *stages)
+
+
+def edge_params(geometry: GeometryParams, preset: str, mount: Mount) -> EdgeParams:
+    """The edge assessor's parameters: ``geometry`` with ``preset`` (``default``: none) on
+    top, the camera's height from ``mount`` (the one mount)."""
+    cloud, planes, stages = _layers(geometry, preset, "edge")
+    base = EdgeParams(cloud=cloud, planes=planes, camera_height_m=mount.camera_height_m)
+    return _apply(base, *stages)
+
+
+def preset_mount(geometry: GeometryParams, preset: str, stage: Literal["incline", "edge"],
+                 mount: Mount) -> Mount:
+    """A reproduction's mount for one assessor (``stage``: incline or edge): ``mount`` with
+    the preset's ``<stage>.mount`` on top (the thesis: chapter 5's 0.53 m / 30 deg, chapter
+    6's 0.5324 m). Only the synthetic evaluation uses it; the chair's commands take the one
+    mount."""
+    chosen = geometry.preset(preset)
+    return mount if chosen is None else _apply(mount, getattr(chosen, stage).mount)

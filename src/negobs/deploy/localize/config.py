@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 from negobs.core.errors import InputError
-from negobs.core.params import between, build
+from negobs.core.params import between
+from negobs.deploy.runtime.detector import DEFAULT_CONF_THRESHOLD
 
 
 @dataclass(frozen=True)
 class LocalizeConfig:
-    """Tunables of the localisation (``localize:`` in params.yaml)."""
+    """Tunables of the localisation (``localize:`` in params.yaml; its ``synth`` belongs to
+    `negobs synth rgbd`: the tree's ``LocalizeSection``, negobs.cli.params)."""
 
     window_px: int = between(5, lo=1)
     min_valid_px: int = between(3, lo=1)
@@ -20,22 +21,18 @@ class LocalizeConfig:
     warn_distance_m: float = between(1.0, lo=0.0)
     margin_m: float = between(0.05, lo=0.0)
     warn_on_invalid: bool = True
-    conf_threshold: float = between(0.60, lo=0.0, hi=1.0)
+    # the detector's threshold: one value for `negobs detect`, `localize` and `ride`
+    conf_threshold: float = between(DEFAULT_CONF_THRESHOLD, lo=0.0, hi=1.0)
     # `negobs localize evaluate`: the depth channel's IMU reading of a synthetic scene is the
     # truth's attitude plus gaussian noise of this sigma (deg, pitch and roll each), drawn
     # from imu_noise_seed and the scene id (repeatable); scoring keeps the exact truth
     imu_noise_deg: float = between(0.5, lo=0.0, hi=10.0)
     imu_noise_seed: int = 0
 
-    @classmethod
-    def from_dict(cls, data: dict[str, Any] | None, *, path: Any = None) -> LocalizeConfig:
-        """The ``localize:`` section, every key checked (``synth`` belongs to `synth rgbd`)."""
-        data = {k: v for k, v in (data or {}).items() if k != "synth"}
-        cfg = build(cls, data, "localize", path=path)
-        if cfg.min_valid_px > cfg.window_px ** 2:
-            raise InputError("need min_valid_px <= window_px**2", path=path,
-                             field="localize.min_valid_px")
-        return cfg
+    def __post_init__(self) -> None:
+        if self.min_valid_px > self.window_px ** 2:
+            raise InputError(f"need min_valid_px <= window_px**2 (got {self.min_valid_px} > "
+                             f"{self.window_px}**2)", field="localize.min_valid_px")
 
     @property
     def threshold_m(self) -> float:

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from negobs.core.errors import InputError
-from negobs.core.params import between, build
+from negobs.core.params import between
 
 GO, WARN, STOP, CANNOT = "GO", "WARN", "STOP", "cannot_assess"
 ALARMS = (WARN, STOP)
@@ -63,7 +63,9 @@ class RideGeometry:
 
 @dataclass(frozen=True)
 class RideParams:
-    """``ride:`` in params.yaml (docs/ride.md)."""
+    """``ride:`` in params.yaml (docs/ride.md; its ``synth`` and ``evaluate`` belong to
+    `negobs synth ride` and `negobs ride evaluate`: the tree's ``RideSection``,
+    negobs.cli.params)."""
 
     warn_m: float = 1.8  # obstacle within this forward distance: WARN
     stop_m: float = 1.0  # ... within this: STOP (the thesis's 1 m)
@@ -87,24 +89,18 @@ class RideParams:
     blind_max_turn_deg: float = between(5.0, lo=0.0)  # views from a heading this far off: gone
     blind_odometry_error: float = between(0.05, lo=0.0, hi=0.5)  # x distance, each end
 
-    @classmethod
-    def from_dict(cls, data: dict[str, Any] | None) -> RideParams:
-        """From ``ride:`` (its ``synth``/``evaluate`` subsections belong to those commands)."""
-        data = dict(data or {})
-        data.pop("synth", None)
-        data.pop("evaluate", None)
-        p = build(cls, data, "ride")
-        if not 1 <= p.raise_n <= p.raise_m or not 1 <= p.clear_n <= p.clear_m:
+    def __post_init__(self) -> None:
+        """The cross-field checks (each names the ``ride.`` key to change)."""
+        if not 1 <= self.raise_n <= self.raise_m or not 1 <= self.clear_n <= self.clear_m:
             raise InputError("need 1 <= raise_n <= raise_m and 1 <= clear_n <= clear_m",
                              field="ride.raise_n")
-        if p.geometry_every - 1 > p.max_age_frames:
-            raise InputError(f"geometry_every {p.geometry_every} reuses results "
-                             f"{p.geometry_every - 1} frames old: max_age_frames must be at "
+        if self.geometry_every - 1 > self.max_age_frames:
+            raise InputError(f"geometry_every {self.geometry_every} reuses results "
+                             f"{self.geometry_every - 1} frames old: max_age_frames must be at "
                              "least that (else the skipped frames cannot assess)",
                              field="ride.geometry_every")
-        if not 0 < p.stop_m <= p.warn_m:
+        if not 0 < self.stop_m <= self.warn_m:
             raise InputError("need 0 < stop_m <= warn_m", field="ride.warn_m")
-        return p
 
 
 def raw_decision(channels: dict[str, dict[str, Any]], p: RideParams) -> dict[str, Any]:

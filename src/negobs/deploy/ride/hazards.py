@@ -9,25 +9,22 @@ is never seen) and ``seen_to_m``, for :mod:`negobs.deploy.ride.blind`.
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from negobs.deploy.geometry.hazards import (
+    HazardParams,
     build_hazard_map,
     corridor_hazards,
     decide_path,
-    hazard_params,
 )
 
 
-def hazard_stage(params_file: Path, pixel_stride: int | None = None,
-                 mount: dict[str, Any] | None = None) -> tuple[Any, str | None]:
-    """``(stage, None)``: the hazard-map stage (the second item: why it is unavailable);
-    ``pixel_stride`` overrides ``hazards.pixel_stride`` (``ride.geometry``), ``mount`` the
-    params file's ``mount:`` (the CLI's flags, None = keep)."""
-    params = hazard_params(params_file, mount_overrides=mount, pixel_stride=pixel_stride)
+def hazard_stage(params: HazardParams) -> tuple[Any, str | None]:
+    """``(stage, None)``: the hazard-map stage with ``params`` (the mount's and
+    ``ride.geometry.hazard_pixel_stride`` already in them); the second item: why it is
+    unavailable."""
 
     def stage(frame, geo=None) -> tuple[dict[str, Any], dict[str, Any]]:
         """The channel of ``frame``; its map is kept in ``geo`` (a FrameGeometry) for edge."""

@@ -260,10 +260,17 @@ def summarize(rows: list[dict[str, Any]], wall_s: float, source: str, problems: 
         "detector": "on" if stages.detector is not None else "off (no --model)",
         "hazards": "on" if stages.hazards is not None else
                    f"not available: {stages.hazards_missing}",
-        "params": {k: list(v) if isinstance(v, tuple) else v
-                   for k, v in dataclasses.asdict(stages.ride).items()},
+        "params": _ride_params(stages.ride),
         "problems": problems,
     }
+
+
+def _ride_params(p: RideParams) -> dict[str, Any]:
+    """The loop's ``ride:`` keys for summary.json (not the tree's ``synth``/``evaluate``,
+    which a ``RideSection`` carries beside them)."""
+    keys = {f.name for f in dataclasses.fields(RideParams)}
+    return {k: list(v) if isinstance(v, tuple) else v
+            for k, v in dataclasses.asdict(p).items() if k in keys}
 
 
 def _blind_counts(rows: list[dict[str, Any]], p: RideParams) -> dict[str, Any]:

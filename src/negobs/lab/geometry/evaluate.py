@@ -27,9 +27,17 @@ from negobs.core.errors import InputError
 from negobs.core.io import atomic_path
 from negobs.deploy.camera.frames import load_depth
 from negobs.deploy.camera.intrinsics import load_intrinsics
-from negobs.deploy.geometry.config import EdgeParams, InclineParams
+from negobs.deploy.camera.mount import Mount, with_flags
+from negobs.deploy.geometry.config import (
+    EdgeParams,
+    GeometryParams,
+    InclineParams,
+    edge_params,
+    incline_params,
+    preset_mount,
+)
 from negobs.deploy.geometry.edge import assess_edge
-from negobs.deploy.geometry.hazards import HazardParams
+from negobs.deploy.geometry.hazards import HazardParams, HazardSection
 from negobs.deploy.geometry.imu import ImuReading
 from negobs.deploy.geometry.incline import CANNOT_ASSESS, TRAVERSABLE, assess_incline
 
@@ -39,6 +47,19 @@ EDGE_OVERSHOOT_TOL_M = 0.02
 MARGIN_EATEN_TOL_M = 0.1  # the per-kind report counts GOs eating more of the margin than this
 SCALE_REFUSED = 0.05  # a clear scene with its depth scale this far off may be cannot_assess
 
+
+def assessor_params(geometry: GeometryParams, hazards: HazardSection, preset: str,
+                    mount: Mount, flags: dict[str, float | None]
+                    ) -> tuple[InclineParams, EdgeParams, HazardParams]:
+    """The evaluation's incline, edge and hazard-map parameters: ``preset`` over
+    ``geometry``, each assessor on the preset's reproduction mount (the thesis's chapters:
+    :func:`~negobs.deploy.geometry.config.preset_mount`) over ``mount``, the command line's
+    mount ``flags`` (:func:`~negobs.deploy.camera.mount.with_flags`'s keywords) winning."""
+    inc = incline_params(geometry, preset,
+                         with_flags(preset_mount(geometry, preset, "incline", mount), **flags))
+    edg = edge_params(geometry, preset,
+                      with_flags(preset_mount(geometry, preset, "edge", mount), **flags))
+    return inc, edg, hazards.with_mount(with_flags(mount, **flags))
 
 
 def read_scene_index(folder: Path) -> dict[str, Any]:

@@ -43,7 +43,7 @@ from negobs.core.io import (
 from negobs.deploy.ride.decide import ALARMS, GO, STOP, WARN, RideParams
 from negobs.deploy.ride.loop import TIMELINE_SCHEMA, run_ride
 from negobs.deploy.ride.sources import open_source
-from negobs.deploy.ride.stages import load_stages
+from negobs.deploy.ride.stages import RideSetup, load_stages
 
 MATCH_MARGIN_M = 1.0  # a warning this far beyond warn_m still belongs to the obstacle
 GO_TOLERANCE_M = 0.05
@@ -348,11 +348,12 @@ def report_lines(m: dict[str, Any]) -> list[str]:
     return lines
 
 
-def held_out_rides(folder: Path, out: Path, params_file: Path,
+def held_out_rides(folder: Path, out: Path, setup: RideSetup,
                    model: Path | None = None) -> dict[str, Any]:
-    """Ride (the loop, budget off, no video) and score each ride folder in ``folder`` (`negobs
-    synth ride --held-out`), one per usable core at once; ``out``/held_out/<name>/ keeps its
-    timeline, summary, metrics and plot. Returns held_out.json."""
+    """Ride (the loop with ``setup``, budget off, no video) and score
+    each ride folder in ``folder`` (`negobs synth ride --held-out`), one per usable core at
+    once; ``out``/held_out/<name>/ keeps its timeline, summary, metrics and plot. Returns
+    held_out.json."""
     rides = sorted(p for p in Path(folder).iterdir() if (p / "truth.json").is_file()) \
         if Path(folder).is_dir() else []
     if not rides:
@@ -365,7 +366,7 @@ def held_out_rides(folder: Path, out: Path, params_file: Path,
         shutil.rmtree(out / "held_out")
     (out / "held_out").mkdir(parents=True)
     mark_output(out / "held_out", "negobs ride evaluate --held-out")
-    jobs = [(r, out / "held_out" / r.name, params_file, model) for r in rides]
+    jobs = [(r, out / "held_out" / r.name, setup, model) for r in rides]
     workers = min(len(jobs), usable_cores())
     if workers <= 1:
         results = [_held_out_one(*job) for job in jobs]
@@ -383,10 +384,10 @@ def held_out_rides(folder: Path, out: Path, params_file: Path,
             "false_warning_road_m": round(sum(r["false_warning_road_m"] for r in ok), 4)}
 
 
-def _held_out_one(ride_folder: Path, keep: Path, params_file: Path,
+def _held_out_one(ride_folder: Path, keep: Path, setup: RideSetup,
                   model: Path | None) -> dict[str, Any]:
     """One held-out ride: ride it into ``keep``, score it, plot it."""
-    stages = load_stages(params_file, model, "default")
+    stages = load_stages(setup, model)
     try:
         run_ride(open_source(str(ride_folder)), stages, keep, video=False, progress=False,
                  budget="off")

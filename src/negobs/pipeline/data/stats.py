@@ -12,6 +12,7 @@ import io
 import json
 from collections import Counter
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +31,13 @@ MAX_ATTRIBUTE_VALUES = 30
 #: Truth-record keys that name things rather than describe them.
 _NOT_ATTRIBUTES = frozenset({"file", "image", "name", "file_name", "filename", "path", "id",
                              "source", "boxes"})
+
+
+@dataclass(frozen=True)
+class StatsParams:
+    """``params.yaml`` ``stats:``: per-image truth files whose categorical fields are counted."""
+
+    truth: list[str] = field(default_factory=list)
 
 
 def box_area_ratio(annotations: Sequence[Annotation]) -> np.ndarray:

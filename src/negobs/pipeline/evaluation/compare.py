@@ -25,6 +25,7 @@ from typing import Any
 
 from negobs.core.errors import InputError
 from negobs.core.io import atomic_write_json, atomic_write_text
+from negobs.deploy.runtime.detector import DEFAULT_CONF_THRESHOLD
 
 MODELS = ("tinyyolo", "resnet", "densenet", "darknet")
 COLUMNS = ("model", "ap", "ap50", "ap70", "tp", "fp", "fn", "precision", "recall", "f1",
@@ -89,7 +90,9 @@ def compare_row(metrics: dict[str, Any], bench: dict[str, Any] | None,
         "val_images": metrics.get("images"), "val_boxes": metrics.get("boxes"),
         "split": metrics.get("split_name") or Path(str(metrics.get("split") or "?")).stem,
     }
-    c60 = metrics.get("conf60") or {}
+    deployed = float(metrics.get("deployed_conf_threshold", DEFAULT_CONF_THRESHOLD))
+    row["deployed_conf_threshold"] = deployed
+    c60 = metrics.get(f"conf{round(deployed * 100)}") or {}
     row.update({f"{k}_conf60": c60.get(k) for k in ("tp", "fp", "fn", "precision", "recall",
                                                      "f1")})
     return row
@@ -146,7 +149,8 @@ def markdown(rows: Sequence[dict[str, Any]]) -> str:
             "Initialised from: " + "; ".join(f"{r['model']}: {r.get('init', 'n/a')}"
                                              for r in rows) + ".",
             "",
-            "At confidence 0.60 (the thesis's candidate threshold):",
+            f"At confidence {r0.get('deployed_conf_threshold', DEFAULT_CONF_THRESHOLD):.2f} "
+            "(the deployed threshold, localize.conf_threshold; the thesis's 0.60):",
             "",
             "| Network | TP | FP | FN | Precision | Recall | F1-Score |",
             "|---|---|---|---|---|---|---|",

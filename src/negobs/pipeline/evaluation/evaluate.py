@@ -15,7 +15,6 @@ import csv
 import io
 import json
 import time
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +22,8 @@ import numpy as np
 
 from negobs.core.errors import UsageError
 from negobs.core.io import atomic_write_json, atomic_write_text
-from negobs.core.params import between
+from negobs.deploy.runtime.detector import DEFAULT_CONF_THRESHOLD
+from negobs.pipeline.evaluation.config import EvaluateParams
 from negobs.pipeline.metrics import (
     evaluate_detections,
     plot_pr_curve,
@@ -36,20 +36,6 @@ from negobs.pipeline.training.dataset import load_samples
 from negobs.pipeline.training.detector import count_gflops, count_parameters
 from negobs.pipeline.training.predict import predict_samples
 from negobs.pipeline.training.train import training_threads
-
-
-@dataclass(frozen=True)
-class EvaluateParams:
-    """``params.yaml`` ``evaluate:`` (``negobs evaluate``)."""
-
-    conf_threshold: float = between(0.001, lo=0.0, hi=1.0)  # AP needs the whole PR curve
-    nms_iou: float = between(0.45, lo=0.0, hi=1.0)
-    iou_threshold: float = between(0.70, lo=0.0, hi=1.0)  # TP/FP/FN matching (thesis's IoU)
-    count_conf_thresholds: list[float] = field(default_factory=lambda: [0.25, 0.60])
-    latency_runs: int = between(30, lo=1)
-
-
-DEFAULTS: dict[str, Any] = asdict(EvaluateParams())
 
 
 def torch_cpu_latency_ms(model, input_size: int, runs: int = 30) -> float:  # noqa: ANN001
@@ -88,18 +74,23 @@ def evaluate(
     data_root: str | Path = ".",
     split: str | Path | None = None,
     out_dir: str | Path | None = None,
-    params: dict[str, Any] | None = None,
+    params: EvaluateParams | None = None,
     device: str | None = None,
     input_size: int | None = None,
+    deployed_threshold: float = DEFAULT_CONF_THRESHOLD,
     log=print,  # noqa: ANN001
 ) -> dict[str, Any]:
     """Evaluate ``checkpoint`` on ``split``; returns (and writes) the metrics.
 
+    ``deployed_threshold`` (params.yaml ``localize.conf_threshold``): TP/FP/FN are always
+    counted at it, besides ``params.count_conf_thresholds``.
+
     ``input_size``: letterbox to this size instead of the checkpoint's (a multiple of 32; the
-    detectors are fully convolutional): the test-time input size of a recipe."""
+    detectors are fully convolutional): the test-time input size of a recipe. ``params``:
+    the ``evaluate:`` section (its defaults when None)."""
     import torch  # lazy: optional extra [train]
 
-    cfg = {**DEFAULTS, **(params or {})}
+    cfg = params or EvaluateParams()
     root = Path(data_root)
     split = Path(split) if split else root / "data" / "splits" / "test.txt"
     threads = training_threads()
@@ -115,12 +106,13 @@ def evaluate(
         raise UsageError(f"--input-size {size} is not a positive multiple of 32")
     samples = load_samples(split, root, size, len(names))
     t0 = time.perf_counter()
-    preds = predict_samples(model, samples, conf_threshold=float(cfg["conf_threshold"]),
-                            nms_iou=float(cfg["nms_iou"]), device=dev)
+    preds = predict_samples(model, samples, conf_threshold=float(cfg.conf_threshold),
+                            nms_iou=float(cfg.nms_iou), device=dev)
     predict_s = time.perf_counter() - t0
     gt = [s.annotation for s in samples]
-    metrics = evaluate_detections(gt, preds, names, iou_threshold=float(cfg["iou_threshold"]),
-                                  conf_thresholds=tuple(cfg["count_conf_thresholds"]))
+    metrics = evaluate_detections(gt, preds, names, iou_threshold=float(cfg.iou_threshold),
+                                  conf_thresholds=tuple(dict.fromkeys(
+                                      [*cfg.count_conf_thresholds, deployed_threshold])))
     summary_file = Path(checkpoint).with_name("summary.json")
     train_summary = json.loads(summary_file.read_text()) if summary_file.is_file() else {}
 
@@ -140,11 +132,12 @@ def evaluate(
         "train_seconds": train_summary.get("train_seconds"),
         "time_budget_minutes": train_summary.get("time_budget_minutes"),
         "latency_ms_torch_cpu": round(torch_cpu_latency_ms(model, size,
-                                                           int(cfg["latency_runs"])), 2),
+                                                           int(cfg.latency_runs)), 2),
         "latency_threads": threads,
         "predict_seconds": round(predict_s, 2),
-        "conf_threshold": float(cfg["conf_threshold"]),
-        "nms_iou": float(cfg["nms_iou"]),
+        "conf_threshold": float(cfg.conf_threshold),
+        "deployed_conf_threshold": float(deployed_threshold),
+        "nms_iou": float(cfg.nms_iou),
         **metrics,
     }
     _write_reports(out, result, gt, preds, samples, split)
@@ -152,7 +145,7 @@ def evaluate(
     c25 = result.get("conf25", {})
     log(f"{name} on {split.stem} ({split}): AP {_pct(coco['ap'])} AP50 {_pct(coco['ap50'])} "
         f"AP70 {_pct(coco['ap70'])}; "
-        f"at IoU {cfg['iou_threshold']:.2f}, conf 0.25: TP {c25.get('tp')} FP {c25.get('fp')} "
+        f"at IoU {cfg.iou_threshold:.2f}, conf 0.25: TP {c25.get('tp')} FP {c25.get('fp')} "
         f"FN {c25.get('fn')} -> {out}/metrics.json")
     return result
 

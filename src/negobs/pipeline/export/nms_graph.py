@@ -17,6 +17,7 @@ import numpy as np
 import onnx
 from onnx import TensorProto, helper, numpy_helper
 
+from negobs.deploy.runtime.detector import DEFAULT_CONF_THRESHOLD
 from negobs.deploy.runtime.metadata import DECODED_OUTPUT, DETECTIONS_OUTPUT
 
 
@@ -24,7 +25,7 @@ def add_nms(
     model: onnx.ModelProto,
     num_classes: int,
     *,
-    conf_threshold: float = 0.60,
+    conf_threshold: float = DEFAULT_CONF_THRESHOLD,
     iou_threshold: float = 0.45,
     max_detections: int = 300,
     decoded: str = DECODED_OUTPUT,

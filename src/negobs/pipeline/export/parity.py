@@ -20,7 +20,7 @@ import onnx
 import torch
 from torch import nn
 
-from negobs.deploy.runtime.detector import OnnxDetector, open_session
+from negobs.deploy.runtime.detector import DEFAULT_CONF_THRESHOLD, OnnxDetector, open_session
 from negobs.deploy.runtime.metadata import INPUT_NAME
 from negobs.deploy.runtime.postprocess import select_detections
 
@@ -136,7 +136,7 @@ def parity_report(
     *,
     image_names: Sequence[str] | None = None,
     raw_proto: onnx.ModelProto | None = None,
-    conf_threshold: float = 0.60,
+    conf_threshold: float = DEFAULT_CONF_THRESHOLD,
     iou_threshold: float = 0.45,
     batch_size: int = 4,
     box_tol: float = 1e-3,

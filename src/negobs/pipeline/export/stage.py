@@ -2,40 +2,18 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 from negobs.core.errors import InputError, ModelError, UsageError
 from negobs.core.io import atomic_write_json, sha256_file
-from negobs.core.params import between, section_params
+from negobs.deploy.runtime.detector import DEFAULT_CONF_THRESHOLD
 from negobs.deploy.runtime.media import read_image_rgb
 from negobs.pipeline.dataset import read_split
+from negobs.pipeline.export.config import ExportParams
 from negobs.pipeline.export.parity import parity_report
 from negobs.pipeline.export.to_onnx import export_onnx
 from negobs.pipeline.training.checkpoint import load_checkpoint
-
-
-@dataclass(frozen=True)
-class ExportParams:
-    """``params.yaml`` ``export:`` (``negobs export``)."""
-
-    nms: bool = False  # NMS inside the graph (a `detections` output)
-    conf_threshold: float = between(0.60, lo=0.0, hi=1.0)  # parity + graph-NMS default
-    iou_threshold: float = between(0.45, lo=0.0, hi=1.0)
-    max_detections: int = between(300, lo=1)
-    parity_images: int = between(0, lo=0)  # validation images in the parity check (0 = all)
-    parity_batch: int = between(4, lo=1)  # parity batch (exercises the dynamic batch axis)
-    input_size: int = between(0, lo=0)  # graph input size; 0 = the trained one
-
-
-#: ``params.yaml`` ``export:`` keys and their defaults
-DEFAULTS: dict[str, Any] = asdict(ExportParams())
-
-
-def export_params(overrides: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Defaults, then ``params.yaml``'s ``export:`` section, then non-None ``overrides``."""
-    return asdict(section_params(ExportParams, "export", overrides=overrides))
 
 
 def _load(checkpoint: Path):
@@ -59,17 +37,21 @@ def export_checkpoint(
     val_split: str | Path | None,
     root: str | Path = ".",
     parity_out: str | Path | None = None,
-    params: dict[str, Any] | None = None,
+    params: ExportParams | None = None,
+    conf_threshold: float = DEFAULT_CONF_THRESHOLD,
 ) -> dict[str, Any]:
     """Export ``checkpoint`` to ``out`` and write the parity report; return the report.
 
-    ``input_size`` (params): the graph's input size instead of the trained one (a multiple of
+    ``params``: the ``export:`` section (its defaults when None; the CLI applies its options).
+    ``conf_threshold``: the deployed detector threshold (params.yaml
+    ``localize.conf_threshold``): the parity check's and the graph NMS's default.
+    ``input_size``: the graph's input size instead of the trained one (a multiple of
     32: a test-time input size, chosen on val as ``negobs evaluate --input-size`` scores it)."""
     checkpoint, out = Path(checkpoint), Path(out)
-    p = export_params(params)
+    p = params or ExportParams()
     detector, meta = _load(checkpoint)
     extra = {"checkpoint_sha256": sha256_file(checkpoint)}
-    input_size = int(p["input_size"])
+    input_size = int(p.input_size)
     if input_size and input_size != int(meta["input_size"]):
         if input_size % 32:
             raise UsageError(f"input size {input_size} (--input-size or params.yaml "
@@ -77,8 +59,8 @@ def export_checkpoint(
         extra["trained_input_size"] = int(meta["input_size"])
         meta = {**meta, "input_size": input_size}
     path, raw_proto = export_onnx(
-        detector, meta, out, nms=bool(p["nms"]), conf_threshold=float(p["conf_threshold"]),
-        iou_threshold=float(p["iou_threshold"]), max_detections=int(p["max_detections"]),
+        detector, meta, out, nms=bool(p.nms), conf_threshold=float(conf_threshold),
+        iou_threshold=float(p.iou_threshold), max_detections=int(p.max_detections),
         extra_metadata=extra,
     )
     report: dict[str, Any] = {"checkpoint": str(checkpoint), "onnx": str(path),
@@ -87,12 +69,12 @@ def export_checkpoint(
         val_split = Path(val_split)
         if not val_split.is_file():
             raise InputError("validation split list not found", path=val_split)
-        files = validation_images(val_split, Path(root), int(p["parity_images"]))
+        files = validation_images(val_split, Path(root), int(p.parity_images))
         images = [read_image_rgb(f) for f in files]
         report.update(parity_report(
             detector, path, images, image_names=[f.name for f in files], raw_proto=raw_proto,
-            conf_threshold=float(p["conf_threshold"]), iou_threshold=float(p["iou_threshold"]),
-            batch_size=int(p["parity_batch"]),
+            conf_threshold=float(conf_threshold), iou_threshold=float(p.iou_threshold),
+            batch_size=int(p.parity_batch),
         ))
         report["split"] = str(val_split)
     parity_out = Path(parity_out) if parity_out else out.with_suffix(".parity.json")

@@ -25,6 +25,7 @@ from torch import nn
 from negobs import __version__
 from negobs.core.errors import ModelError
 from negobs.core.io import atomic_path
+from negobs.deploy.runtime.detector import DEFAULT_CONF_THRESHOLD
 from negobs.deploy.runtime.metadata import (
     DECODED_OUTPUT,
     DETECTIONS_OUTPUT,
@@ -130,7 +131,7 @@ def export_onnx(
     out_path: str | Path,
     *,
     nms: bool = False,
-    conf_threshold: float = 0.60,
+    conf_threshold: float = DEFAULT_CONF_THRESHOLD,
     iou_threshold: float = 0.45,
     max_detections: int = 300,
     extra_metadata: dict[str, Any] | None = None,

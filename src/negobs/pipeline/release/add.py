@@ -31,7 +31,7 @@ from negobs.pipeline.release.batches import (
     near_duplicates,
     read_batches,
 )
-from negobs.pipeline.release.config import release_params
+from negobs.pipeline.release.config import ReleaseInputs
 from negobs.pipeline.release.incoming import Incoming, check_names, read_inputs
 from negobs.pipeline.release.labelcheck import check_batch_labels
 from negobs.pipeline.release.masks import mask_labels, split_masks
@@ -198,8 +198,10 @@ def add_batch(
     batch: str | None = None,
     keep_location: bool = False,
     today: dt.date | None = None,
+    params: ReleaseInputs | None = None,
 ) -> AddResult:
-    """Add a contributor's batch (see the module docstring). Nothing is written on error."""
+    """Add a contributor's batch (see the module docstring). Nothing is written on error.
+    ``params``: the project's ``release:``, ``ingest:`` and class names (defaults if None)."""
     root = Path(root)
     if not photos:
         raise UsageError("give at least one photo, folder or archive", field="PHOTOS")
@@ -211,13 +213,14 @@ def add_batch(
     with exclusive_lock(root / "data", "negobs add"), tempfile.TemporaryDirectory(
             prefix="negobs-add-") as staging:
         return _add_locked([Path(p) for p in photos], contributor.strip(), licence, root,
-                           batch, keep_location, today, Path(staging))
+                           batch, keep_location, today, Path(staging),
+                           params or ReleaseInputs())
 
 
 def _add_locked(photos: list[Path], contributor: str, licence: str, root: Path,
                 batch: str | None, keep_location: bool, today: dt.date,
-                staging: Path) -> AddResult:
-    add_params, ingest_params, classes = release_params(root)
+                staging: Path, params: ReleaseInputs) -> AddResult:
+    add_params, ingest_params, classes = params.release, params.ingest, list(params.classes)
     batch = batch or default_batch_id(root, contributor, today)
     if batch_taken(root, batch):  # under the lock: the id is ours until we return
         raise RefusedError(f"batch '{batch}' exists already (never overwritten): choose "

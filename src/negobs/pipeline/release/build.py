@@ -21,10 +21,9 @@ from negobs.core.io import (
     new_token,
     sha256_file,
 )
-from negobs.core.params import section_params
 from negobs.labels.coco import with_provenance
 from negobs.pipeline.release.archive import build_archive, read_members
-from negobs.pipeline.release.config import AddParams
+from negobs.pipeline.release.config import ReleaseInputs
 from negobs.pipeline.release.contents import (
     CHECKSUMS,
     MANIFEST,
@@ -318,15 +317,14 @@ def collect_files(root: Path) -> tuple[dict[str, bytes | Path], list[dict[str, s
 # --------------------------------------------------------------------------- datasheet, COCO
 
 
-def sheet_facts(root: Path, version: str, date: dt.datetime, previous: str | None,
+def sheet_facts(params: ReleaseInputs, version: str, date: dt.datetime, previous: str | None,
                 commit: str, files: dict[str, bytes | Path]) -> SheetFacts:
-    """What the datasheet states besides the rows, read from the project."""
+    """What the datasheet states besides the rows, from the project's files and params."""
     classes = files["classes.txt"]
     text = classes.read_text() if isinstance(classes, Path) else classes.decode()
-    params = root / "params.yaml"
     return SheetFacts(version, date, previous, commit,
                       [ln.strip() for ln in text.splitlines() if ln.strip()],
-                      split_targets(params), resize_rule(params), formats(files))
+                      split_targets(params.split), resize_rule(params.ingest), formats(files))
 
 
 def release_coco(files: dict[str, bytes | Path], rows: list[dict[str, str]],
@@ -394,7 +392,8 @@ def compute_diff(old: tuple[str, dict[str, bytes]], new: tuple[str, dict[str, by
 
 
 def _check_can_release(root: Path, version: Version, releases_dir: Path, tag: bool,
-                       push: bool, check_dvc: bool, remote: str | None) -> str:
+                       push: bool, check_dvc: bool, remote: str | None,
+                       repro_target: str) -> str:
     """Refuse (exit 5) before anything is built; returns the tag name."""
     target = releases_dir / str(version)
     archive = releases_dir / archive_name(str(version))
@@ -417,8 +416,7 @@ def _check_can_release(root: Path, version: Version, releases_dir: Path, tag: bo
                            "never replaced; move it away", path=current)
     check_validation_clean(root)
     if check_dvc:
-        stage = section_params(AddParams, "release", root / "params.yaml").repro_target
-        check_dvc_committed(root, stage or None)
+        check_dvc_committed(root, repro_target or None)
     if push:
         check_remote(root, remote)
     return tag_name
@@ -548,14 +546,17 @@ def build_release(
     push: bool = True,
     check_dvc: bool = True,
     remote: str | None = None,
+    params: ReleaseInputs | None = None,
 ) -> dict[str, Any]:
-    """Build ``releases/<version>/`` and its archive, tag git and push the data to DVC."""
-    root = Path(root)
+    """Build ``releases/<version>/`` and its archive, tag git and push the data to DVC.
+    ``params``: the project's ``release:``, ``ingest:`` and ``split:`` (defaults if None)."""
+    root, params = Path(root), params or ReleaseInputs()
     version = parse_version(version_text)
     releases_dir = releases_dir or root / "releases"
     target = releases_dir / str(version)
     archive = releases_dir / archive_name(str(version))
-    tag_name = _check_can_release(root, version, releases_dir, tag, push, check_dvc, remote)
+    tag_name = _check_can_release(root, version, releases_dir, tag, push, check_dvc, remote,
+                                  params.release.repro_target)
     files, rows = collect_files(root)
     if not rows:
         raise RefusedError("the dataset has no images to release", path=root / "data/splits")
@@ -565,7 +566,7 @@ def build_release(
     date = source_date(root)
     changelog, diff = _changelog(version, rows, files, releases_dir, root, previous, date)
     files["CHANGELOG.md"] = changelog.encode()
-    facts = sheet_facts(root, str(version), date, previous, commit, files)
+    facts = sheet_facts(params, str(version), date, previous, commit, files)
     for warning in split_warnings(rows, facts.targets):
         print(f"warning: release {version}: {warning}", file=sys.stderr)
     files["README.md"] = datasheet(rows, facts).encode()

@@ -1,15 +1,15 @@
 """``release:`` of params.yaml (``negobs add`` and ``negobs release``) and what a release
-reads of its project's params file."""
+takes of its project's params file (:class:`ReleaseInputs`)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
+from dataclasses import dataclass, field
 
 from negobs.core.errors import InputError
-from negobs.core.params import between, section, section_params
+from negobs.core.params import between
+from negobs.labels.types import DEFAULT_CLASSES
 from negobs.pipeline.data.ingest import IngestParams
+from negobs.pipeline.data.split import SplitParams
 from negobs.pipeline.release.incoming import Limits
 
 
@@ -39,10 +39,12 @@ class AddParams:
                       int(self.max_batch_mb * 1024 * 1024), float(self.max_compression_ratio))
 
 
-def release_params(root: Path) -> tuple[AddParams, Any, list[str]]:
-    """``release:`` params, ingest params (for the queue images and hashes), class names."""
-    path = root / "params.yaml"
-    add_params = section_params(AddParams, "release", path)
-    ingest_params = section_params(IngestParams, "ingest", path)
-    classes = section("labels", path).get("classes") or ["pothole"]
-    return add_params, ingest_params, [str(c) for c in classes]
+@dataclass(frozen=True)
+class ReleaseInputs:
+    """What ``negobs add`` and ``negobs release`` take of the dataset project's params.yaml
+    (its typed sections; the CLI reads the file once)."""
+
+    release: AddParams = field(default_factory=AddParams)
+    ingest: IngestParams = field(default_factory=IngestParams)  # queue images, hashes
+    split: SplitParams = field(default_factory=SplitParams)  # the datasheet's targets
+    classes: tuple[str, ...] = DEFAULT_CLASSES  # labels.classes

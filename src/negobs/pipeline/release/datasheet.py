@@ -8,9 +8,7 @@ import datetime as dt
 from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass
-from pathlib import Path
 
-from negobs.core.params import section_params
 from negobs.pipeline.data.ingest import IngestParams
 from negobs.pipeline.data.split import SPLITS, SplitParams
 from negobs.pipeline.release.names import licence_terms
@@ -30,16 +28,14 @@ class SheetFacts:
     formats: list[str]
 
 
-def split_targets(params: Path) -> dict[str, float]:
-    """The configured share of each split (``params.yaml`` ``split:``, defaults if absent)."""
-    p = section_params(SplitParams, "split", params, defaults=True)
+def split_targets(p: SplitParams) -> dict[str, float]:
+    """The configured share of each split (``params.yaml`` ``split:``)."""
     return {"train": round(1.0 - p.val_fraction - p.test_fraction, 6),
             "val": p.val_fraction, "test": p.test_fraction}
 
 
-def resize_rule(params: Path) -> str:
+def resize_rule(p: IngestParams) -> str:
     """How ingest resized the images, from ``params.yaml`` ``ingest:``."""
-    p = section_params(IngestParams, "ingest", params, defaults=True)
     rule = f"its {p.side} side resized to {p.size} px (`ingest.size`, `ingest.side`)"
     return rule if p.upscale else rule + "; smaller photos were not enlarged"
 

@@ -6,17 +6,17 @@ import contextlib
 import json
 import os
 import shutil
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 from negobs.core.errors import InputError, RefusedError, UsageError
 from negobs.core.io import atomic_dir, atomic_write_text, exclusive_lock, sha256_bytes
 from negobs.labels.classes import format_classes
-from negobs.labels.types import Annotation, Box
+from negobs.labels.types import DEFAULT_CLASSES, Annotation, Box
 from negobs.labels.validate import validate_dir
 from negobs.labels.yolo import format_yolo
 from negobs.pipeline.release.batches import BATCH_FILE, read_record
-from negobs.pipeline.release.config import release_params
 from negobs.pipeline.release.incoming import LABEL_SUFFIXES
 from negobs.pipeline.release.names import LABELLING_DIR, RAW_DIR, check_batch_id
 from negobs.pipeline.release.queue import TASKS_FILE, read_tasks, tasks_text
@@ -117,17 +117,19 @@ def _finish_queue(queue_dir: Path, tasks: list[dict], todo: dict[str, dict]) -> 
         (queue_dir / "originals").rmdir()  # only when empty
 
 
-def add_labels(labels_dir: Path, *, batch: str, root: Path = Path(".")) -> LabelsResult:
-    """Validate labels for a queued batch; merge the batch whole, or nothing (problems)."""
+def add_labels(labels_dir: Path, *, batch: str, root: Path = Path("."),
+               classes: Sequence[str] = DEFAULT_CLASSES) -> LabelsResult:
+    """Validate labels for a queued batch; merge the batch whole, or nothing (problems).
+    ``classes``: the project's ``labels.classes``."""
     root, labels_dir = Path(root), Path(labels_dir)
     batch = check_batch_id(batch)
     raw_dir, queue_dir = root / RAW_DIR / batch, root / LABELLING_DIR / batch
     with exclusive_lock(root / "data", "negobs add --labels"):
-        return _add_labels_locked(labels_dir, batch, root, raw_dir, queue_dir)
+        return _add_labels_locked(labels_dir, batch, root, raw_dir, queue_dir, list(classes))
 
 
 def _add_labels_locked(labels_dir: Path, batch: str, root: Path, raw_dir: Path,
-                       queue_dir: Path) -> LabelsResult:
+                       queue_dir: Path, classes: list[str]) -> LabelsResult:
     record_path = raw_dir / BATCH_FILE
     if not record_path.is_file():
         raise InputError(f"no batch '{batch}' (no {record_path})", path=record_path)
@@ -138,7 +140,6 @@ def _add_labels_locked(labels_dir: Path, batch: str, root: Path, raw_dir: Path,
     if _inside(labels_dir, raw_dir):
         raise UsageError("the labels folder is inside the batch folder that the merge "
                          "rewrites: bring the labels from another folder", path=labels_dir)
-    _, _, classes = release_params(root)
     record = read_record(record_path)
     names = {f["name"] for f in record["files"]}
     tasks = read_tasks(queue_dir / TASKS_FILE, names)

@@ -41,7 +41,6 @@ from PIL import Image
 from negobs.core import imageio  # noqa: F401  (its HEIF registration and limits)
 from negobs.core.errors import InputError, RefusedError
 from negobs.core.io import atomic_dir
-from negobs.core.params import build
 from negobs.labels.types import DEFAULT_CLASSES, Box
 from negobs.pipeline.synth import render
 
@@ -70,7 +69,7 @@ class SynthConfig:
     """The ``synth:`` section of ``params.yaml`` (every key optional)."""
 
     count: int = 300
-    seed: int = 0
+    seed: int | None = None  # None: the top-level ``seed`` (the CLI sets it; here 0)
     size: tuple[int, int] = (4032, 3024)
     work_size: tuple[int, int] = (1008, 756)
     background_fraction: float = 0.12
@@ -95,18 +94,10 @@ class SynthConfig:
     reencoded_long_side: int = 1600
     reencoded_quality: int = 70
 
-    @classmethod
-    def from_params(cls, params: dict[str, Any], source: str = "params.yaml") -> SynthConfig:
-        """Build from a ``synth:`` mapping, naming the bad field on a wrong key or value."""
-        cfg = build(cls, params, "synth", path=source)
-        cfg.check(source)
-        return cfg
-
-    def check(self, source: str = "params.yaml") -> None:
-        """Raise :class:`InputError` naming the first out-of-range field."""
+    def __post_init__(self) -> None:
+        """Refuse the first out-of-range field (InputError naming ``synth.<field>``)."""
         def bad(name: str, why: str) -> InputError:
-            return InputError(f"{why} (got {getattr(self, name)!r})", path=source,
-                              field=f"synth.{name}")
+            return InputError(f"{why} (got {getattr(self, name)!r})", field=f"synth.{name}")
 
         if self.count < 1:
             raise bad("count", "must be at least 1")
@@ -543,7 +534,7 @@ def _quota(rng: np.random.Generator, n: int, fraction: float) -> set[int]:
 
 def _plan(cfg: SynthConfig) -> tuple[int, dict[int, list[str]], dict[str, set[int]]]:
     """How many originals, which originals get derived copies, who is HEIC/PNG/portrait/..."""
-    rng = np.random.default_rng([cfg.seed, 7919])
+    rng = np.random.default_rng([cfg.seed or 0, 7919])
     n_dup = round(cfg.duplicate_fraction * cfg.count)
     n_reenc = round(cfg.reencoded_fraction * cfg.count)
     n_reshot = round(cfg.reshot_fraction * cfg.count)
@@ -685,7 +676,7 @@ def render_original(cfg: SynthConfig, i: int, plan: Plan | None = None,
     n_orig, derived, sets = plan or _plan(cfg)
     if not 0 <= i < n_orig:
         raise IndexError(f"photo {i} not in 0..{n_orig - 1}")
-    rng = np.random.default_rng([cfg.seed, i])
+    rng = np.random.default_rng([cfg.seed or 0, i])
     meta = _photo_meta(rng, cfg, i, sets)
     hfov = meta.phone[3] if meta.phone else 69.0
     scene = random_scene(rng, cfg, i in sets["portrait"], i in sets["background"], hfov)
@@ -781,7 +772,7 @@ def generate_photos(out_dir: str | Path, cfg: SynthConfig,
             records.extend(recs)
             if progress is not None:
                 progress(len(records), cfg.count)
-        summary = {"seed": cfg.seed, "count": len(records),
+        summary = {"seed": cfg.seed or 0, "count": len(records),
                    "config": dataclasses.asdict(cfg), "images": records}
         text = json.dumps(summary, indent=1) + "\n"
         (out / "scenes.json").write_text(text)

@@ -19,7 +19,7 @@ says ``in_corridor``.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -56,7 +56,7 @@ class SceneConfig:
     """What `negobs synth rgbd` generates (``localize.synth`` in params.yaml)."""
 
     count: int = between(60, lo=1)
-    seed: int = 0
+    seed: int | None = None  # None: the top-level ``seed`` (the CLI sets it; here 0)
     mounts: tuple[dict[str, float], ...] = (THESIS_MOUNT, CH5_MOUNT)
     near_m: tuple[float, float] = (0.35, 1.6)  # ground distance of the pothole's near edge
     width_m: tuple[float, float] = (0.2, 0.7)  # about the pothole's mean diameter
@@ -72,16 +72,12 @@ class SceneConfig:
     corridor_half_width_m: float = between(0.5, lo=0.05)  # = hazards: chair_width_m / 2 + margin
     color_size: tuple[int, int] = (640, 480)
     depth_size: tuple[int, int] = (848, 480)
-    extra: dict[str, Any] = field(default_factory=dict)
 
-    @classmethod
-    def from_dict(cls, data: dict[str, Any] | None, seed: int = 0, *,
-                  path: Any = None) -> SceneConfig:
-        """``localize.synth`` (its ``seed`` over the given one), every key checked."""
-        cfg = build(cls, {"seed": seed, **(data or {})}, "localize.synth", path=path)
-        mounts = tuple(asdict(build(Mount, m, f"localize.synth.mounts[{i}]", path=path))
-                       for i, m in enumerate(cfg.mounts))
-        return replace(cfg, mounts=mounts)
+    def __post_init__(self) -> None:
+        """Every mount checked (``localize.synth.mounts[i]``), kept as a plain mapping."""
+        mounts = tuple(asdict(build(Mount, m, f"localize.synth.mounts[{i}]"))
+                       for i, m in enumerate(self.mounts))
+        object.__setattr__(self, "mounts", mounts)
 
 
 @dataclass(frozen=True)
@@ -332,7 +328,7 @@ def pothole_truth(pothole: Pothole, mount: dict[str, float], cfg: SceneConfig,
 def make_scene(index: int, cfg: SceneConfig, warn_distance_m: float = 1.0) -> dict[str, Any]:
     """Render scene ``index``: colour, noisy depth, exact depth, truth record (scenes from
     ``cfg.count`` on are the ``beside`` ones)."""
-    rng = np.random.default_rng([cfg.seed, index])
+    rng = np.random.default_rng([cfg.seed or 0, index])
     mount = dict(cfg.mounts[index % len(cfg.mounts)])
     beside = index >= cfg.count
     side = (1.0 if (index - cfg.count) % 4 >= 2 else -1.0) if beside else 0.0
@@ -395,6 +391,6 @@ def write_scenes(
         atomic_write_json(tmp / "depth_intrinsics.json", scene["depth_intrinsics"].to_dict())
         write_classes(DEFAULT_CLASSES, tmp / "classes.txt")
         atomic_write_json(tmp / "scenes.json", {"count": len(index), "beside": cfg.beside,
-                                                "seed": cfg.seed,
+                                                "seed": cfg.seed or 0,
                                                 "scenes": [t["scene"] for t in index]})
     return index

@@ -25,7 +25,7 @@ import csv
 import io
 import math
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, replace
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
@@ -35,7 +35,6 @@ import numpy as np
 
 from negobs.core.errors import InputError
 from negobs.core.io import atomic_dir, atomic_write_json, atomic_write_text, usable_cores
-from negobs.core.params import build
 from negobs.deploy.camera.align import align_to_color
 from negobs.deploy.camera.intrinsics import (
     Intrinsics,
@@ -59,10 +58,11 @@ SEGMENTS = ("flat", "pothole", "ramp", "curb", "pothole")
 
 
 @dataclass(frozen=True)
-class RideConfig:
-    """``ride.synth`` in params.yaml."""
+class SyntheticRide:
+    """``ride.synth`` in params.yaml: the synthetic ride `negobs synth ride` records (not the
+    loop's settings, :class:`negobs.deploy.ride.decide.RideParams`)."""
 
-    seed: int = 0
+    seed: int | None = None  # None: the top-level ``seed`` (the CLI sets it; here 0)
     speed_mps: float = 1.0
     fps: float = 10.0
     height_m: float = 0.53
@@ -92,63 +92,25 @@ class RideConfig:
     turn_deg: float = 90.0
     turn_dps: float = 60.0
     corridor_half_width_m: float = 0.5
-    sensor: dict[str, Any] | None = None  # geometry.scenes.sensor (None: its defaults)
+    sensor: SensorModel | None = None  # None: geometry.scenes.sensor (the CLI sets it)
 
-    @classmethod
-    def from_dict(cls, data: dict[str, Any] | None, seed: int = 0) -> RideConfig:
-        data = dict(data or {})
-        kw: dict[str, Any] = {"seed": int(data.pop("seed", seed))}
-        try:
-            for key in ("speed_mps", "fps", "height_m", "tilt_deg", "flat_m", "shake_deg",
-                        "imu_noise_deg", *_ROAD_FLOATS):
-                if key in data:
-                    kw[key] = float(data.pop(key))
-            for key in _ROAD_INTS:
-                if key in data:
-                    kw[key] = int(data.pop(key))
-            if "noise" in data:
-                kw["noise"] = bool(data.pop("noise"))
-            for key in ("layout", "sensor"):
-                if key in data:
-                    kw[key] = data.pop(key)
-            for key in ("approach_m", "pothole_size_m", "stop_before_m"):
-                if key in data:
-                    far, near = data.pop(key)
-                    kw[key] = (float(far), float(near))
-            for key in ("color_size", "depth_size"):
-                if key in data:
-                    w, h = data.pop(key)
-                    kw[key] = (int(w), int(h))
-            if "segments" in data:
-                kw["segments"] = tuple(str(s) for s in data.pop("segments"))
-        except (TypeError, ValueError) as exc:
-            raise InputError(f"bad value: {exc}", field="ride.synth") from None
-        if data:
-            raise InputError(f"unknown keys {sorted(data)}", field="ride.synth")
-        cfg = cls(**kw)
-        _check_road(cfg)
-        bad = [s for s in cfg.segments if s not in ("flat", "pothole", "ramp", "curb")]
+    def __post_init__(self) -> None:
+        """Cross-field checks (InputError naming ``ride.synth.<field>``)."""
+        _check_road(self)
+        bad = [s for s in self.segments if s not in ("flat", "pothole", "ramp", "curb")]
         if bad:
             raise InputError(f"unknown segment kinds {bad} (flat, pothole, ramp, curb)",
                              field="ride.synth.segments")
-        if cfg.speed_mps <= 0 or cfg.fps <= 0 or not cfg.approach_m[0] > cfg.approach_m[1] > 0:
+        if self.speed_mps <= 0 or self.fps <= 0 or not self.approach_m[0] > self.approach_m[1] > 0:
             raise InputError("need speed_mps > 0, fps > 0, approach_m far > near > 0",
                              field="ride.synth")
-        return cfg
 
 
-_ROAD_FLOATS = ("road_m", "clear_start_m", "clear_end_m", "accel_mps2", "turn_deg", "turn_dps",
-                "corridor_half_width_m")
-_ROAD_INTS = ("potholes_in_path", "potholes_beside", "ramps", "curbs", "wait_frames")
-
-
-def _check_road(cfg: RideConfig) -> None:
+def _check_road(cfg: SyntheticRide) -> None:
     """The continuous layout's settings (InputError naming the bad one)."""
     if cfg.layout not in ("continuous", "segments"):
         raise InputError(f"unknown layout {cfg.layout!r} (continuous, segments)",
                          field="ride.synth.layout")
-    if cfg.sensor is not None and not isinstance(cfg.sensor, dict):
-        raise InputError("must be a mapping", field="ride.synth.sensor")
     counts = (cfg.potholes_in_path, cfg.potholes_beside, cfg.ramps, cfg.curbs, cfg.wait_frames)
     if min(counts) < 0 or cfg.curbs > 1 or cfg.accel_mps2 <= 0 or cfg.turn_dps <= 0:
         raise InputError("need counts >= 0, curbs <= 1 (the one turn), accel_mps2 > 0, "
@@ -179,7 +141,7 @@ def pothole_polygons(near_m: float, *, height_m: float, length_m: float, width_m
     ]
 
 
-def _world(kind: str, distance: float, cfg: RideConfig, spec: dict[str, Any]
+def _world(kind: str, distance: float, cfg: SyntheticRide, spec: dict[str, Any]
            ) -> list[np.ndarray]:
     h = cfg.height_m
     if kind == "flat":
@@ -229,9 +191,9 @@ def render_color(texture: np.ndarray, tex_res: float, odo_m: float, intr: Intrin
     return img.astype(np.uint8)
 
 
-def ride_frames(cfg: RideConfig):
+def ride_frames(cfg: SyntheticRide):
     """Yield ``(frame record, colour RGB, noisy depth m)`` along the whole ride."""
-    rng = np.random.default_rng([cfg.seed, 14])
+    rng = np.random.default_rng([cfg.seed or 0, 14])
     cintr, dintr = d435i_color_intrinsics(*cfg.color_size), d435i_depth_intrinsics(*cfg.depth_size)
     step = cfg.speed_mps / cfg.fps
     far, near = cfg.approach_m
@@ -273,11 +235,11 @@ def ride_frames(cfg: RideConfig):
         odo += n * step
 
 
-def road_frames(cfg: RideConfig, obs: list[dict[str, Any]]):
+def road_frames(cfg: SyntheticRide, obs: list[dict[str, Any]]):
     """Yield ``(frame record, {}, colour RGB, noisy depth m)`` along the continuous road
     (:mod:`negobs.pipeline.synth.road`; depth through the D4xx sensor model)."""
-    rng = np.random.default_rng([cfg.seed, 15])
-    sensor = build(SensorModel, cfg.sensor, "geometry.scenes.sensor")
+    rng = np.random.default_rng([cfg.seed or 0, 15])
+    sensor = cfg.sensor or SensorModel()
     cintr, dintr = d435i_color_intrinsics(*cfg.color_size), d435i_depth_intrinsics(*cfg.depth_size)
     tex_res = 0.01
     texture = road_texture(rng, int(5.0 / tex_res), int((cfg.road_m + 20.0) / tex_res),
@@ -301,7 +263,7 @@ def road_frames(cfg: RideConfig, obs: list[dict[str, Any]]):
         yield rec, {}, color, depth
 
 
-def road_record(n: int, cfg: RideConfig, pose: dict[str, Any], obs: list[dict[str, Any]],
+def road_record(n: int, cfg: SyntheticRide, pose: dict[str, Any], obs: list[dict[str, Any]],
                 imu: tuple[float, float]) -> dict[str, Any]:
     """One frame's truth on the continuous road: every obstacle still ahead (``obstacles``)
     and the nearest in-corridor one (``obstacle``, ``obstacle_distance_m``: what `ride
@@ -322,7 +284,7 @@ def road_record(n: int, cfg: RideConfig, pose: dict[str, Any], obs: list[dict[st
             "obstacles": ahead, "pitch_deg": imu[0], "roll_deg": imu[1]}
 
 
-def write_ride(out: Path, cfg: RideConfig) -> dict[str, Any]:
+def write_ride(out: Path, cfg: SyntheticRide) -> dict[str, Any]:
     """Write the ride folder atomically (replacing ``out``); return its truth."""
     cintr, dintr = d435i_color_intrinsics(*cfg.color_size), d435i_depth_intrinsics(*cfg.depth_size)
     frames, obstacles = [], {}
@@ -337,7 +299,7 @@ def write_ride(out: Path, cfg: RideConfig) -> dict[str, Any]:
                          "segment"])
         road = []
         if cfg.layout == "continuous":
-            road = layout(cfg, np.random.default_rng([cfg.seed, 16]))
+            road = layout(cfg, np.random.default_rng([cfg.seed or 0, 16]))
         for rec, spec, color, depth in (road_frames(cfg, road) if road or cfg.layout ==
                                         "continuous" else ride_frames(cfg)):
             stem = f"{rec['frame']:06d}"
@@ -359,7 +321,8 @@ def write_ride(out: Path, cfg: RideConfig) -> dict[str, Any]:
                 for c in r["cleared"]:
                     cleared.setdefault(c, r["frame"])
             obstacles = {o["id"]: {**o, "cleared_frame": cleared.get(o["id"])} for o in road}
-        truth = {"config": {**cfg.__dict__, "segments": list(cfg.segments)},
+        truth = {"config": {**asdict(cfg), "seed": cfg.seed or 0,
+                            "segments": list(cfg.segments)},
                  "layout": cfg.layout,
                  "distance_m": round(frames[-1]["odometer_m"], 4) if frames else 0.0,
                  "obstacles": list(obstacles.values()), "frames": frames}
@@ -376,13 +339,10 @@ class HeldOutRides:
     speeds: tuple[float, ...] = (0.5, 1.0, 1.5)
     product: bool = False  # false: the i-th seed at the i-th speed; true: every pair
 
-    @classmethod
-    def from_dict(cls, data: dict[str, Any] | None) -> HeldOutRides:
-        p = build(cls, data, "ride.evaluate")
-        if any(v <= 0 for v in p.speeds) or not p.rides():
+    def __post_init__(self) -> None:
+        if any(v <= 0 for v in self.speeds) or not self.rides():
             raise InputError("need at least one ride and every speed > 0",
                              field="ride.evaluate.speeds")
-        return p
 
     def rides(self) -> list[tuple[int, float]]:
         """(seed, speed) of each held-out ride."""
@@ -399,13 +359,12 @@ def held_out_name(seed: int, speed: float) -> str:
     return f"seed{seed}_{speed:g}mps"
 
 
-def write_held_out(out: Path, synth: dict[str, Any] | None, held: HeldOutRides,
+def write_held_out(out: Path, synth: SyntheticRide, held: HeldOutRides,
                    workers: int = 0) -> list[dict[str, Any]]:
     """Write each held-out ride (``ride.synth`` at its seed and speed) to ``out``/<name>/
     (``out`` replaced as a whole), ``workers`` at once (0: one per usable core); returns
     ``[{"name", "seed", "speed_mps", "frames", "distance_m"}]``."""
-    cfgs = [RideConfig.from_dict({**(synth or {}), "seed": s, "speed_mps": v})
-            for s, v in held.rides()]
+    cfgs = [replace(synth, seed=s, speed_mps=v) for s, v in held.rides()]
     workers = min(len(cfgs), workers or usable_cores())
     with atomic_dir(out) as tmp:
         folders = [tmp / held_out_name(c.seed, c.speed_mps) for c in cfgs]
@@ -417,7 +376,7 @@ def write_held_out(out: Path, synth: dict[str, Any] | None, held: HeldOutRides,
     return done
 
 
-def _write_one(folder: Path, cfg: RideConfig) -> dict[str, Any]:
+def _write_one(folder: Path, cfg: SyntheticRide) -> dict[str, Any]:
     truth = write_ride(folder, cfg)
     return {"name": folder.name, "seed": cfg.seed, "speed_mps": cfg.speed_mps,
             "frames": len(truth["frames"]), "distance_m": truth["distance_m"]}

@@ -10,63 +10,45 @@ visible after cropping are dropped.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
 import cv2
 import numpy as np
 
 from negobs.deploy.runtime.letterbox import PAD_VALUE
-
-DEFAULTS: dict[str, Any] = {
-    "flip": 0.5,
-    "hsv": 0.5,
-    "hue": 5,
-    "saturation": 30,
-    "value": 20,
-    "brightness_contrast": 0.3,
-    "scale": [0.75, 1.25],
-    "translate": 0.1,
-    "affine": 0.7,
-    "blur": 0.05,
-    "noise": 0.05,
-    "mosaic": 0.0,
-    "zoom": 0.0,
-    "zoom_range": [1.5, 4.0],
-    "min_visibility": 0.3,
-}
+from negobs.pipeline.training.config import AugmentConfig
 
 
 class Augment:
     """Callable ``(samples, index) -> (canvas, boxes, classes)`` for one training sample."""
 
-    def __init__(self, size: int, config: dict[str, Any] | None = None, seed: int = 0) -> None:
+    def __init__(self, size: int, config: AugmentConfig | None = None, seed: int = 0) -> None:
         import albumentations as A  # lazy: optional extra [train]
 
-        cfg = {**DEFAULTS, **(config or {})}
+        cfg = config or AugmentConfig()
         self.cfg, self.size = cfg, size
         self.rng = np.random.default_rng(seed)
         bbox = A.BboxParams(format="pascal_voc", label_fields=["classes"],
-                            min_visibility=float(cfg["min_visibility"]), clip=True)
+                            min_visibility=float(cfg.min_visibility), clip=True)
         self.mosaic = None
-        if cfg["mosaic"] > 0:
+        if cfg.mosaic > 0:
             self.mosaic = A.Compose(
                 [A.Mosaic(grid_yx=(2, 2), target_size=(size, size), cell_shape=(size, size),
                           fill=PAD_VALUE, p=1.0)],
                 bbox_params=bbox, seed=seed,
             )
-        lo, hi = cfg["scale"]
-        t = float(cfg["translate"])
+        lo, hi = cfg.scale
+        t = float(cfg.translate)
         self.pipeline = A.Compose(
             [
-                *zoom_in(size, cfg["zoom_range"], float(cfg["zoom"])),
-                A.HorizontalFlip(p=cfg["flip"]),
+                *zoom_in(size, cfg.zoom_range, float(cfg.zoom)),
+                A.HorizontalFlip(p=cfg.flip),
                 A.Affine(scale=(lo, hi), translate_percent=(-t, t), border_mode=cv2.BORDER_CONSTANT,
-                         fill=PAD_VALUE, p=cfg["affine"]),
-                A.HueSaturationValue(cfg["hue"], cfg["saturation"], cfg["value"], p=cfg["hsv"]),
-                A.RandomBrightnessContrast(p=cfg["brightness_contrast"]),
+                         fill=PAD_VALUE, p=cfg.affine),
+                A.HueSaturationValue(cfg.hue, cfg.saturation, cfg.value, p=cfg.hsv),
+                A.RandomBrightnessContrast(p=cfg.brightness_contrast),
                 A.OneOf([A.Blur(blur_limit=(3, 5)), A.GaussianBlur(blur_limit=(3, 5))],
-                        p=cfg["blur"]),
-                A.GaussNoise(std_range=(0.02, 0.08), p=cfg["noise"]),
+                        p=cfg.blur),
+                A.GaussNoise(std_range=(0.02, 0.08), p=cfg.noise),
             ],
             bbox_params=bbox, seed=seed,
         )
@@ -81,7 +63,7 @@ class Augment:
     def __call__(self, samples: Sequence, index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         s = samples[index]
         image, boxes, classes = s.canvas, s.boxes, s.classes
-        if self.mosaic is not None and len(samples) >= 4 and self.rng.random() < self.cfg["mosaic"]:
+        if self.mosaic is not None and len(samples) >= 4 and self.rng.random() < self.cfg.mosaic:
             others = self.rng.choice(len(samples), size=3, replace=True)
             meta = [{"image": samples[j].canvas, "bboxes": samples[j].boxes,
                      "classes": samples[j].classes} for j in others]

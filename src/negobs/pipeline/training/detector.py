@@ -21,9 +21,9 @@ import torch
 from torch import nn
 
 from negobs.pipeline.training.backbones import ConvBNLeaky, _ch, build_backbone
+from negobs.pipeline.training.config import MODEL_NAMES
 from negobs.pipeline.training.darknet import build_from_meta
 
-MODEL_NAMES = ("tinyyolo", "resnet", "densenet", "darknet")  # darknet: training/darknet.py
 STRIDES = (16, 32)
 
 

@@ -27,7 +27,7 @@ import random
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +44,7 @@ from negobs.pipeline.training import distributed as ddp
 from negobs.pipeline.training.anchors import box_sizes, compute_anchors, wh_iou
 from negobs.pipeline.training.augment import Augment
 from negobs.pipeline.training.checkpoint import read_checkpoint, save_checkpoint
+from negobs.pipeline.training.config import TrainConfig, given
 from negobs.pipeline.training.darknet import DarknetDetector, cfg_anchors, init_label
 from negobs.pipeline.training.dataset import (
     DetectionDataset,
@@ -52,7 +53,6 @@ from negobs.pipeline.training.dataset import (
     load_samples,
 )
 from negobs.pipeline.training.detector import (
-    MODEL_NAMES,
     STRIDES,
     Detector,
     count_gflops,
@@ -65,76 +65,6 @@ ANCHOR_METHODS = ("data", "yolov4-tiny", "cfg")
 
 NORMALIZATION = {"scale": 1 / 255, "mean": [0.0, 0.0, 0.0], "std": [1.0, 1.0, 1.0]}
 LETTERBOX = {"pad_value": 114, "centred": True}
-
-#: Training settings and their defaults (params.yaml ``train.families.<family>`` overrides).
-DEFAULTS: dict[str, Any] = {
-    "input_size": 320,
-    "batch_size": 16,
-    "epochs": 100,
-    "time_budget_minutes": None,
-    "optimizer": "adamw",
-    "lr": 1e-3,
-    "final_lr_ratio": 0.05,
-    "momentum": 0.937,
-    "weight_decay": 5e-4,
-    "warmup_epochs": 1.0,
-    "ema_decay": 0.9999,
-    "ema_tau": 2000,
-    "patience": 30,
-    "val_interval": 1,  # validate (and consider best.pt) every N epochs, and at the end
-    "grad_clip": 10.0,
-    "anchors_per_stride": 3,
-    "anchors": "data",  # data: k-means on the training boxes | yolov4-tiny: its anchors, scaled
-    "multi_scale": None,  # [lo, hi]: each batch resized by a factor in it (multiple of 32)
-    "conf_threshold_val": 0.001,
-    "nms_iou": 0.45,
-    "loss": {},
-    "augment": {},
-    "threads": None,
-    "weights": None,  # darknet: a Darknet .weights file to start from (--weights overrides)
-    "require_weights": False,  # darknet: refuse to train from scratch
-    "freeze_epochs": 0,  # darknet: layers loaded from the weights frozen for this many epochs
-}
-
-
-def model_config(train_params: dict[str, Any], model: str, family: str) -> dict[str, Any]:
-    """Merged settings of ``model`` in ``family``: defaults < family < family.models.<model>.
-
-    The architecture is the model entry's ``arch`` mapping.
-    """
-    if model not in MODEL_NAMES:
-        raise UsageError(f"unknown model {model!r}: expected one of {', '.join(MODEL_NAMES)}")
-    families = train_params.get("families", {})
-    if family not in families:
-        known = ", ".join(families) or "none"
-        raise UsageError(f"unknown family {family!r} in params.yaml train.families "
-                         f"(known: {known})")
-    fam = {k: v for k, v in families[family].items() if k != "models"}
-    entry = dict(families[family].get("models", {}).get(model, {}))
-    cfg = {**DEFAULTS, **fam, **{k: v for k, v in entry.items() if k != "arch"}}
-    cfg["arch"] = dict(entry.get("arch", {}))
-    for key in ("loss", "augment"):
-        cfg[key] = {**fam.get(key, {}), **entry.get(key, {})}
-    size = int(cfg["input_size"])
-    if size <= 0 or size % 32:
-        raise InputError(f"input_size {size} is not a positive multiple of 32",
-                         path="params.yaml", field=f"train.families.{family}.input_size")
-    ranges = {"multi_scale": (cfg["multi_scale"], 0.0),  # [lo, hi], lo > 0
-              "augment.zoom_range": (cfg["augment"].get("zoom_range"), 1.0)}  # lo >= 1
-    for key, (ranged, floor) in ranges.items():
-        if ranged is None:
-            continue
-        ok = len(ranged) == 2 and ranged[0] <= ranged[1] and (
-            ranged[0] >= floor if floor else ranged[0] > 0)
-        if not ok:
-            raise InputError(f"{key} must be [lo, hi] with lo <= hi and lo "
-                             f"{'>= 1' if floor else '> 0'}, got {list(ranged)}",
-                             path="params.yaml", field=f"train.families.{family}.{key}")
-    if cfg["optimizer"] not in ("adamw", "sgd"):
-        raise InputError(f"optimizer must be adamw or sgd, got {cfg['optimizer']!r}",
-                         path="params.yaml", field=f"train.families.{family}.optimizer")
-    return cfg
-
 
 def machine_threads() -> int:
     """CPU cores this process may use."""
@@ -214,24 +144,26 @@ def _param_groups(model: torch.nn.Module, weight_decay: float) -> list[dict[str,
             {"params": no_decay, "weight_decay": 0.0}]
 
 
-def build_optimizer(model: torch.nn.Module, cfg: dict[str, Any]) -> torch.optim.Optimizer:
-    groups = _param_groups(model, float(cfg["weight_decay"]))
-    lr = float(cfg["lr"])
-    if cfg["optimizer"] == "sgd":
-        return torch.optim.SGD(groups, lr=lr, momentum=float(cfg["momentum"]), nesterov=True)
-    return torch.optim.AdamW(groups, lr=lr, betas=(float(cfg["momentum"]), 0.999))
+def build_optimizer(model: torch.nn.Module, cfg: TrainConfig) -> torch.optim.Optimizer:
+    groups = _param_groups(model, float(cfg.weight_decay))
+    lr = float(cfg.lr)
+    if cfg.optimizer == "sgd":
+        return torch.optim.SGD(groups, lr=lr, momentum=float(cfg.momentum), nesterov=True)
+    return torch.optim.AdamW(groups, lr=lr, betas=(float(cfg.momentum), 0.999))
 
 
-def learning_rate(cfg: dict[str, Any], step: int, warmup_steps: int, progress: float) -> float:
+def learning_rate(cfg: TrainConfig, step: int, warmup_steps: int, progress: float) -> float:
     """Linear warm-up over ``warmup_steps``, then cosine from ``lr`` to ``lr * final_lr_ratio``."""
-    lr0, final = float(cfg["lr"]), float(cfg["final_lr_ratio"])
+    lr0, final = float(cfg.lr), float(cfg.final_lr_ratio)
     warm = min(1.0, (step + 1) / max(1, warmup_steps))
     cos = final + (1 - final) * 0.5 * (1 + math.cos(math.pi * min(1.0, progress)))
     return lr0 * warm * cos
 
 
-def params_hash(cfg: dict[str, Any]) -> str:
-    return hashlib.sha256(json.dumps(cfg, sort_keys=True, default=str).encode()).hexdigest()
+def params_hash(cfg: TrainConfig) -> str:
+    """sha256 of the run's settings (:meth:`TrainConfig.record`)."""
+    return hashlib.sha256(json.dumps(cfg.record(), sort_keys=True, default=str).encode()
+                          ).hexdigest()
 
 
 def _device(requested: str | None) -> str:
@@ -242,11 +174,11 @@ def _device(requested: str | None) -> str:
     return "cuda" if torch.cuda.is_available() else "cpu"
 
 
-def validation_metrics(model: torch.nn.Module, samples: list, cfg: dict[str, Any],
+def validation_metrics(model: torch.nn.Module, samples: list, cfg: TrainConfig,
                        device: str) -> dict[str, float]:
     """Validation AP50 and AP70 (COCO 101-point) of ``model`` on letterboxed samples."""
-    preds = predict_samples(model, samples, conf_threshold=float(cfg["conf_threshold_val"]),
-                            nms_iou=float(cfg["nms_iou"]), device=device)
+    preds = predict_samples(model, samples, conf_threshold=float(cfg.conf_threshold_val),
+                            nms_iou=float(cfg.nms_iou), device=device)
     gt = [s.annotation for s in samples]
     out = {}
     for name, thr in (("ap50", 0.5), ("ap70", 0.7)):
@@ -261,7 +193,7 @@ class TrainRun:
 
     model_name: str
     family: str
-    cfg: dict[str, Any]
+    cfg: TrainConfig
     out: Path
     dev: str
     info: Any  # distributed.DistInfo
@@ -309,13 +241,11 @@ class TrainRun:
 
 def train(
     model_name: str,
-    train_params: dict[str, Any],
+    config: TrainConfig,
     *,
     family: str = "cpu",
     data_root: str | Path = ".",
     out_dir: str | Path | None = None,
-    epochs: int | None = None,
-    time_budget_minutes: float | None = None,
     resume: bool = False,
     seed: int = 0,
     device: str | None = None,
@@ -324,34 +254,34 @@ def train(
     val_split: str | Path | None = None,
     log: Callable[[str], None] = print,
     progress_bar: bool = True,
-    weights: str | Path | None = None,
 ) -> dict[str, Any]:
-    """Train one detector; returns the training summary (also written as ``summary.json``).
+    """Train one detector with ``config`` (:func:`negobs.pipeline.training.config.model_config`
+    of ``family``, the command line's overrides applied); returns the training summary (also
+    written as ``summary.json``).
 
     The steps, as in Ultralytics' trainer: :func:`setup_run` (data, model, optimizer,
     resume), :func:`train_epoch` per epoch, :func:`validate_and_save` (val AP50 picks
     ``best.pt`` and drives early stopping), :func:`finish_run` (summary)."""
-    run = setup_run(model_name, train_params, family=family, data_root=data_root,
-                    out_dir=out_dir, epochs=epochs, time_budget_minutes=time_budget_minutes,
+    run = setup_run(model_name, config, family=family, data_root=data_root, out_dir=out_dir,
                     resume=resume, seed=seed, device=device, max_steps=max_steps,
                     train_split=train_split, val_split=val_split, log=log,
-                    progress_bar=progress_bar, weights=weights)
+                    progress_bar=progress_bar)
     epoch = run.start_epoch - 1
     try:
-        for epoch in range(run.start_epoch, int(run.cfg["epochs"])):
+        for epoch in range(run.start_epoch, int(run.cfg.epochs)):
             record, stop = train_epoch(run, epoch)
-            last_epoch = stop or epoch + 1 >= int(run.cfg["epochs"])
-            validate = last_epoch or (epoch + 1) % max(1, int(run.cfg["val_interval"])) == 0
+            last_epoch = stop or epoch + 1 >= int(run.cfg.epochs)
+            validate = last_epoch or (epoch + 1) % max(1, int(run.cfg.val_interval)) == 0
             if run.info.is_main and not validate:
                 run.history.append(record)
                 _log_live(run.live, record)
             elif run.info.is_main:
                 validate_and_save(run, epoch, record)
-            patience = math.ceil(int(run.cfg["patience"]) / max(1, int(run.cfg["val_interval"])))
+            patience = math.ceil(int(run.cfg.patience) / max(1, int(run.cfg.val_interval)))
             early = run.info.is_main and run.stale >= patience
             if ddp.broadcast_flag(early, run.info, run.dev) and not stop:
                 stop = True
-                run.stop_reason = f"early stopping (no AP50 gain in {run.cfg['patience']} epochs)"
+                run.stop_reason = f"early stopping (no AP50 gain in {run.cfg.patience} epochs)"
             if stop:
                 break
         sync = ddp.max_parameter_difference(run.model, run.info)
@@ -361,39 +291,30 @@ def train(
     return finish_run(run, epoch, sync)
 
 
-def _resolve_config(train_params: dict[str, Any], model_name: str, family: str,
-                    epochs: int | None, time_budget_minutes: float | None,
-                    weights: str | Path | None = None) -> dict[str, Any]:
-    """Merged settings with the command line's overrides; a darknet model's cfg read (its
-    text goes into the checkpoint) and its weights file checked before any data loads."""
-    cfg = model_config(train_params, model_name, family)
-    if epochs is not None:
-        cfg["epochs"] = int(epochs)
-    if time_budget_minutes is not None:
-        cfg["time_budget_minutes"] = float(time_budget_minutes)
-    if weights is not None:
-        cfg["weights"] = str(weights)
+def _resolve_config(cfg: TrainConfig, model_name: str, family: str) -> TrainConfig:
+    """``cfg`` checked for ``model_name``; a darknet model's cfg read (its text goes into the
+    checkpoint) and its weights file checked before any data loads."""
     field = f"train.families.{family}"
-    if cfg["anchors"] not in ANCHOR_METHODS or (cfg["anchors"] == "cfg"
+    if cfg.anchors not in ANCHOR_METHODS or (cfg.anchors == "cfg"
                                                  and model_name != "darknet"):
-        raise InputError(f"anchors {cfg['anchors']!r}: expected data or yolov4-tiny (cfg: "
+        raise InputError(f"anchors {cfg.anchors!r}: expected data or yolov4-tiny (cfg: "
                          "darknet only)", path="params.yaml", field=f"{field}.anchors")
     if model_name != "darknet":
-        if cfg["weights"]:
+        if cfg.weights:
             raise UsageError(f"--weights (a Darknet file) needs --model darknet, not "
                              f"{model_name}")
         return cfg
 
-    cfg["arch"] = darknet.resolve_arch(cfg["arch"], f"{field}.models.darknet.arch")
-    if cfg["weights"]:
-        darknet.check_weights(cfg["weights"], cfg["arch"])
-    elif cfg["require_weights"]:
+    cfg = replace(cfg, arch=darknet.resolve_arch(cfg.arch, f"{field}.models.darknet.arch"))
+    if cfg.weights:
+        darknet.check_weights(cfg.weights, cfg.arch)
+    elif cfg.require_weights:
         raise UsageError(f"family {family!r} fine-tunes pretrained weights: pass --weights "
-                         f"PATH (a Darknet .weights file of {cfg['arch']['cfg_file']})")
+                         f"PATH (a Darknet .weights file of {cfg.arch['cfg_file']})")
     return cfg
 
 
-def _resume_state(last_path: Path, model_name: str, cfg: dict[str, Any], size: int
+def _resume_state(last_path: Path, model_name: str, cfg: TrainConfig, size: int
                   ) -> dict[str, Any]:
     """The checkpoint to resume from, refused when it is another model or architecture."""
     if not last_path.is_file():
@@ -403,25 +324,23 @@ def _resume_state(last_path: Path, model_name: str, cfg: dict[str, Any], size: i
         raise ModelError(f"checkpoint is a {state['meta']['model']}, not a {model_name}",
                          path=last_path)
     old = state["meta"]
-    if old.get("config") != cfg["arch"] or int(old["input_size"]) != size:
+    if old.get("config") != cfg.arch or int(old["input_size"]) != size:
         raise ModelError("checkpoint was trained with another architecture or input size "
                          f"({old.get('config')}, {old['input_size']} px) than params.yaml "
-                         f"now gives ({cfg['arch']}, {size} px): start without --resume",
+                         f"now gives ({cfg.arch}, {size} px): start without --resume",
                          path=last_path)
     return state
 
 
-def setup_run(model_name: str, train_params: dict[str, Any], *, family: str,
-              data_root: str | Path, out_dir: str | Path | None, epochs: int | None,
-              time_budget_minutes: float | None, resume: bool, seed: int, device: str | None,
-              max_steps: int | None, train_split: str | Path | None,
+def setup_run(model_name: str, config: TrainConfig, *, family: str,
+              data_root: str | Path, out_dir: str | Path | None, resume: bool, seed: int,
+              device: str | None, max_steps: int | None, train_split: str | Path | None,
               val_split: str | Path | None, log: Callable[[str], None],
-              progress_bar: bool, weights: str | Path | None = None) -> TrainRun:
+              progress_bar: bool) -> TrainRun:
     """Data, anchors, model, loss, optimizer, EMA, sampler and logger of a run (resumed
     from ``last.pt`` with ``resume``)."""
-    cfg = _resolve_config(train_params, model_name, family, epochs, time_budget_minutes,
-                          weights)
-    budget = cfg["time_budget_minutes"]
+    cfg = _resolve_config(config, model_name, family)
+    budget = cfg.time_budget_minutes
     root = Path(data_root)
     out = Path(out_dir) if out_dir is not None else Path("training") / model_name
     train_split = Path(train_split) if train_split else root / "data" / "splits" / "train.txt"
@@ -432,12 +351,12 @@ def setup_run(model_name: str, train_params: dict[str, Any], *, family: str,
         dev = f"cuda:{info.local_rank}"
         torch.cuda.set_device(dev)
     say = log if info.is_main else (lambda _msg: None)
-    if info.enabled and cfg["freeze_epochs"]:
+    if info.enabled and cfg.freeze_epochs:
         raise UsageError("freeze_epochs is not supported under torchrun (DDP needs every "
                          "parameter's gradient): set it to 0")
-    threads = int(cfg["threads"] or training_threads(info.local_world_size))
+    threads = int(cfg.threads or training_threads(info.local_world_size))
     torch.set_num_threads(threads)
-    size = int(cfg["input_size"])
+    size = int(cfg.input_size)
 
     names = class_names(root)
     t_load = time.perf_counter()
@@ -452,7 +371,7 @@ def setup_run(model_name: str, train_params: dict[str, Any], *, family: str,
         avg_iou = state["meta"].get("anchor_iou", 0.0)
     else:
         anchors, avg_iou = _anchors(cfg, train_samples, size, seed)
-    how = "k-means, IoU distance" if cfg["anchors"] == "data" else cfg["anchors"]
+    how = "k-means, IoU distance" if cfg.anchors == "data" else cfg.anchors
     say(f"anchors ({how}; mean best IoU {avg_iou:.3f}): {anchors}")
     run = _build_run(model_name, family, cfg, out, dev, info, say, threads, size, seed, names,
                      anchors, avg_iou, train_samples, val_samples, train_split, root)
@@ -468,40 +387,40 @@ def setup_run(model_name: str, train_params: dict[str, Any], *, family: str,
 
         run.live = Live(dir=str(out / "dvclive"), resume=resume, save_dvc_exp=False,
                         dvcyaml=None, report=None)
-    run.lr = float(cfg["lr"])
+    run.lr = float(cfg.lr)
     run.t0 = time.perf_counter() - run.t0  # t0 holds the resumed elapsed time until here
     return run
 
 
-def _anchors(cfg: dict[str, Any], train_samples: list, size: int, seed: int
+def _anchors(cfg: TrainConfig, train_samples: list, size: int, seed: int
              ) -> tuple[list, float]:
     """Anchors of a new run (k-means of the training boxes, yolov4-tiny's, or the Darknet
     cfg's own) and their mean best IoU with the training boxes."""
-    heads, per_head = 2, int(cfg["anchors_per_stride"])
-    if "darknet_cfg" in cfg["arch"]:
-        own = cfg_anchors(cfg["arch"])
+    heads, per_head = 2, int(cfg.anchors_per_stride)
+    if "darknet_cfg" in cfg.arch:
+        own = cfg_anchors(cfg.arch)
         heads, per_head = len(own), len(own[0])
-        if cfg["anchors"] == "cfg":
+        if cfg.anchors == "cfg":
             wh = box_sizes([s.annotation for s in train_samples], size)
             flat = np.asarray(own, dtype=np.float64).reshape(-1, 2)
             iou = float(wh_iou(wh, flat).max(axis=1).mean()) if len(wh) else 0.0
             return own, iou
     return compute_anchors([s.annotation for s in train_samples], size, num_strides=heads,
-                           per_stride=per_head, seed=seed, method=cfg["anchors"])
+                           per_stride=per_head, seed=seed, method=cfg.anchors)
 
 
-def _make_model(model_name: str, cfg: dict[str, Any], num_classes: int, anchors: Any,
+def _make_model(model_name: str, cfg: TrainConfig, num_classes: int, anchors: Any,
                 size: int, say: Callable[[str], None]) -> tuple[torch.nn.Module, str, Any]:
-    """The detector of a new run, a darknet one initialised from ``cfg["weights"]`` when
+    """The detector of a new run, a darknet one initialised from ``cfg.weights`` when
     given; returns it, what it was initialised from, and the load report."""
     if model_name != "darknet":
-        return Detector(model_name, cfg["arch"], num_classes, anchors, size, STRIDES), \
+        return Detector(model_name, cfg.arch, num_classes, anchors, size, STRIDES), \
             "scratch", None
 
-    arch = cfg["arch"]
+    arch = cfg.arch
     model = DarknetDetector(arch["darknet_cfg"], num_classes, size, anchors,
                             cfg_name=arch["cfg_file"])
-    report = model.load_darknet(cfg["weights"]) if cfg["weights"] else None
+    report = model.load_darknet(cfg.weights) if cfg.weights else None
     if report:
         say(f"initialised from {report['file']}: {report['conv_layers_loaded']} of "
             f"{report['conv_layers_total']} convolutional layers loaded (the file's first "
@@ -512,7 +431,7 @@ def _make_model(model_name: str, cfg: dict[str, Any], num_classes: int, anchors:
     return model, init_label(report), report
 
 
-def _build_run(model_name: str, family: str, cfg: dict[str, Any], out: Path, dev: str,
+def _build_run(model_name: str, family: str, cfg: TrainConfig, out: Path, dev: str,
                info: Any, say: Callable[[str], None], threads: int, size: int, seed: int,
                names: list[str], anchors: Any, avg_iou: float, train_samples: list,
                val_samples: list, train_split: Path, root: Path) -> TrainRun:
@@ -524,18 +443,18 @@ def _build_run(model_name: str, family: str, cfg: dict[str, Any], out: Path, dev
     say(f"model {model_name} ({family}): {n_params:,} parameters, {gflops:.2f} GFLOPs at "
         f"{size} px; device {dev}, {threads} threads, world size {info.world_size}")
     model.to(dev)
-    criterion = YoloLoss(model.anchors, strides, len(names), **cfg["loss"],
+    criterion = YoloLoss(model.anchors, strides, len(names), **given(cfg.loss),
                          box_param=getattr(model, "box_param", None)).to(dev)
     optimizer = build_optimizer(model, cfg)
-    ema = ModelEMA(model, float(cfg["ema_decay"]), float(cfg["ema_tau"]))
-    augment = Augment(size, cfg["augment"], seed=seed)
+    ema = ModelEMA(model, float(cfg.ema_decay), float(cfg.ema_tau))
+    augment = Augment(size, cfg.augment, seed=seed)
     dataset = DetectionDataset(train_samples, augment)
-    batch = min(int(cfg["batch_size"]), len(dataset))
+    batch = min(int(cfg.batch_size), len(dataset))
     sampler = (torch.utils.data.distributed.DistributedSampler(dataset, seed=seed, drop_last=True)
                if info.enabled else None)
     steps_per_epoch = max(1, (len(sampler) if sampler else len(dataset)) // batch)
     meta = {
-        "model": model_name, "family": family, "config": cfg["arch"], "input_size": size,
+        "model": model_name, "family": family, "config": cfg.arch, "input_size": size,
         "class_names": names, "anchors": anchors, "anchor_iou": avg_iou, "strides": list(strides),
         "normalization": NORMALIZATION, "letterbox": LETTERBOX, "params_hash": params_hash(cfg),
         "dataset_version": dataset_version(train_split, root), "params": n_params,
@@ -548,8 +467,8 @@ def _build_run(model_name: str, family: str, cfg: dict[str, Any], out: Path, dev
         progress_bar=True, val_samples=val_samples, model=model, net=model,
         criterion=criterion, optimizer=optimizer, ema=ema, augment=augment, dataset=dataset,
         sampler=sampler, batch=batch, steps_per_epoch=steps_per_epoch,
-        total_steps=steps_per_epoch * int(cfg["epochs"]),
-        warmup_steps=int(float(cfg["warmup_epochs"]) * steps_per_epoch), meta=meta,
+        total_steps=steps_per_epoch * int(cfg.epochs),
+        warmup_steps=int(float(cfg.warmup_epochs) * steps_per_epoch), meta=meta,
         n_params=n_params, gflops=gflops)
 
 
@@ -578,9 +497,9 @@ def train_epoch(run: TrainRun, epoch: int) -> tuple[dict[str, Any], bool]:
     """One epoch of updates (reseeded with ``seed + epoch``); returns its record and whether
     the time budget or ``max_steps`` ended training."""
     cfg, info = run.cfg, run.info
-    if not cfg["threads"] and epoch > run.start_epoch:
+    if not cfg.threads and epoch > run.start_epoch:
         torch.set_num_threads(training_threads(info.local_world_size))  # load changes
-    freeze = float(cfg["freeze_epochs"] or 0)
+    freeze = float(cfg.freeze_epochs or 0)
     if freeze and callable(getattr(run.model, "freeze", None)):
         run.model.freeze(epoch < freeze)
         if epoch in (run.start_epoch, math.ceil(freeze)):
@@ -643,15 +562,15 @@ def _train_step(run: TrainRun, images: torch.Tensor, targets: Any,
     run.lr = learning_rate(cfg, run.step, run.warmup_steps, progress)
     for group in run.optimizer.param_groups:
         group["lr"] = run.lr
-    images, targets = multi_scale(images, targets, cfg["multi_scale"], run.size)
+    images, targets = multi_scale(images, targets, cfg.multi_scale, run.size)
     loss, parts = run.criterion(run.net(images.to(run.dev, non_blocking=True)), targets)
     if not torch.isfinite(loss):
         raise ModelError(f"training diverged: loss is {float(loss)} at step {run.step} "
                          "(lower train.lr)", path=run.out)
     run.optimizer.zero_grad(set_to_none=True)
     loss.backward()
-    if cfg["grad_clip"]:
-        torch.nn.utils.clip_grad_norm_(run.model.parameters(), float(cfg["grad_clip"]))
+    if cfg.grad_clip:
+        torch.nn.utils.clip_grad_norm_(run.model.parameters(), float(cfg.grad_clip))
     run.optimizer.step()
     run.ema.update(run.model)
     run.step += 1
@@ -673,7 +592,7 @@ def validate_and_save(run: TrainRun, epoch: int, record: dict[str, Any]) -> None
     record["elapsed_s"] = time.perf_counter() - run.t0  # validation included
     run.history.append(record)
     _log_live(run.live, record)
-    run.say(f"epoch {epoch + 1}/{run.cfg['epochs']}: loss {record['train/loss']:.4f} "
+    run.say(f"epoch {epoch + 1}/{run.cfg.epochs}: loss {record['train/loss']:.4f} "
             f"val AP50 {val['ap50']:.3f} AP70 {val['ap70']:.3f} "
             f"(best {run.best:.3f}) {record['elapsed_s']:.0f} s")
     run.meta.update(epoch=epoch, metrics=val)
@@ -695,7 +614,7 @@ def finish_run(run: TrainRun, epoch: int, sync: Any) -> dict[str, Any]:
         "model": run.model_name, "family": run.family, "epochs_run": epoch + 1,
         "steps": run.step, "stop_reason": run.stop_reason,
         "train_seconds": round(train_seconds, 1),
-        "time_budget_minutes": run.cfg["time_budget_minutes"], "best_val_ap50": run.best,
+        "time_budget_minutes": run.cfg.time_budget_minutes, "best_val_ap50": run.best,
         "params": run.n_params, "gflops": round(run.gflops, 3), "input_size": run.size,
         "init": run.meta.get("init", "scratch"),
         "threads": run.threads, "device": run.dev, "world_size": run.info.world_size,

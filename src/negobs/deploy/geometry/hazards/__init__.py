@@ -2,10 +2,10 @@
 
 Public API (docs/hazards.md)::
 
-    from negobs.deploy.geometry.hazards import (HazardParams, build_hazard_map, decide_path,
-                                                hazard_params)
+    from negobs.deploy.geometry.hazards import build_hazard_map, decide_path
 
-    params = hazard_params()                       # params.yaml `hazards:` (or HazardParams())
+    # tree = negobs.cli.params.project_params(path); mount = with_flags(tree.mount, ...)
+    params = tree.hazards.with_mount(mount)        # HazardParams: `hazards:` on the mount
     hmap = build_hazard_map(depth_m, intrinsics, imu, params)   # HazardMap
     decision = decide_path(hmap, params)           # PathDecision: GO <d> m / STOP + reason
     hmap.hazards                                   # [Hazard]: kind, footprint, distances, box
@@ -22,10 +22,10 @@ from negobs.deploy.geometry.hazards.map import (
     HazardMap,
     build_hazard_map,
 )
-from negobs.deploy.geometry.hazards.params import HazardParams, hazard_params
+from negobs.deploy.geometry.hazards.params import HazardParams, HazardSection
 from negobs.deploy.geometry.hazards.path import PathDecision, corridor_hazards, decide_path
 
 __all__ = [
     "CELL_KINDS", "HAZARD_KINDS", "NEGATIVE_KINDS", "Hazard", "HazardMap", "HazardParams",
-    "PathDecision", "build_hazard_map", "corridor_hazards", "decide_path", "hazard_params",
+    "HazardSection", "PathDecision", "build_hazard_map", "corridor_hazards", "decide_path",
 ]

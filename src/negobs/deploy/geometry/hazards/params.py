@@ -1,24 +1,29 @@
-"""Tunables of the hazard map and the path decision (``hazards:`` in params.yaml)."""
+"""Tunables of the hazard map and the path decision (``hazards:`` in params.yaml).
+
+:class:`HazardSection` is the section (every key, no camera key); the map and the decision
+take :class:`HazardParams`, the section on the chair's :class:`~negobs.deploy.camera.mount.Mount`
+(``params.hazards.with_mount(mount)``: the camera's height and lateral offset, one place).
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
+from dataclasses import dataclass, fields
 
 from negobs.core.errors import InputError
-from negobs.core.params import DEFAULT_PARAMS, build, section
-from negobs.deploy.camera.mount import mount_params, refuse_moved
+from negobs.deploy.camera.mount import Mount
+
+#: Tunables that must be > 0 (each named in the refusal).
+POSITIVE = ("cell_m", "range_m", "lateral_m", "depth_max_m", "chair_width_m", "noise_bin_m",
+            "pit_range_m", "pit_jump_m", "pit_min_width_m", "hole_min_width_m", "hole_cell_m")
 
 
 @dataclass(frozen=True)
-class HazardParams:
-    """Every tunable of :func:`negobs.deploy.geometry.hazards.build_hazard_map` and
-    :func:`negobs.deploy.geometry.hazards.decide_path`, with the defaults of ``params.yaml``."""
+class HazardSection:
+    """``hazards:``: every tunable of :func:`negobs.deploy.geometry.hazards.build_hazard_map`
+    and :func:`negobs.deploy.geometry.hazards.decide_path` but the mount's, with its
+    defaults; checked when built (a bad value names ``hazards.<key>``)."""
 
-    # the camera and the depth it reads
-    camera_height_m: float = 0.53  # expected height of the camera above its ground (mount:)
-    lateral_offset_m: float = 0.0  # camera X offset from the chair's centreline, + right (mount:)
+    # the depth the camera reads
     ground_height_tol_m: float = 0.12  # the fitted ground must lie this close to that height
     max_ground_tilt_deg: float = 5.0  # ... and tilt at most this much (after IMU levelling)
     ground_band_m: float = 0.04  # points this close to the ground fit it
@@ -58,6 +63,40 @@ class HazardParams:
     corridor_margin_m: float = 0.15  # corridor = |X| <= chair_width / 2 + this
     margin_m: float = 1.0  # stop this far before the nearest hazard / end of the known ground
 
+    def __post_init__(self) -> None:
+        for name in POSITIVE:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or value <= 0:
+                raise InputError(f"must be a number > 0, got {value!r}", field=f"hazards.{name}")
+        if self.mount_height_tol_m < 0:
+            raise InputError(f"must be >= 0, got {self.mount_height_tol_m}",
+                             field="hazards.mount_height_tol_m")
+        for name in ("pixel_stride", "min_expected", "min_hazard_cells", "pit_min_pixels"):
+            if getattr(self, name) < 1:
+                raise InputError(f"must be >= 1, got {getattr(self, name)}",
+                                 field=f"hazards.{name}")
+        if not 0 < self.min_valid_fraction <= 1:
+            raise InputError(f"must lie in (0, 1], got {self.min_valid_fraction}",
+                             field="hazards.min_valid_fraction")
+        if self.depth_min_m >= self.depth_max_m:
+            raise InputError("depth_min_m must be < depth_max_m", field="hazards.depth_min_m")
+
+    def with_mount(self, mount: Mount) -> HazardParams:
+        """These tunables on ``mount``: its camera height and lateral offset (the one place
+        they reach the hazard map)."""
+        own = {f.name: getattr(self, f.name) for f in fields(HazardSection)}
+        return HazardParams(**own, camera_height_m=mount.camera_height_m,
+                            lateral_offset_m=mount.lateral_offset_m)
+
+
+@dataclass(frozen=True)
+class HazardParams(HazardSection):
+    """What the hazard map and the path decision run with: ``hazards:`` on the mount
+    (:meth:`HazardSection.with_mount`; the defaults: ``Mount()``'s)."""
+
+    camera_height_m: float = Mount.camera_height_m  # the camera above its ground (mount:)
+    lateral_offset_m: float = Mount.lateral_offset_m  # camera X from the centreline, + right
+
     @property
     def corridor_half_width_m(self) -> float:
         """Half width of the corridor in which holes, drops and unknown ground bound the GO."""
@@ -69,42 +108,12 @@ class HazardParams:
         return self.chair_width_m / 2 + self.raised_clearance_m
 
     def __post_init__(self) -> None:
-        positive = ("cell_m", "range_m", "lateral_m", "camera_height_m", "depth_max_m",
-                    "chair_width_m", "noise_bin_m", "pit_range_m", "pit_jump_m",
-                    "pit_min_width_m", "hole_min_width_m", "hole_cell_m")
-        for name in positive:
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or value <= 0:
-                raise InputError(f"must be a number > 0, got {value!r}", field=f"hazards.{name}")
-        if not 0 <= self.mount_height_tol_m < self.camera_height_m:
-            raise InputError(f"must lie in [0, camera_height_m), got {self.mount_height_tol_m}",
+        super().__post_init__()
+        if self.camera_height_m <= 0:
+            raise InputError(f"must be a number > 0, got {self.camera_height_m!r}",
+                             field="mount.camera_height_m")
+        if not self.mount_height_tol_m < self.camera_height_m:
+            raise InputError(f"must be below the mount's camera_height_m "
+                             f"({self.camera_height_m:g} m), got {self.mount_height_tol_m}",
                              field="hazards.mount_height_tol_m")
-        if self.pixel_stride < 1 or self.min_expected < 1 or self.min_hazard_cells < 1 \
-                or self.pit_min_pixels < 1:
-            raise InputError("pixel_stride, min_expected and min_hazard_cells must be >= 1",
-                             field="hazards.pixel_stride")
-        if not 0 < self.min_valid_fraction <= 1:
-            raise InputError(f"must lie in (0, 1], got {self.min_valid_fraction}",
-                             field="hazards.min_valid_fraction")
-        if self.depth_min_m >= self.depth_max_m:
-            raise InputError("depth_min_m must be < depth_max_m", field="hazards.depth_min_m")
 
-    @classmethod
-    def from_dict(cls, data: dict[str, Any] | None) -> HazardParams:
-        """From a ``hazards:`` mapping; unknown keys and wrong types are refused by name."""
-        return build(cls, data, "hazards")
-
-
-def hazard_params(path: str | Path = DEFAULT_PARAMS, *, defaults: bool = False,
-                  mount_overrides: dict[str, Any] | None = None,
-                  **overrides: Any) -> HazardParams:
-    """``hazards:`` of the params file (defaults where a key is absent), the camera's height
-    and lateral offset from ``mount:`` (``mount_overrides``: the CLI's flags on top), then
-    ``overrides``; ``defaults``: the built-in values when there is no params file (the
-    deployed commands). The mount keys ``hazards:`` used to hold are refused."""
-    data = dict(section("hazards", path, defaults=defaults))
-    refuse_moved(data, "hazards", path)
-    mount = mount_params(path, defaults=defaults, **(mount_overrides or {}))
-    data.update(camera_height_m=mount.camera_height_m, lateral_offset_m=mount.lateral_offset_m)
-    data.update({k: v for k, v in overrides.items() if v is not None})
-    return build(HazardParams, data, "hazards", path=path)
