@@ -20,7 +20,7 @@ export MPLBACKEND := Agg
 # dvc.yaml stages call `negobs`: use the project's own.
 export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 
-.PHONY: help install demo test test-slow bench bench-real bench-peer lint
+.PHONY: help install demo test test-slow bench bench-real bench-peer bench-coco lint
 
 help:
 	@echo "make demo   - set up .venv and run the whole pipeline (dvc repro) on synthetic data"
@@ -28,6 +28,7 @@ help:
 	@echo "make bench  - run the benchmarks (speed goals, ratios against baselines)"
 	@echo "make bench-real DATASET='DIR [DIR]' - train+evaluate on real photos (test split; several: crossed)"
 	@echo "make bench-peer DATASET=DIR - tinyyolo vs YOLOv8n at the same budget (test split)"
+	@echo "make bench-coco [SHARED=../shared] - issue 21's COCO-start study (about 2.5 h)"
 	@echo "make test-slow - run the slow tests"
 	@echo "make lint   - ruff"
 
@@ -95,6 +96,12 @@ bench-peer: $(PEER_STAMP)
 	  --out $(PEER_WORK)/export/tinyyolo.onnx --root $(PEER_WORK) --test $(PEER_WORK)/data/splits/test.txt
 	$(BIN)/python benchmarks/bench_peer.py --root $(PEER_WORK) --minutes $(or $(MINUTES),8) \
 	  --out $(PEER_OUT)
+
+# Issue 21's study: COCO-started Yolo-Fastest vs cpu tinyyolo vs YOLOv8n on both shared real
+# sets (eval/results/coco-start-study.md).
+bench-coco: $(PEER_STAMP)
+	SHARED=$(or $(SHARED),../shared) PY=$(BIN)/python NEGOBS=$(BIN)/negobs \
+	  bash benchmarks/coco_start_study.sh
 
 lint: install
 	$(BIN)/ruff check src tests benchmarks

@@ -345,6 +345,10 @@ bench:
   # `negobs quantize` fails (exit 1, the dvc stage stops) when the int8 model's AP50 on the
   # test split is more than this below the float model's (absolute AP50, same images, one run)
   int8_max_ap50_drop: 0.02
+  # stop: a failed gate fails `negobs quantize` (exit 1). report: the verdict is recorded
+  # (eval/int8.json `passed`, `recommended`; the summary) and the stage goes on. The demo's test
+  # split holds ~16 boxes, one box ~6 AP50 points: its int8 verdict is a finding, not a crash.
+  int8_gate: report
 
 mount:
   # The camera on the chair (docs/hazards.md "The mount"): one for the hazard map, incline,

@@ -151,3 +151,9 @@ def test_quantize_fails_beyond_the_ap50_limit(tmp_path: Path, monkeypatch) -> No
     assert main(args) == 1
     rep = json.loads(Path("int8.json").read_text())
     assert rep["passed"] is False and "FAILED" in rep["markdown"]
+    assert rep["recommended"] == "fp32" and rep["fp32"]["boxes"] > 0
+    # report: the same verdict recorded, the command (and the dvc stage) goes on
+    Path("params.yaml").write_text("bench:\n  int8_max_ap50_drop: -2.0\n  int8_gate: report\n")
+    assert main(args) == 0
+    rep = json.loads(Path("int8.json").read_text())
+    assert rep["passed"] is False and "the float model" in rep["markdown"]

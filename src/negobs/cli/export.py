@@ -107,9 +107,13 @@ def quantize_cmd(
     )
     if not result["passed"]:
         typer.secho(f"int8 FAILED: AP50 dropped {-result['ap50_change']:.4f}, more than params "
-                    f"bench.int8_max_ap50_drop {result['max_ap50_drop']}", fg=typer.colors.RED,
-                    err=True)
-        raise typer.Exit(1)
+                    f"bench.int8_max_ap50_drop {result['max_ap50_drop']} on "
+                    f"{result['fp32']['boxes']} boxes: the chair should run the float model"
+                    + ("" if bench.int8_gate == "stop" else
+                       " (bench.int8_gate: report, recorded in the report)"),
+                    fg=typer.colors.RED, err=True)
+        if bench.int8_gate == "stop":
+            raise typer.Exit(1)
 
 
 def register(app: typer.Typer, synth: typer.Typer) -> None:

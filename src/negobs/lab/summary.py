@@ -244,7 +244,10 @@ def _detector_block(root: Path) -> list[str]:
         out += ["", f"int8 {MODELS[0]}: AP50 {_pct(_number(i8, 'fp32', 'ap50'))} -> "
                 f"{_pct(_number(i8, 'int8', 'ap50'))} "
                 f"({'passed' if i8.get('passed') else 'FAILED'} the "
-                f"{_pct(i8.get('max_ap50_drop'))} limit), speed x{i8.get('speedup', 0):.2f}."]
+                f"{_pct(i8.get('max_ap50_drop'))} limit on {_number(i8, 'fp32', 'boxes')} "
+                f"boxes: the chair runs "
+                f"{'the int8 model' if i8.get('passed') else 'the float model'}), "
+                f"speed x{i8.get('speedup', 0):.2f}."]
     return out
 
 

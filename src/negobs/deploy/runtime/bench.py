@@ -58,6 +58,9 @@ class BenchParams:
     int8_calib_images: int = between(64, lo=1)
     int8_calibration: Literal["minmax", "percentile", "entropy"] = "percentile"  # static mode
     int8_max_ap50_drop: float = between(0.02, hi=1.0)  # int8 fails past this AP50 drop
+    # stop: `negobs quantize` exits 1 on a failed gate; report: the verdict is recorded
+    # (report, summary: the chair runs the float model) and the command exits 0
+    int8_gate: Literal["stop", "report"] = "stop"
 
 
 def sample_image(width: int = 549, height: int = 412, seed: int = 0) -> np.ndarray:

@@ -170,7 +170,8 @@ def evaluate_ap50(
         gt.append(read_annotation(path, root, w, h, len(det.class_names)))
         preds.append(det.detect(rgb, AP_CONF_THRESHOLD, 0.45))
     ap = average_precision(gt, preds, 0.5)
-    return {"ap50": None if not np.isfinite(ap) else float(ap), "images": len(gt)}
+    return {"ap50": None if not np.isfinite(ap) else float(ap), "images": len(gt),
+            "boxes": sum(len(a.boxes) for a in gt)}
 
 
 def quantize_and_compare(
@@ -213,6 +214,8 @@ def quantize_and_compare(
     result["max_ap50_drop"] = max_ap50_drop
     result["passed"] = (max_ap50_drop is None or result["ap50_change"] is None
                         or result["ap50_change"] >= -float(max_ap50_drop))
+    # what the chair should run: the int8 model only when it kept its AP50
+    result["recommended"] = "int8" if result["passed"] else "fp32"
     result["markdown"] = int8_markdown(result)
     report_path = Path(report_path) if report_path else out.with_name(
         out.name.removesuffix(".onnx") + ".json")
@@ -234,5 +237,7 @@ def int8_markdown(result: dict[str, Any]) -> str:
               f"`{Path(result['val_split']).stem}`"
               + ("" if result.get("max_ap50_drop") is None else
                  f" (limit -{result['max_ap50_drop']:.3f}: "
-                 f"{'passed' if result['passed'] else 'FAILED'})") + "."]
+                 f"{'passed' if result['passed'] else 'FAILED'})")
+              + f" ({result['fp32'].get('boxes', '?')} boxes); the chair should run "
+              f"{'the int8 model' if result['passed'] else 'the float model'}."]
     return "\n".join(lines)
