@@ -77,7 +77,7 @@ def quantize_cmd(
                                help="Split list of calibration images (static mode)."),
     calib_images: int = typer.Option(None, "--calib-images",
                                      help="Calibration images [params bench.int8_calib_images]."),
-    val: Path = typer.Option(Path("data/splits/test.txt"), "--test", "--val",
+    test: Path = typer.Option(Path("data/splits/test.txt"), "--test", "--val",
                              help="Split list on which AP50 is compared (the held-out test)."),
     root: Path = typer.Option(Path("."), "--root", help="Root the split lists are relative to."),
     report: Path = typer.Option(None, "--report",
@@ -96,14 +96,14 @@ def quantize_cmd(
     out = out or model.with_name(model.stem + ".int8.onnx")
     result = quantize_and_compare(
         model, out, mode=mode, calibration=bench.int8_calibration, calib_split=calib,
-        calib_images=calib_images, val_split=val,
+        calib_images=calib_images, test_split=test,
         root=root, report_path=report, threads=threads, seconds=seconds,
         max_ap50_drop=bench.int8_max_ap50_drop,
     )
     typer.echo(
         f"wrote {out}: AP50 {result['fp32']['ap50']:.4f} -> {result['int8']['ap50']:.4f}, "
         f"latency p50 {result['fp32']['latency_ms_p50']:.2f} -> "
-        f"{result['int8']['latency_ms_p50']:.2f} ms (x{result['speedup']:.2f}) on {val}"
+        f"{result['int8']['latency_ms_p50']:.2f} ms (x{result['speedup']:.2f}) on {test}"
     )
     if not result["passed"]:
         typer.secho(f"int8 FAILED: AP50 dropped {-result['ap50_change']:.4f}, more than params "

@@ -182,7 +182,7 @@ def quantize_and_compare(
     calibration: str = "percentile",
     calib_split: str | Path,
     calib_images: int = 64,
-    val_split: str | Path,
+    test_split: str | Path,
     root: str | Path = ".",
     report_path: str | Path | None = None,
     threads: int = 0,
@@ -201,11 +201,11 @@ def quantize_and_compare(
     result: dict[str, Any] = {"mode": mode, "calibration": calibration if calib else None,
                               "calibration_images": len(calib),
                               "calibration_split": str(calib_split) if calib else None,
-                              "val_split": str(val_split)}
+                              "test_split": str(test_split)}
     for key, path in (("fp32", model), ("int8", out)):
         speed = bench_model(path, threads=threads, min_seconds=seconds, min_iterations=30)
         result[key] = {"model_file": str(path), "size_bytes": path.stat().st_size,
-                       **evaluate_ap50(path, val_split, root, threads=threads),
+                       **evaluate_ap50(path, test_split, root, threads=threads),
                        "fps": speed["fps"], "latency_ms_p50": speed["latency_ms_p50"],
                        "latency_ms_p95": speed["latency_ms_p95"]}
     result["speedup"] = result["int8"]["fps"] / result["fp32"]["fps"]
@@ -234,7 +234,7 @@ def int8_markdown(result: dict[str, Any]) -> str:
     change = "-" if result["ap50_change"] is None else f"{result['ap50_change']:+.4f}"
     lines += ["", f"int8 ({result['mode']}): speed-up x{result['speedup']:.2f} "
               f"(FPS ratio, measured in one run), AP50 change {change} on "
-              f"`{Path(result['val_split']).stem}`"
+              f"`{Path(result['test_split']).stem}`"
               + ("" if result.get("max_ap50_drop") is None else
                  f" (limit -{result['max_ap50_drop']:.3f}: "
                  f"{'passed' if result['passed'] else 'FAILED'})")
