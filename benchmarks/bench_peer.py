@@ -31,6 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_real_photos import recorded_path  # noqa: E402
+
 REPO = Path(__file__).resolve().parents[1]
 SPEED_GOAL = 1.5
 AP50_GOAL = 1.1  # ours / YOLOv8n's AP50 on the test split, same budget and input
@@ -50,18 +53,6 @@ def _offline_environment(config_dir: Path) -> None:
     for name in ("Arial.ttf", "Arial.Unicode.ttf"):
         if not (font_dir / name).exists():
             shutil.copyfile(ttf, font_dir / name)
-
-
-def recorded_path(path: Path, root: Path) -> str:
-    """``path`` as the results file records it: relative to ``--root`` (else to the
-    repository), never a machine path (``/tmp/...``); outside both, ``<outside>/<name>``."""
-    path = Path(path).resolve()
-    for base in (root, REPO):
-        try:
-            return path.relative_to(base.resolve()).as_posix()
-        except ValueError:
-            continue
-    return f"<outside>/{path.name}"
 
 
 def _budget_minutes(family: str | None) -> float:

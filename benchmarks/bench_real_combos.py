@@ -40,6 +40,7 @@ from bench_real_photos import (  # noqa: E402
     Log,
     fresh_work,
     is_mask_dataset,
+    recorded_path,
     run,
     stage_dataset,
 )
@@ -302,31 +303,19 @@ def weights_arg(value: str) -> tuple[str, str]:
     return family, str(Path(path).resolve())
 
 
-def shown_path(path: Path | str, placeholder: str = "<outside>") -> str:
-    """``path`` as a results file records it: as given when relative, relative to the
-    repository when inside it, else ``placeholder/<name>`` (never a machine path)."""
-    path = Path(path)
-    if not path.is_absolute():
-        return path.as_posix()
-    try:
-        return path.resolve().relative_to(REPO).as_posix()
-    except ValueError:
-        return f"{placeholder}/{path.name}"
-
-
 def command_line(args, sources: list[Path], families: list[str]) -> str:  # noqa: ANN001
     """The command that reruns this run (in the results file and beside each family)."""
     return " ".join([".venv/bin/python", "benchmarks/bench_real_combos.py",
-                   *(shown_path(s, "<datasets>") for s in sources), "--minutes",
+                   *(recorded_path(s, placeholder="<datasets>") for s in sources), "--minutes",
                    f"{args.minutes:g}", "--model", args.model, "--family",
                    ",".join(families), "--synthetic", str(args.synthetic), "--work",
-                   shown_path(args.work, "<work>")]
+                   recorded_path(args.work, placeholder="<work>")]
                   + (["--mixes", args.mixes] if args.mixes != "all" else [])
                   + (["--eval-sizes", ",".join(map(str, args.eval_sizes))]
                      if args.eval_sizes else [])
-                  + [a for p in args.previous for a in ("--previous", shown_path(p))]
+                  + [a for p in args.previous for a in ("--previous", recorded_path(p))]
                   + [a for f, w in (getattr(args, "weights", None) or {}).items()
-                     for a in ("--weights", f"{f}={shown_path(w, '<weights>')}")]
+                     for a in ("--weights", f"{f}={recorded_path(w, placeholder='<weights>')}")]
                   + (["--reuse-data", "--evaluate-only"] if args.evaluate_only else []))
 
 

@@ -36,6 +36,20 @@ IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".heic", ".heif", ".webp", ".tif", ".
 MODELS = ("tinyyolo", "resnet", "densenet")
 
 
+def recorded_path(path: Path | str, root: Path | None = None,
+                  placeholder: str = "<outside>") -> str:
+    """``path`` as a results file records it, never a machine path: as given when relative;
+    else relative to ``root`` (when given) or the repository when inside one; else
+    ``placeholder/<name>``."""
+    path = Path(path)
+    if not path.is_absolute():
+        return path.as_posix()
+    for base in (root, REPO):
+        if base is not None and path.resolve().is_relative_to(base.resolve()):
+            return path.resolve().relative_to(base.resolve()).as_posix()
+    return f"{placeholder}/{path.name}"
+
+
 def is_mask_dataset(src: Path) -> bool:
     """A mask dataset (``<id>_RAW.jpg`` + ``<id>_POTHOLE.png``): ingested in place."""
     return next(src.rglob("*_POTHOLE.png"), None) is not None

@@ -127,11 +127,14 @@ def test_results_record_no_machine_paths(tmp_path: Path) -> None:
     import runpy
 
     repo = Path(__file__).resolve().parents[1]
+    # one helper for every benchmark (bench_peer and bench_real_combos import it)
     recorded_path = runpy.run_path(str(repo / "benchmarks" / "bench_peer.py"))["recorded_path"]
     work = tmp_path / "negobs-peer-x"
     assert recorded_path(work / "data/splits/test.txt", work) == "data/splits/test.txt"
     assert recorded_path(repo / "export/tinyyolo.onnx", work) == "export/tinyyolo.onnx"
     assert recorded_path(tmp_path / "elsewhere/m.onnx", work) == "<outside>/m.onnx"
+    assert recorded_path(tmp_path / "sets/a", placeholder="<datasets>") == "<datasets>/a"
+    assert recorded_path(Path("lists/test_a.txt"), work) == "lists/test_a.txt"  # as given
     committed = [p for p in sorted((repo / "eval/results").iterdir()) if p.is_file()]
     assert committed
     for path in committed:  # the committed results: paths relative to the repo or <placeholders>
