@@ -28,10 +28,14 @@ peer() {  # peer RUN_FOLDER MINUTES
 # 1. fastest and fastest_xl, 10 min each per set (this run makes the split the others reuse)
 $PY benchmarks/bench_real_combos.py $DS --minutes 10 --family fastest,fastest_xl \
   --mixes singles --synthetic 0 --work "$WORK/10min" $WEIGHTS --results $R/real-photos-darknet.md
-# 2. the same two for 30 min per set, same split
+# 2. the same two for 30 min per set, same split (fastest_xl in 30min/: step 3 times it)
 copy_split "$WORK/30min"
-$PY benchmarks/bench_real_combos.py $DS --minutes 30 --family fastest,fastest_xl --mixes singles \
+$PY benchmarks/bench_real_combos.py $DS --minutes 30 --family fastest_xl --mixes singles \
   --synthetic 0 --work "$WORK/30min" --reuse-data $WEIGHTS --results $R/real-photos-darknet-30min.md
+copy_split "$WORK/fastest30"
+$PY benchmarks/bench_real_combos.py $DS --minutes 30 --family fastest --mixes singles \
+  --synthetic 0 --work "$WORK/fastest30" --reuse-data $WEIGHTS \
+  --results $R/real-photos-fastest-30min.md
 # 3. YOLOv8n at each budget against fastest_xl's model of that budget
 peer "$WORK/10min" 10
 peer "$WORK/30min" 30

@@ -23,7 +23,7 @@ SHORT = {"chitholian-potholes-665": "chitholian", "brazil-highways-potholes": "B
 RUNS = [("cpu", 10, "real-photos-cpu-10min.json"),
         ("cpu", 30, "real-photos-cpu-30min.json"),
         ("fastest", 10, "real-photos-darknet.json"),
-        ("fastest", 30, "real-photos-darknet-30min.json"),
+        ("fastest", 30, "real-photos-fastest-30min.json"),
         ("fastest_xl", 10, "real-photos-darknet.json"),
         ("fastest_xl", 30, "real-photos-darknet-30min.json")]
 MARKS = {"in10": 0.571, "in30": 0.65, "crossed": 0.10, "speed": 2.0}
