@@ -12,7 +12,13 @@ from pathlib import Path
 
 import typer
 
-from negobs.cli.options import deprecated_option, out_option, params_option
+from negobs.cli.options import (
+    deprecated_option,
+    out_option,
+    params_option,
+    pitch_option,
+    roll_option,
+)
 from negobs.core.errors import InputError, UsageError
 from negobs.deploy.camera.mount import FLAG_HELP, with_flags
 
@@ -115,8 +121,8 @@ def _fmt(v: float | None, unit: str, nd: int = 3) -> str:
 def incline_cmd(
     depth: Path = typer.Argument(..., help=DEPTH_HELP),
     intrinsics: Path = typer.Option(None, "--intrinsics", help=INTRINSICS_HELP),
-    pitch: float = typer.Option(None, "--pitch", help="IMU pitch, deg (nose down positive)"),
-    roll: float = typer.Option(0.0, "--roll", help="IMU roll, deg (right side down positive)"),
+    pitch: float = pitch_option(),
+    roll: float = roll_option(),
     yaw: float = typer.Option(0.0, "--yaw", help="IMU yaw, deg (no effect on slopes)"),
     frame: int = typer.Option(0, "--frame", help="depth frame index in a .bag"),
     preset: str = typer.Option("default", "--preset", help="default (1:12 gradient) | thesis"),
@@ -160,8 +166,8 @@ def incline_cmd(
 def edge_cmd(
     depth: Path = typer.Argument(..., help=DEPTH_HELP),
     intrinsics: Path = typer.Option(None, "--intrinsics", help=INTRINSICS_HELP),
-    pitch: float = typer.Option(None, "--pitch", help="IMU pitch, deg (nose down positive)"),
-    roll: float = typer.Option(0.0, "--roll", help="IMU roll, deg (right side down positive)"),
+    pitch: float = pitch_option(),
+    roll: float = roll_option(),
     yaw: float = typer.Option(0.0, "--yaw", help="IMU yaw, deg (no effect)"),
     frame: int = typer.Option(0, "--frame", help="depth frame index in a .bag"),
     preset: str = typer.Option("default", "--preset", help="default | thesis"),

@@ -54,6 +54,39 @@ def out_option(default: Any = None, *, help: str) -> Any:  # noqa: A002
     return typer.Option(default, "--out", "-o", help=help)
 
 
+def manifest_option() -> Any:
+    """``--manifest``: the manifest ``negobs ingest`` wrote."""
+    return typer.Option(Path("data/manifest.csv"), "--manifest",
+                        help="Manifest written by `negobs ingest`.")
+
+
+def labels_option() -> Any:
+    """``--labels``: the canonical YOLO labels (``negobs labels build``)."""
+    return typer.Option(Path("labels/yolo"), "--labels",
+                        help="Canonical YOLO labels (`<id>.txt`).")
+
+
+def images_option() -> Any:
+    """``--images``: the ingested images."""
+    return typer.Option(Path("data/images"), "--images", help="Ingested images (`<id>.jpg`).")
+
+
+def classes_option() -> Any:
+    """``--classes``: classes.txt, beside the labels folder by default."""
+    return typer.Option(None, "--classes",
+                        help="classes.txt (default: beside the labels folder).")
+
+
+def pitch_option() -> Any:
+    """``--pitch``: the IMU's pitch (a depth frame's own mount otherwise)."""
+    return typer.Option(None, "--pitch", help="IMU pitch, deg (nose down positive)")
+
+
+def roll_option() -> Any:
+    """``--roll``: the IMU's roll."""
+    return typer.Option(0.0, "--roll", help="IMU roll, deg (right side down positive)")
+
+
 def quiet_option(help: str = "No progress bar.") -> Any:  # noqa: A002
     """``-q/--quiet``."""
     return typer.Option(False, "--quiet", "-q", help=help)

@@ -6,18 +6,21 @@ from pathlib import Path
 
 import typer
 
-from negobs.cli.options import out_option, params_option
+from negobs.cli.options import (
+    classes_option,
+    images_option,
+    labels_option,
+    manifest_option,
+    out_option,
+    params_option,
+)
 
 
 def stats_cmd(
-    manifest: Path = typer.Option(Path("data/manifest.csv"), "--manifest",
-                                  help="Manifest written by `negobs ingest`."),
-    labels: Path = typer.Option(Path("labels/yolo"), "--labels",
-                                help="Canonical YOLO labels (`<id>.txt`)."),
-    images: Path = typer.Option(Path("data/images"), "--images",
-                                help="Ingested images (`<id>.jpg`)."),
-    classes: Path | None = typer.Option(None, "--classes",
-                                        help="classes.txt (default: beside the labels folder)."),
+    manifest: Path = manifest_option(),
+    labels: Path = labels_option(),
+    images: Path = images_option(),
+    classes: Path | None = classes_option(),
     splits: Path = typer.Option(Path("data/splits"), "--splits",
                                 help="Folder with train.txt / val.txt from `negobs split`."),
     truth: list[Path] | None = typer.Option(
