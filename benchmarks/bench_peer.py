@@ -157,6 +157,27 @@ def _ratio(x: float | None) -> str:
     return "n/a" if x is None else f"{x:.2f}"
 
 
+def markdown(result: dict) -> str:
+    """The comparison as a table and one line of verdicts (``result`` as main() writes it)."""
+    imgsz, minutes, ratio = result["input_size"], result["budget_minutes"], result["speed_ratio"]
+    ours = f"negobs {result['ours']['name']} ({result['ours']['family']})"
+    rows = [
+        "| model | input | AP50 | FPS | p50 ms | p95 ms |", "|---|---|---|---|---|---|",
+        *(f"| {name} | {imgsz} | {r['ap50']:.4f} | {r['fps']:.1f} | "
+          f"{r['latency_ms_p50']:.2f} | {r['latency_ms_p95']:.2f} |"
+          for name, r in ((ours, result["ours"]), ("YOLOv8n (from yaml)", result["peer"]))),
+        "",
+        f"AP50 on the test split ({result['scored_on']}); input {imgsz}, YOLOv8n trained "
+        f"{minutes:g} min on CPU; measured in one run. AP50 ratio "
+        f"{_ratio(result['ap50_ratio'])} (goal >= {AP50_GOAL}: "
+        f"{'met' if result['ap50_goal_met'] else 'NOT met'}). Throughput ratio {ratio:.2f} "
+        f"(goal >= {SPEED_GOAL}: "
+        f"{'met' if result['speed_goal_met'] else 'NOT met'}); AP50 "
+        f"{'not lower' if result['ap50_not_lower'] else 'LOWER'} than YOLOv8n's.",
+    ]
+    return "\n".join(rows)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--root", type=Path, default=REPO,
@@ -238,22 +259,7 @@ def main(argv: list[str] | None = None) -> int:
     })
     result["ap50_goal_met"] = (result["ap50_ratio"] is not None
                                and result["ap50_ratio"] >= AP50_GOAL)
-    rows = [
-        "| model | input | AP50 | FPS | p50 ms | p95 ms |", "|---|---|---|---|---|---|",
-        *(f"| {name} | {imgsz} | {r['ap50']:.4f} | {r['fps']:.1f} | "
-          f"{r['latency_ms_p50']:.2f} | {r['latency_ms_p95']:.2f} |"
-          for name, r in (("negobs tinyyolo", result["ours"]),
-                          ("YOLOv8n (from yaml)", result["peer"]))),
-        "",
-        f"AP50 on the test split ({result['scored_on']}); input {imgsz}, YOLOv8n trained "
-        f"{minutes:g} min on CPU; measured in one run. AP50 ratio "
-        f"{_ratio(result['ap50_ratio'])} (goal >= {AP50_GOAL}: "
-        f"{'met' if result['ap50_goal_met'] else 'NOT met'}). Throughput ratio {ratio:.2f} "
-        f"(goal >= {SPEED_GOAL}: "
-        f"{'met' if result['speed_goal_met'] else 'NOT met'}); AP50 "
-        f"{'not lower' if result['ap50_not_lower'] else 'LOWER'} than YOLOv8n's.",
-    ]
-    result["markdown"] = "\n".join(rows)
+    result["markdown"] = markdown(result)
     atomic_write_json(args.out, result)
     print(result["markdown"])
     print(f"-> {args.out}")

@@ -15,20 +15,20 @@ WEIGHTS="--weights fastest=$W/yolo-fastest-1.1.weights --weights fastest_xl=$W/y
 R=eval/results
 SETS="chitholian-potholes-665 brazil-highways-potholes"
 copy_split() { mkdir -p "$1"; cp -r "$WORK/10min/." "$1/"; rm -rf "$1/training" "$1/eval"; }
-# YOLOv8n from its yaml, MINUTES at fastest_xl's 320 px, in one process with fastest_xl's model
-peer() {  # peer RUN_FOLDER MINUTES
+# YOLOv8n from its yaml, MINUTES at the family's 320 px, in one process with that family's model
+peer() {  # peer RUN_FOLDER MINUTES FAMILY
   for s in $SETS; do
-    $NEGOBS export "$1/training/fastest_xl/$s/best.pt" --out "$1/fastest_xl-$s.onnx" \
+    $NEGOBS export "$1/training/$3/$s/best.pt" --out "$1/$3-$s.onnx" \
       --root "$1" --test "$1/lists/test_$s.txt"
-    $PY benchmarks/bench_peer.py --root "$1" --ours "$1/fastest_xl-$s.onnx" \
+    $PY benchmarks/bench_peer.py --root "$1" --ours "$1/$3-$s.onnx" \
       --train "$1/lists/train_$s.txt" --val "$1/lists/val_$s.txt" \
-      --test "$1/lists/test_$s.txt" --minutes "$2" --out $R/peer-fastest_xl-$s-"$2"min.json
+      --test "$1/lists/test_$s.txt" --minutes "$2" --out $R/peer-$3-$s-"$2"min.json
   done
 }
 # 1. fastest and fastest_xl, 10 min each per set (this run makes the split the others reuse)
 $PY benchmarks/bench_real_combos.py $DS --minutes 10 --family fastest,fastest_xl \
   --mixes singles --synthetic 0 --work "$WORK/10min" $WEIGHTS --results $R/real-photos-darknet.md
-# 2. the same two for 30 min per set, same split (fastest_xl in 30min/: step 3 times it)
+# 2. the same two for 30 min per set, same split (fastest in fastest30/: step 3 times it)
 copy_split "$WORK/30min"
 $PY benchmarks/bench_real_combos.py $DS --minutes 30 --family fastest_xl --mixes singles \
   --synthetic 0 --work "$WORK/30min" --reuse-data $WEIGHTS --results $R/real-photos-darknet-30min.md
@@ -36,9 +36,10 @@ copy_split "$WORK/fastest30"
 $PY benchmarks/bench_real_combos.py $DS --minutes 30 --family fastest --mixes singles \
   --synthetic 0 --work "$WORK/fastest30" --reuse-data $WEIGHTS \
   --results $R/real-photos-fastest-30min.md
-# 3. YOLOv8n at each budget against fastest_xl's model of that budget
-peer "$WORK/10min" 10
-peer "$WORK/30min" 30
+# 3. YOLOv8n at each budget against a COCO-started model of that budget (at 30 min `fastest`,
+#    the family the Brazilian val split chose at 30 minutes)
+peer "$WORK/10min" 10 fastest_xl
+peer "$WORK/fastest30" 30 fastest
 # 4. today's cpu tinyyolo from scratch, 10 and 30 min per set, same split
 for m in 10 30; do
   copy_split "$WORK/cpu$m"

@@ -27,6 +27,8 @@ RUNS = [("cpu", 10, "real-photos-cpu-10min.json"),
         ("fastest_xl", 10, "real-photos-darknet.json"),
         ("fastest_xl", 30, "real-photos-darknet-30min.json")]
 MARKS = {"in10": 0.571, "in30": 0.65, "crossed": 0.10, "speed": 2.0}
+#: the COCO-started families YOLOv8n is timed against (bench_peer.py's peer-<family>-... files)
+PEER_FAMILIES = ("fastest_xl", "fastest")
 
 
 def _ap50(results: dict, family: str, trained: str, split: str, scored: str) -> float | None:
@@ -60,13 +62,13 @@ def study_rows(folder: Path) -> list[dict]:
 
 
 def peer_rows(folder: Path) -> list[dict]:
-    """The YOLOv8n comparisons (bench_peer.py) of the study, one per real set."""
+    """The YOLOv8n comparisons (bench_peer.py) of the study: per budget, set and family."""
     out = []
-    for minutes, s in ((m, s) for m in (10, 30) for s in SETS):
-        path = folder / f"peer-fastest_xl-{s}-{minutes}min.json"
+    for minutes, s, family in ((m, s, f) for m in (10, 30) for s in SETS for f in PEER_FAMILIES):
+        path = folder / f"peer-{family}-{s}-{minutes}min.json"
         if path.is_file():
             r = json.loads(path.read_text(encoding="utf-8"))
-            out.append({"set": s, "ours": r["ours"], "peer": r["peer"],
+            out.append({"set": s, "family": family, "ours": r["ours"], "peer": r["peer"],
                         "ratio": r["speed_ratio"], "input": r["input_size"],
                         "minutes": r["budget_minutes"], "file": path.name})
     return out
@@ -85,10 +87,14 @@ def markdown(rows: list[dict], peers: list[dict]) -> str:
         lines.append(f"| {r['family']} | {r['minutes']} min | {SHORT[r['trained']]} | "
                      f"{_pct(r['val_in'])} | {_pct(r['test_in'])} | {_pct(r['test_crossed'])} "
                      f"| {r['steps']} | `{r['file']}` |")
-    lines += ["", "| set | input | negobs fastest_xl AP50 / FPS | YOLOv8n (yaml) AP50 / FPS | "
-              "throughput ratio | file |", "|---|---|---|---|---|---|"]
+    lines += ["", "Throughput: YOLOv8n from its yaml trained for the same budget at the same "
+              "input, timed in one process with the negobs model of that budget (test AP50 / "
+              "FPS).", "",
+              "| set | budget | input | negobs model | negobs AP50 / FPS | YOLOv8n AP50 / FPS | "
+              "throughput ratio | file |", "|---|---|---|---|---|---|---|---|"]
     for p in peers:
-        lines.append(f"| {SHORT[p['set']]} | {p['input']} | {_pct(p['ours']['ap50'])} / "
+        lines.append(f"| {SHORT[p['set']]} | {p['minutes']:g} min | {p['input']} | "
+                     f"`{p['family']}` | {_pct(p['ours']['ap50'])} / "
                      f"{p['ours']['fps']:.0f} | {_pct(p['peer']['ap50'])} / "
                      f"{p['peer']['fps']:.0f} | {p['ratio']:.2f} | `{p['file']}` |")
     lines += ["", "## Not run", ""] + not_run(rows, peers)
@@ -106,7 +112,7 @@ def not_run(rows: list[dict], peers: list[dict]) -> list[str]:
                for family, minutes, name in RUNS for s in SETS
                if (family, minutes, s) not in done]
     timed = {(p["minutes"], p["set"]) for p in peers}
-    missing += [f"- YOLOv8n {m} min on {SHORT[s]}: no `peer-fastest_xl-{s}-{m}min.json`"
+    missing += [f"- YOLOv8n {m} min on {SHORT[s]}: no `peer-<family>-{s}-{m}min.json`"
                 for m in (10, 30) for s in SETS if (m, s) not in timed]
     return missing or ["- nothing: every run of the study has its result file"]
 

@@ -41,6 +41,9 @@ def test_marks_follow_val_and_missing_runs_are_named(tmp_path: Path) -> None:
         (tmp_path / f"peer-fastest_xl-{s}-10min.json").write_text(json.dumps({
             "ours": {"ap50": 0.5, "fps": 150.0}, "peer": {"ap50": 0.2, "fps": 80.0},
             "speed_ratio": 1.875, "input_size": 320, "budget_minutes": 10.0}))
+    (tmp_path / f"peer-fastest-{chit}-30min.json").write_text(json.dumps({
+        "ours": {"ap50": 0.6, "fps": 200.0}, "peer": {"ap50": 0.3, "fps": 80.0},
+        "speed_ratio": 2.5, "input_size": 320, "budget_minutes": 30.0}))
     summary = _summary()
     assert summary.main(["--results", str(tmp_path)]) == 0
     text = (tmp_path / "coco-start-study.md").read_text()
@@ -51,5 +54,7 @@ def test_marks_follow_val_and_missing_runs_are_named(tmp_path: Path) -> None:
     assert "trained on Brazilian: 5.0 %: NOT met" in text
     assert "lowest ratio 1.88: NOT met" in text
     assert "- `cpu` 10 min trained on chitholian: no result in `real-photos-cpu-10min.json`" in text
-    assert "- YOLOv8n 30 min on Brazilian: no `peer-fastest_xl-" in text
+    assert "| chitholian | 30 min | 320 | `fastest` | 60.0 % / 200 | 30.0 % / 80 | 2.50 |" in text
+    assert "- YOLOv8n 30 min on Brazilian: no `peer-<family>-brazil" in text
+    assert "- YOLOv8n 30 min on chitholian" not in text
     assert "`fastest` 10 min trained on chitholian" not in text.split("## Not run")[1]
