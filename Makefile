@@ -28,7 +28,7 @@ help:
 	@echo "make bench  - run the benchmarks (speed goals, ratios against baselines)"
 	@echo "make bench-real DATASET='DIR [DIR]' - train+evaluate on real photos (test split; several: crossed)"
 	@echo "make bench-peer DATASET=DIR - tinyyolo vs YOLOv8n at the same budget (test split)"
-	@echo "make bench-coco [SHARED=../shared] - issue 21's COCO-start study (about 2.5 h)"
+	@echo "make bench-coco [SHARED=../shared] - issue 21's COCO-start study (about 6 h)"
 	@echo "make test-slow - run the slow tests"
 	@echo "make lint   - ruff"
 
