@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from negobs.core.io import atomic_write_text
@@ -40,37 +41,60 @@ def _pct(x: float | None) -> str:
     return "-" if x is None else f"{100 * x:.1f} %"
 
 
-def study_rows(folder: Path) -> list[dict]:
+def _read(path: Path, problems: list[str]) -> dict | None:
+    """A results file as a JSON object, or None with the problem (file and why) recorded."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as exc:
+        problems.append(f"{path}: cannot read: {exc}")
+        return None
+    except json.JSONDecodeError as exc:
+        problems.append(f"{path}: line {exc.lineno}: not valid JSON: {exc.msg}")
+        return None
+    if not isinstance(data, dict):
+        problems.append(f"{path}: expected a JSON object")
+        return None
+    return data
+
+
+def study_rows(folder: Path, problems: list[str]) -> list[dict]:
     """One row per (family, budget, training set) found among the result files."""
     rows = []
     for family, minutes, name in RUNS:
         path = folder / name
-        if not path.is_file():
+        if not path.is_file() or (results := _read(path, problems)) is None:
             continue
-        results = json.loads(path.read_text(encoding="utf-8"))
         for trained in SETS:
             if f"{family}|{trained}|summary" not in results:
                 continue
             other = next(s for s in SETS if s != trained)
-            rows.append({"family": family, "minutes": minutes, "trained": trained,
-                         "test_in": _ap50(results, family, trained, "test", trained),
-                         "test_crossed": _ap50(results, family, trained, "test", other),
-                         "val_in": _ap50(results, family, trained, "val", trained),
-                         "steps": results[f"{family}|{trained}|summary"].get("steps"),
-                         "file": name})
+            try:
+                rows.append({"family": family, "minutes": minutes, "trained": trained,
+                             "test_in": _ap50(results, family, trained, "test", trained),
+                             "test_crossed": _ap50(results, family, trained, "test", other),
+                             "val_in": _ap50(results, family, trained, "val", trained),
+                             "steps": results[f"{family}|{trained}|summary"].get("steps"),
+                             "file": name})
+            except (KeyError, TypeError, ValueError, AttributeError) as exc:
+                problems.append(f"{path}: {family} trained on {trained}: bad cell ({exc!r})")
     return rows
 
 
-def peer_rows(folder: Path) -> list[dict]:
+def peer_rows(folder: Path, problems: list[str]) -> list[dict]:
     """The YOLOv8n comparisons (bench_peer.py) of the study: per budget, set and family."""
     out = []
     for minutes, s, family in ((m, s, f) for m in (10, 30) for s in SETS for f in PEER_FAMILIES):
         path = folder / f"peer-{family}-{s}-{minutes}min.json"
-        if path.is_file():
-            r = json.loads(path.read_text(encoding="utf-8"))
-            out.append({"set": s, "family": family, "ours": r["ours"], "peer": r["peer"],
-                        "ratio": r["speed_ratio"], "input": r["input_size"],
-                        "minutes": r["budget_minutes"], "file": path.name})
+        if not path.is_file() or (r := _read(path, problems)) is None:
+            continue
+        try:
+            ours, peer = ({k: float(r[side][k]) for k in ("ap50", "fps")}
+                          for side in ("ours", "peer"))
+            out.append({"set": s, "family": family, "ours": ours, "peer": peer,
+                        "ratio": float(r["speed_ratio"]), "input": r["input_size"],
+                        "minutes": float(r["budget_minutes"]), "file": path.name})
+        except (KeyError, TypeError, ValueError) as exc:
+            problems.append(f"{path}: missing or bad field ({exc!r})")
     return out
 
 
@@ -150,7 +174,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--results", type=Path, default=Path("eval/results"))
     ap.add_argument("--out", type=Path, default=None, help="[<results>/coco-start-study.md]")
     args = ap.parse_args(argv)
-    text = markdown(study_rows(args.results), peer_rows(args.results))
+    problems: list[str] = []
+    rows, peers = study_rows(args.results, problems), peer_rows(args.results, problems)
+    if problems:
+        print("\n".join(["cannot summarise the study:", *problems]), file=sys.stderr)
+        return 1
+    text = markdown(rows, peers)
     out = args.out or args.results / "coco-start-study.md"
     atomic_write_text(out, text)
     print(text)

@@ -58,3 +58,18 @@ def test_marks_follow_val_and_missing_runs_are_named(tmp_path: Path) -> None:
     assert "- YOLOv8n 30 min on Brazilian: no `peer-<family>-brazil" in text
     assert "- YOLOv8n 30 min on chitholian" not in text
     assert "`fastest` 10 min trained on chitholian" not in text.split("## Not run")[1]
+
+
+def test_every_bad_results_file_is_named_in_one_run(tmp_path: Path, capsys) -> None:
+    chit, braz = SETS
+    (tmp_path / "real-photos-darknet.json").write_text('{"fastest|x": \n')
+    (tmp_path / f"peer-fastest_xl-{chit}-10min.json").write_text(json.dumps({
+        "ours": {"ap50": 0.5, "fps": 150.0}, "peer": {"ap50": 0.2},
+        "speed_ratio": 1.9, "input_size": 320, "budget_minutes": 10.0}))
+    (tmp_path / f"peer-fastest-{braz}-30min.json").write_text("[1, 2]")
+    assert _summary().main(["--results", str(tmp_path)]) == 1
+    err = capsys.readouterr().err
+    assert "real-photos-darknet.json: line 2: not valid JSON" in err
+    assert f"peer-fastest_xl-{chit}-10min.json: missing or bad field (KeyError('fps'))" in err
+    assert f"peer-fastest-{braz}-30min.json: expected a JSON object" in err
+    assert not (tmp_path / "coco-start-study.md").exists()
